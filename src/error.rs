@@ -1,0 +1,73 @@
+//! The project's one error type. Plain Rust; the pgrx layer maps each kind to a SQLSTATE
+//! (`postgres::errors`).
+
+use std::fmt;
+
+/// What went wrong, in the terms a SQL user sees (each maps to one SQLSTATE).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ErrorKind {
+    /// A parameter outside its domain: wrong array shape, fps <= 0, unknown joint (22023).
+    InvalidParameter,
+    /// NaN or infinity where a finite number is needed (22000, as pgvector does).
+    NotFinite,
+    /// A NULL element inside an array (22004).
+    NullValue,
+    /// Over a documented size limit (54000).
+    TooLarge,
+    /// Text that does not parse: malformed text input, BVH or ASF/AMC (22P02).
+    InvalidText,
+    /// Binary input that does not parse (22P03).
+    InvalidBinary,
+    /// A stored value that does not decode: written by a newer version or damaged (XX001).
+    Corrupted,
+    /// A name in a mapping or file that is not known (42704).
+    UndefinedObject,
+}
+
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct MotionError {
+    pub kind: ErrorKind,
+    pub message: String,
+    pub hint: Option<String>,
+}
+
+impl MotionError {
+    pub fn new(kind: ErrorKind, message: impl Into<String>) -> Self {
+        MotionError {
+            kind,
+            message: message.into(),
+            hint: None,
+        }
+    }
+
+    pub fn with_hint(mut self, hint: impl Into<String>) -> Self {
+        self.hint = Some(hint.into());
+        self
+    }
+
+    pub fn invalid(message: impl Into<String>) -> Self {
+        Self::new(ErrorKind::InvalidParameter, message)
+    }
+
+    pub fn text(message: impl Into<String>) -> Self {
+        Self::new(ErrorKind::InvalidText, message)
+    }
+}
+
+impl fmt::Display for MotionError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+impl std::error::Error for MotionError {}
+
+pub type Result<T> = std::result::Result<T, MotionError>;
+
+/// The error for a joint name that is not one of the 17 canonical joints.
+pub fn unknown_joint(name: &str) -> MotionError {
+    MotionError::invalid(format!("unknown joint \"{name}\"")).with_hint(format!(
+        "The joints are: {}.",
+        crate::method::skeleton::JOINT_NAMES.join(", ")
+    ))
+}

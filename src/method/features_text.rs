@@ -1,0 +1,223 @@
+//! The text form of a `motion_features` value: JSON a person can read, that parses back to the
+//! same bytes. Codes are written as runs, `space x frames`, e.g. `"20x14 21x3"`.
+//!
+//! ```text
+//! {"format":1,"frames":30,"fps":30,"body_scale":0.87,"lambda_scale":1,
+//!  "speed_threshold_scale":1,"noise_epsilon":0.03,"noise_min_frames":3,
+//!  "joints":{"lhip":{"runs":"18x30","speed":0,"noise":0}, ...}}
+//! ```
+//!
+//! Speed and noise are derived from the runs; input may leave them out, and where it gives them
+//! they must agree with the runs.
+
+use serde_json::{json, Map, Value};
+
+use super::features::{FeatureParams, MotionFeatures, FORMAT_VERSION};
+use super::runs::runs;
+use super::skeleton::{CODED_JOINT_COUNT, JOINT_NAMES};
+use crate::error::{ErrorKind, MotionError, Result};
+
+fn runs_text(codes: &[u8]) -> String {
+    runs(codes, 0)
+        .iter()
+        .map(|r| format!("{}x{}", r.space, r.frames))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// f32 values print as the shortest decimal that reads back to the same f32.
+fn number(v: f32) -> Value {
+    // serde_json writes an f64; widen from the f32's shortest decimal so no digits are invented.
+    let text = format!("{v}");
+    Value::Number(
+        text.parse::<serde_json::Number>()
+            .expect("a finite f32 prints as a number"),
+    )
+}
+
+pub fn to_text(value: &MotionFeatures) -> String {
+    let mut joints = Map::new();
+    for slot in 0..CODED_JOINT_COUNT {
+        joints.insert(
+            JOINT_NAMES[slot + 1].to_string(),
+            json!({
+                "runs": runs_text(value.joint_codes(slot)),
+                "speed": number(value.speed[slot]),
+                "noise": number(value.noise[slot]),
+            }),
+        );
+    }
+    let doc = json!({
+        "format": FORMAT_VERSION,
+        "frames": value.frames,
+        "fps": number(value.fps),
+        "body_scale": number(value.body_scale),
+        "lambda_scale": number(value.params.lambda_scale),
+        "speed_threshold_scale": number(value.params.speed_threshold_scale),
+        "noise_epsilon": number(value.params.noise_epsilon),
+        "noise_min_frames": value.noise_min_frames,
+        "joints": Value::Object(joints),
+    });
+    doc.to_string()
+}
+
+fn bad(why: impl Into<String>) -> MotionError {
+    MotionError::text(format!(
+        "invalid input syntax for type motion_features: {}",
+        why.into()
+    ))
+}
+
+fn field<'a>(obj: &'a Map<String, Value>, name: &str) -> Result<&'a Value> {
+    obj.get(name)
+        .ok_or_else(|| bad(format!("missing \"{name}\"")))
+}
+
+fn f32_field(obj: &Map<String, Value>, name: &str) -> Result<f32> {
+    let v = field(obj, name)?;
+    // Parse the decimal text straight to f32, so the shortest form of an f32 reads back exactly.
+    let text = match v {
+        Value::Number(n) => n.to_string(),
+        _ => return Err(bad(format!("\"{name}\" must be a number"))),
+    };
+    text.parse::<f32>()
+        .map_err(|_| bad(format!("\"{name}\" is not a number")))
+}
+
+fn u32_field(obj: &Map<String, Value>, name: &str) -> Result<u32> {
+    field(obj, name)?
+        .as_u64()
+        .filter(|&v| v <= u32::MAX as u64)
+        .map(|v| v as u32)
+        .ok_or_else(|| bad(format!("\"{name}\" must be a whole number")))
+}
+
+fn parse_runs(text: &str, name: &str) -> Result<Vec<u8>> {
+    let mut codes = Vec::new();
+    for token in text.split_whitespace() {
+        let (space, frames) = token
+            .split_once('x')
+            .ok_or_else(|| bad(format!("run \"{token}\" of {name} is not SPACExFRAMES")))?;
+        let space: u8 = space
+            .parse()
+            .ok()
+            .filter(|&s: &u8| s < 32)
+            .ok_or_else(|| bad(format!("space \"{space}\" of {name} is not a code 0..31")))?;
+        let frames: usize = frames
+            .parse()
+            .ok()
+            .filter(|&f: &usize| f > 0 && f <= super::features::MAX_FRAMES)
+            .ok_or_else(|| {
+                bad(format!(
+                    "run length \"{frames}\" of {name} is not a frame count"
+                ))
+            })?;
+        if codes.len() + frames > super::features::MAX_FRAMES {
+            return Err(bad(format!("runs of {name} exceed the frame limit")));
+        }
+        codes.extend(std::iter::repeat_n(space, frames));
+    }
+    Ok(codes)
+}
+
+const TOP_KEYS: [&str; 9] = [
+    "format",
+    "frames",
+    "fps",
+    "body_scale",
+    "lambda_scale",
+    "speed_threshold_scale",
+    "noise_epsilon",
+    "noise_min_frames",
+    "joints",
+];
+
+pub fn from_text(text: &str) -> Result<MotionFeatures> {
+    let doc: Value = serde_json::from_str(text).map_err(|e| bad(format!("not JSON ({e})")))?;
+    let obj = doc
+        .as_object()
+        .ok_or_else(|| bad("expected a JSON object"))?;
+    if let Some(key) = obj.keys().find(|k| !TOP_KEYS.contains(&k.as_str())) {
+        return Err(bad(format!("unknown key \"{key}\"")));
+    }
+    let format = u32_field(obj, "format")?;
+    if format != FORMAT_VERSION as u32 {
+        return Err(bad(format!(
+            "format {format} is not known to this build (it reads format {FORMAT_VERSION})"
+        )));
+    }
+    let frames = u32_field(obj, "frames")?;
+    let joints = field(obj, "joints")?
+        .as_object()
+        .ok_or_else(|| bad("\"joints\" must be an object"))?;
+    if let Some(key) = joints
+        .keys()
+        .find(|k| JOINT_NAMES[1..].iter().all(|j| j != k))
+    {
+        return Err(bad(format!("\"{key}\" is not a coded joint")));
+    }
+    let mut codes = Vec::with_capacity(frames as usize * CODED_JOINT_COUNT);
+    let mut given: Vec<(usize, Option<f32>, Option<f32>)> = Vec::new();
+    for slot in 0..CODED_JOINT_COUNT {
+        let name = JOINT_NAMES[slot + 1];
+        let joint = joints
+            .get(name)
+            .and_then(Value::as_object)
+            .ok_or_else(|| bad(format!("joint \"{name}\" is missing")))?;
+        if let Some(key) = joint
+            .keys()
+            .find(|k| !["runs", "speed", "noise"].contains(&k.as_str()))
+        {
+            return Err(bad(format!("unknown key \"{key}\" in joint \"{name}\"")));
+        }
+        let runs_text = field(joint, "runs")?
+            .as_str()
+            .ok_or_else(|| bad(format!("\"runs\" of {name} must be a string")))?;
+        let joint_codes = parse_runs(runs_text, name)?;
+        if joint_codes.len() != frames as usize {
+            return Err(bad(format!(
+                "runs of {name} cover {} frames, not {frames}",
+                joint_codes.len()
+            )));
+        }
+        codes.extend_from_slice(&joint_codes);
+        let speed = joint
+            .contains_key("speed")
+            .then(|| f32_field(joint, "speed"))
+            .transpose()?;
+        let noise = joint
+            .contains_key("noise")
+            .then(|| f32_field(joint, "noise"))
+            .transpose()?;
+        given.push((slot, speed, noise));
+    }
+    let mut value = MotionFeatures {
+        frames,
+        fps: f32_field(obj, "fps")?,
+        body_scale: f32_field(obj, "body_scale")?,
+        params: FeatureParams {
+            lambda_scale: f32_field(obj, "lambda_scale")?,
+            speed_threshold_scale: f32_field(obj, "speed_threshold_scale")?,
+            noise_epsilon: f32_field(obj, "noise_epsilon")?,
+        },
+        noise_min_frames: u32_field(obj, "noise_min_frames")?,
+        speed: [0.0; CODED_JOINT_COUNT],
+        noise: [0.0; CODED_JOINT_COUNT],
+        codes,
+    };
+    // Fill the derived fields where the text left them out, then validate everything.
+    let (speed, noise) = if value.frames as usize >= super::features::MIN_FRAMES
+        && value.fps.is_finite()
+        && value.fps > 0.0
+    {
+        value.time_properties()
+    } else {
+        ([0.0; CODED_JOINT_COUNT], [0.0; CODED_JOINT_COUNT])
+    };
+    for (slot, s, n) in given {
+        value.speed[slot] = s.unwrap_or(speed[slot]);
+        value.noise[slot] = n.unwrap_or(noise[slot]);
+    }
+    value.validate(ErrorKind::InvalidText)?;
+    Ok(value)
+}

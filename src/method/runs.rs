@@ -1,0 +1,150 @@
+//! Time properties (METHOD.md section 5): runs of a joint's code sequence, noise spaces, and the
+//! space transformation speed.
+
+/// One run of a code sequence: the joint stays in `space` for `frames` frames.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Run {
+    pub space: u8,
+    pub frames: u32,
+    pub is_noise: bool,
+}
+
+/// Shortest run, in frames, that is not noise: `epsilon * frames`, clamped to 0.1 s .. 0.5 s of
+/// frames (METHOD.md section 5: a bound relative to the clip's length alone would erase whole gait
+/// phases of a long take). `epsilon = 0` turns noise removal off (every run is kept).
+pub fn noise_min_frames(frames: usize, fps: f64, epsilon: f64) -> u32 {
+    if epsilon <= 0.0 {
+        return 0;
+    }
+    let relative = epsilon * frames as f64;
+    let bounded = relative.clamp(0.1 * fps, 0.5 * fps);
+    // A run is noise when its length is below the real-valued bound; for whole frames that is
+    // "below its ceiling".
+    bounded.ceil() as u32
+}
+
+/// The runs of a sequence, each flagged as noise when shorter than `min_frames`.
+pub fn runs(codes: &[u8], min_frames: u32) -> Vec<Run> {
+    let mut out: Vec<Run> = Vec::new();
+    for &code in codes {
+        match out.last_mut() {
+            Some(run) if run.space == code => run.frames += 1,
+            _ => out.push(Run {
+                space: code,
+                frames: 1,
+                is_noise: false,
+            }),
+        }
+    }
+    for run in &mut out {
+        run.is_noise = run.frames < min_frames;
+    }
+    out
+}
+
+/// The sequence with noise runs merged into their neighbours: a noise run takes the space of the
+/// kept run before it (the one after it at the start). Where every run is noise, the longest run's
+/// space (the first of equals) fills the clip.
+pub fn cleaned_codes(codes: &[u8], min_frames: u32) -> Vec<u8> {
+    let all = runs(codes, min_frames);
+    let fill_all = if all.iter().all(|r| r.is_noise) {
+        let mut best: Option<Run> = None;
+        for r in &all {
+            if best.is_none_or(|b| r.frames > b.frames) {
+                best = Some(*r);
+            }
+        }
+        best.map(|r| r.space)
+    } else {
+        None
+    };
+    let first_kept = all.iter().find(|r| !r.is_noise).map(|r| r.space);
+    let mut out = Vec::with_capacity(codes.len());
+    let mut current = fill_all.or(first_kept).unwrap_or(0);
+    for r in &all {
+        if fill_all.is_none() && !r.is_noise {
+            current = r.space;
+        }
+        out.extend(std::iter::repeat_n(current, r.frames as usize));
+    }
+    out
+}
+
+/// The space transformation speed (the paper's V_space): transitions between spaces per second of
+/// the cleaned sequence.
+pub fn transformation_speed(cleaned: &[u8], fps: f64) -> f64 {
+    if cleaned.len() < 2 {
+        return 0.0;
+    }
+    let transitions = cleaned.windows(2).filter(|w| w[0] != w[1]).count();
+    let seconds = cleaned.len() as f64 / fps;
+    transitions as f64 / seconds
+}
+
+/// Share of the clip's frames that fell in noise runs (the paper's N_space, kept as a feature).
+pub fn noise_fraction(codes: &[u8], min_frames: u32) -> f64 {
+    if codes.is_empty() {
+        return 0.0;
+    }
+    let noisy: u32 = runs(codes, min_frames)
+        .iter()
+        .filter(|r| r.is_noise)
+        .map(|r| r.frames)
+        .sum();
+    noisy as f64 / codes.len() as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn runs_collapse_equal_neighbours() {
+        let r = runs(&[1, 1, 2, 2, 2, 1], 0);
+        let spaces: Vec<(u8, u32)> = r.iter().map(|r| (r.space, r.frames)).collect();
+        assert_eq!(spaces, vec![(1, 2), (2, 3), (1, 1)]);
+        assert!(r.iter().all(|r| !r.is_noise));
+    }
+
+    #[test]
+    fn short_runs_are_noise_and_merge_into_the_previous_space() {
+        let codes = [5, 5, 5, 5, 9, 5, 5, 5, 5, 7, 7, 7, 7];
+        let r = runs(&codes, 2);
+        assert_eq!(r.iter().filter(|r| r.is_noise).count(), 1);
+        assert_eq!(
+            cleaned_codes(&codes, 2),
+            vec![5, 5, 5, 5, 5, 5, 5, 5, 5, 7, 7, 7, 7]
+        );
+        assert!((noise_fraction(&codes, 2) - 1.0 / 13.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn leading_noise_takes_the_next_kept_space() {
+        assert_eq!(cleaned_codes(&[3, 8, 8, 8], 2), vec![8, 8, 8, 8]);
+    }
+
+    #[test]
+    fn all_noise_is_filled_with_the_longest_run() {
+        assert_eq!(cleaned_codes(&[1, 2, 2, 3], 5), vec![2, 2, 2, 2]);
+    }
+
+    #[test]
+    fn noise_bound_is_clamped_to_a_tenth_and_half_a_second() {
+        // 100 frames at 30 fps: 3% is 3 frames, the floor of 0.1 s is 3 frames.
+        assert_eq!(noise_min_frames(100, 30.0, 0.03), 3);
+        // A long take: 3% of 3000 frames would be 90; capped at 0.5 s = 15 frames.
+        assert_eq!(noise_min_frames(3000, 30.0, 0.03), 15);
+        // A short clip at 120 fps: at least 0.1 s = 12 frames.
+        assert_eq!(noise_min_frames(60, 120.0, 0.03), 12);
+        assert_eq!(noise_min_frames(60, 120.0, 0.0), 0);
+    }
+
+    #[test]
+    fn speed_counts_transitions_per_second() {
+        // 30 frames at 30 fps with two transitions: 2 per second.
+        let mut codes = vec![1u8; 10];
+        codes.extend([2u8; 10]);
+        codes.extend([3u8; 10]);
+        assert!((transformation_speed(&codes, 30.0) - 2.0).abs() < 1e-12);
+    }
+}

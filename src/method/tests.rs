@@ -1,0 +1,309 @@
+//! The rules on hand-built poses, and the invariances every rule must keep.
+
+use super::features::{FeatureParams, MotionFeatures};
+use super::relations::{BIT_FAR, BIT_FRONT, BIT_HIGH, BIT_LEFT};
+use super::skeleton::*;
+use super::test_poses::*;
+
+fn features(values: &[f32]) -> MotionFeatures {
+    MotionFeatures::compute(values, 30.0, FeatureParams::default()).expect("valid clip")
+}
+
+fn code(f: &MotionFeatures, joint: usize, frame: usize) -> u8 {
+    f.joint_codes(coded_slot(joint))[frame]
+}
+
+#[test]
+fn right_wrist_lifted_above_the_shoulder_sets_high_of_rwrist() {
+    let rest = features(&still_clip(standing_frame(), 4));
+    assert_eq!(code(&rest, RWRIST, 0) & BIT_HIGH, 0);
+    let mut lifted = standing_frame();
+    lifted[RELBOW] = [-0.22, 1.70, 0.0];
+    lifted[RWRIST] = [-0.23, 1.95, 0.02];
+    let f = features(&still_clip(lifted, 4));
+    assert_ne!(code(&f, RWRIST, 0) & BIT_HIGH, 0);
+    // The other wrist stays down.
+    assert_eq!(code(&f, LWRIST, 0) & BIT_HIGH, 0);
+}
+
+#[test]
+fn a_step_forward_sets_front_of_that_ankle() {
+    let rest = features(&still_clip(standing_frame(), 4));
+    assert_eq!(
+        code(&rest, LANKLE, 0) & BIT_FRONT,
+        0,
+        "ankles start under the hips"
+    );
+    let mut step = standing_frame();
+    step[LKNEE] = [0.1, 0.52, 0.18];
+    step[LANKLE] = [0.1, 0.10, 0.35];
+    step[LTOE] = [0.1, 0.04, 0.47];
+    step[RANKLE] = [-0.1, 0.08, -0.05];
+    let f = features(&still_clip(step, 4));
+    assert_ne!(code(&f, LANKLE, 0) & BIT_FRONT, 0);
+    assert_eq!(code(&f, RANKLE, 0) & BIT_FRONT, 0);
+}
+
+#[test]
+fn arms_stretched_out_set_far_of_the_wrists() {
+    // Fa of a wrist measures how far it reaches from its own shoulder: hands folded at the
+    // chest are near, arms stretched out sideways are far.
+    let mut folded = standing_frame();
+    folded[LELBOW] = [0.22, 1.16, 0.08];
+    folded[LWRIST] = [0.06, 1.30, 0.22];
+    folded[RELBOW] = [-0.22, 1.16, 0.08];
+    folded[RWRIST] = [-0.06, 1.30, 0.22];
+    let rest = features(&still_clip(folded, 4));
+    assert_eq!(code(&rest, LWRIST, 0) & BIT_FAR, 0);
+    assert_eq!(code(&rest, RWRIST, 0) & BIT_FAR, 0);
+    let mut t_pose = standing_frame();
+    t_pose[LELBOW] = [0.46, 1.42, 0.0];
+    t_pose[LWRIST] = [0.72, 1.42, 0.0];
+    t_pose[RELBOW] = [-0.46, 1.42, 0.0];
+    t_pose[RWRIST] = [-0.72, 1.42, 0.0];
+    let f = features(&still_clip(t_pose, 4));
+    assert_ne!(code(&f, LWRIST, 0) & BIT_FAR, 0);
+    assert_ne!(code(&f, RWRIST, 0) & BIT_FAR, 0);
+}
+
+#[test]
+fn left_of_the_root_follows_the_body_not_the_world() {
+    // Jittered, so that no joint sits exactly on a plane through the root.
+    let pose = jittered(standing_frame(), 11);
+    let f = features(&still_clip(pose, 3));
+    assert_ne!(code(&f, LWRIST, 0) & BIT_LEFT, 0);
+    assert_eq!(code(&f, RWRIST, 0) & BIT_LEFT, 0);
+    // Facing -Z instead: the left hand is now at -X and still left.
+    let turned_around = features(&turned(&still_clip(pose, 3), std::f32::consts::PI));
+    assert_eq!(f.codes, turned_around.codes);
+}
+
+#[test]
+fn a_still_pose_is_never_fast_and_a_walk_is() {
+    let still = features(&still_clip(standing_frame(), 10));
+    assert!(still.codes.iter().all(|c| c & 1 == 0));
+    let walk = features(&walk_clip(90, 30.0, 7));
+    let fast_ankle_frames = walk
+        .joint_codes(coded_slot(LANKLE))
+        .iter()
+        .filter(|c| *c & 1 == 1)
+        .count();
+    assert!(fast_ankle_frames > 20, "{fast_ankle_frames}");
+}
+
+fn assert_same_codes(a: &MotionFeatures, b: &MotionFeatures) {
+    for slot in 0..CODED_JOINT_COUNT {
+        assert_eq!(
+            a.joint_codes(slot),
+            b.joint_codes(slot),
+            "joint {}",
+            JOINT_NAMES[slot + 1]
+        );
+    }
+    assert_eq!(a.speed, b.speed);
+    assert_eq!(a.noise, b.noise);
+}
+
+#[test]
+fn translating_a_clip_leaves_every_code_unchanged() {
+    let clip = walk_clip(120, 30.0, 1);
+    assert_same_codes(
+        &features(&clip),
+        &features(&translated(&clip, [3.5, 0.25, -12.0])),
+    );
+}
+
+#[test]
+fn turning_a_clip_about_the_vertical_leaves_every_code_unchanged() {
+    let clip = walk_clip(120, 30.0, 2);
+    for degrees in [37.0f32, 90.0, 181.0, -75.0] {
+        let turned_clip = turned(&clip, degrees.to_radians());
+        assert_same_codes(&features(&clip), &features(&turned_clip));
+    }
+}
+
+#[test]
+fn scaling_a_clip_uniformly_leaves_every_code_unchanged() {
+    let clip = walk_clip(120, 30.0, 3);
+    for k in [0.5f32, 1.7, 100.0] {
+        let f = features(&scaled(&clip, k));
+        assert_same_codes(&features(&clip), &f);
+        assert!((f.body_scale / features(&clip).body_scale - k).abs() < 1e-3 * k);
+    }
+}
+
+#[test]
+fn mirroring_a_clip_swaps_left_and_right_codes() {
+    let clip = walk_clip(120, 30.0, 4);
+    let a = features(&clip);
+    let b = features(&mirrored(&clip));
+    for joint in 1..JOINT_COUNT {
+        let m = mirror_joint(joint);
+        // The mirror image of a joint that was left of the root is right of it: L flips.
+        let expected: Vec<u8> = a
+            .joint_codes(coded_slot(joint))
+            .iter()
+            .map(|c| c ^ BIT_LEFT)
+            .collect();
+        assert_eq!(
+            b.joint_codes(coded_slot(m)),
+            &expected[..],
+            "{} -> {}",
+            JOINT_NAMES[joint],
+            JOINT_NAMES[m]
+        );
+        assert_eq!(b.speed[coded_slot(m)], a.speed[coded_slot(joint)]);
+    }
+}
+
+#[test]
+fn binary_format_round_trips_and_rejects_damage() {
+    use crate::error::ErrorKind::InvalidBinary;
+    let f = features(&walk_clip(45, 30.0, 5));
+    let bytes = f.encode();
+    assert_eq!(
+        MotionFeatures::decode_checked(&bytes, InvalidBinary).unwrap(),
+        f
+    );
+    // Unknown version.
+    let mut v = bytes.clone();
+    v[0] = 9;
+    assert!(MotionFeatures::decode_checked(&v, InvalidBinary).is_err());
+    // Truncated.
+    assert!(MotionFeatures::decode_checked(&bytes[..bytes.len() - 1], InvalidBinary).is_err());
+    // A code out of range.
+    let mut c = bytes.clone();
+    *c.last_mut().unwrap() = 40;
+    assert!(MotionFeatures::decode_checked(&c, InvalidBinary).is_err());
+    // A speed that does not follow from the codes.
+    let mut s = bytes.clone();
+    s[super::features::HEADER_BYTES] ^= 1;
+    assert!(MotionFeatures::decode_checked(&s, InvalidBinary).is_err());
+    // Reserved field set.
+    let mut r = bytes;
+    r[32] = 1;
+    assert!(MotionFeatures::decode_checked(&r, InvalidBinary).is_err());
+}
+
+#[test]
+fn text_format_round_trips_exactly() {
+    use super::features_text::{from_text, to_text};
+    let f = features(&walk_clip(60, 30.0, 6));
+    let text = to_text(&f);
+    let back = from_text(&text).unwrap();
+    assert_eq!(back.encode(), f.encode());
+    assert_eq!(to_text(&back), text);
+}
+
+#[test]
+fn text_input_rejects_malformed_values() {
+    use super::features_text::{from_text, to_text};
+    let f = features(&walk_clip(30, 30.0, 8));
+    let text = to_text(&f);
+    for broken in [
+        String::new(),
+        "{".to_string(),
+        "[]".to_string(),
+        text.replace("\"format\":1", "\"format\":2"),
+        text.replace("\"lhip\"", "\"tail\""),
+        text.replacen("x1 ", "x2 ", 1),
+        text.replacen("\"frames\":30", "\"frames\":30,\"extra\":1", 1),
+        text.replacen("\"fps\":30", "\"fps\":-30", 1),
+    ] {
+        let err = from_text(&broken).expect_err(&broken);
+        assert_eq!(err.kind, crate::error::ErrorKind::InvalidText, "{broken}");
+    }
+}
+
+#[test]
+fn bad_clips_get_clear_errors() {
+    use crate::error::ErrorKind::*;
+    let clip = walk_clip(10, 30.0, 9);
+    let p = FeatureParams::default();
+    let kind = |r: crate::error::Result<MotionFeatures>| r.unwrap_err().kind;
+    assert_eq!(
+        kind(MotionFeatures::compute(&clip[..51], 30.0, p)),
+        InvalidParameter
+    );
+    assert_eq!(
+        kind(MotionFeatures::compute(&clip[..50], 30.0, p)),
+        InvalidParameter
+    );
+    assert_eq!(
+        kind(MotionFeatures::compute(&clip, 0.0, p)),
+        InvalidParameter
+    );
+    assert_eq!(kind(MotionFeatures::compute(&clip, f32::NAN, p)), NotFinite);
+    let mut nan = clip.clone();
+    nan[100] = f32::INFINITY;
+    let err = MotionFeatures::compute(&nan, 30.0, p).unwrap_err();
+    assert_eq!(err.kind, NotFinite);
+    assert!(err.message.contains("frame 2"), "{}", err.message);
+    let bad_params = FeatureParams {
+        noise_epsilon: 1.5,
+        ..p
+    };
+    assert_eq!(
+        kind(MotionFeatures::compute(&clip, 30.0, bad_params)),
+        InvalidParameter
+    );
+    let flat = vec![0.0f32; 51 * 3];
+    assert_eq!(
+        kind(MotionFeatures::compute(&flat, 30.0, p)),
+        InvalidParameter
+    );
+}
+
+#[test]
+fn shapes_are_checked() {
+    use super::features::frames_of_shape;
+    assert_eq!(frames_of_shape(&[10, 17, 3]).unwrap(), 10);
+    assert_eq!(frames_of_shape(&[10, 51]).unwrap(), 10);
+    assert!(frames_of_shape(&[10, 16, 3]).is_err());
+    assert!(frames_of_shape(&[510]).is_err());
+    assert!(frames_of_shape(&[]).is_err());
+    assert!(frames_of_shape(&[1, 51]).is_err());
+    assert_eq!(
+        frames_of_shape(&[100_001, 51]).unwrap_err().kind,
+        crate::error::ErrorKind::TooLarge
+    );
+}
+
+/// The clip the end-to-end tests also compute in SQL: `tests/fixtures/walk_clip.json` holds its
+/// joints and the features computed here. Set `PGM_UPDATE_FIXTURES=1` to rewrite it.
+#[test]
+fn golden_fixture_matches_the_features_computed_here() {
+    use super::features_text::to_text;
+    let fps = 30.0f32;
+    let clip = walk_clip(48, fps, 42);
+    let f = features(&clip);
+    let frames: Vec<String> = clip
+        .chunks(VALUES_PER_FRAME)
+        .map(|frame| {
+            let values: Vec<String> = frame.iter().map(|v| format!("{v}")).collect();
+            format!("[{}]", values.join(","))
+        })
+        .collect();
+    let codes: Vec<String> = (0..CODED_JOINT_COUNT)
+        .map(|slot| {
+            let c: Vec<String> = f.joint_codes(slot).iter().map(|c| c.to_string()).collect();
+            format!("\"{}\":[{}]", JOINT_NAMES[slot + 1], c.join(","))
+        })
+        .collect();
+    let text = format!(
+        "{{\"fps\":{fps},\n\"joints\":[\n{}\n],\n\"codes\":{{{}}},\n\"features_text\":{}}}\n",
+        frames.join(",\n"),
+        codes.join(","),
+        serde_json::Value::String(to_text(&f))
+    );
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/walk_clip.json");
+    if std::env::var_os("PGM_UPDATE_FIXTURES").is_some() {
+        std::fs::write(path, &text).unwrap();
+    }
+    let stored = std::fs::read_to_string(path)
+        .expect("tests/fixtures/walk_clip.json is missing: run PGM_UPDATE_FIXTURES=1 cargo test");
+    assert_eq!(
+        stored, text,
+        "the fixture is stale: run PGM_UPDATE_FIXTURES=1 cargo test"
+    );
+}

@@ -1,0 +1,125 @@
+//! SQL functions over joint arrays and `motion_features` values.
+
+use pgrx::array::RawArray;
+use pgrx::iter::TableIterator;
+use pgrx::prelude::*;
+
+use super::errors::{raise, OrRaise};
+use super::motion_features_type::stored;
+use crate::error::{unknown_joint, ErrorKind, MotionError, Result};
+use crate::method::features::{frames_of_shape, FeatureParams, MotionFeatures};
+use crate::method::runs::runs;
+use crate::method::skeleton::{coded_slot, joint_index, JOINT_NAMES, ROOT, VALUES_PER_FRAME};
+
+/// The flat values of a joint array after its shape and elements are checked:
+/// `[frames][17][3]` or `[frames][51]`, no NULLs.
+pub fn joint_values(joints: Array<'_, f32>) -> Vec<f32> {
+    if joints.contains_nulls() {
+        let first = joints.iter().position(|v| v.is_none()).unwrap_or(0);
+        raise(MotionError::new(
+            ErrorKind::NullValue,
+            format!(
+                "joint array contains NULL: element {} (frame {}, joint {})",
+                first + 1,
+                first / VALUES_PER_FRAME + 1,
+                JOINT_NAMES[(first % VALUES_PER_FRAME) / 3]
+            ),
+        ));
+    }
+    let values: Vec<f32> = joints.iter_deny_null().collect();
+    // SAFETY: `joints` came from Postgres as a valid array.
+    let raw = unsafe { RawArray::from_array(joints) }.expect("a non-null array");
+    frames_of_shape(raw.dims()).or_raise();
+    values
+}
+
+#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+fn motion_features_from_joints(
+    joints: Array<'_, f32>,
+    fps: f32,
+    lambda_scale: f32,
+    noise_epsilon: f32,
+    speed_threshold_scale: f32,
+) -> Vec<u8> {
+    let values = joint_values(joints);
+    let params = FeatureParams {
+        lambda_scale,
+        speed_threshold_scale,
+        noise_epsilon,
+    };
+    MotionFeatures::compute(&values, fps, params)
+        .or_raise()
+        .encode()
+}
+
+/// The slot of a coded joint by name; the root and unknown names are errors.
+fn coded_joint(name: &str) -> Result<usize> {
+    match joint_index(name) {
+        None => Err(unknown_joint(name)),
+        Some(ROOT) => Err(MotionError::invalid(
+            "joint \"root\" has no space codes: its relations would be measured against itself",
+        )),
+        Some(j) => Ok(coded_slot(j)),
+    }
+}
+
+#[pg_extern(immutable, parallel_safe, sql = false)]
+fn motion_joint_names() -> Vec<&'static str> {
+    JOINT_NAMES.to_vec()
+}
+
+#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+fn motion_frame_count(features: &[u8]) -> i32 {
+    stored(features).frames as i32
+}
+
+#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+fn motion_fps(features: &[u8]) -> f32 {
+    stored(features).fps
+}
+
+#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+fn motion_body_scale(features: &[u8]) -> f32 {
+    stored(features).body_scale
+}
+
+#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+fn motion_codes(features: &[u8], joint: &str) -> Vec<i32> {
+    let slot = coded_joint(joint).or_raise();
+    stored(features)
+        .joint_codes(slot)
+        .iter()
+        .map(|&c| c as i32)
+        .collect()
+}
+
+#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+fn motion_runs(
+    features: &[u8],
+    joint: &str,
+) -> TableIterator<'static, (name!(space, i32), name!(frames, i32), name!(is_noise, bool))> {
+    let slot = coded_joint(joint).or_raise();
+    let value = stored(features);
+    let rows: Vec<(i32, i32, bool)> = runs(value.joint_codes(slot), value.noise_min_frames)
+        .into_iter()
+        .map(|r| (r.space as i32, r.frames as i32, r.is_noise))
+        .collect();
+    TableIterator::new(rows)
+}
+
+#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+fn motion_speed(features: &[u8], joint: &str) -> f64 {
+    let slot = coded_joint(joint).or_raise();
+    stored(features).speed[slot] as f64
+}
+
+#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+fn motion_overall_speed(features: &[u8]) -> f64 {
+    stored(features).overall_speed()
+}
+
+#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+fn motion_noise_fraction(features: &[u8], joint: &str) -> f64 {
+    let slot = coded_joint(joint).or_raise();
+    stored(features).noise[slot] as f64
+}

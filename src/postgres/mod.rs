@@ -1,0 +1,8 @@
+//! The pgrx layer: conversions between SQL values and the plain-Rust method, and error mapping.
+//! Every function here is declared in hand-written SQL (`sql/`), so each `#[pg_extern]` carries
+//! `sql = false`.
+
+mod errors;
+mod functions;
+mod motion_features_type;
+mod schema;

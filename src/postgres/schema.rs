@@ -1,0 +1,12 @@
+//! The extension's SQL, written by hand in `sql/`, in the order it must run.
+
+pgrx::extension_sql_file!(
+    "../../sql/motion_features_type.sql",
+    name = "motion_features_type",
+    bootstrap
+);
+pgrx::extension_sql_file!(
+    "../../sql/feature_functions.sql",
+    name = "feature_functions",
+    requires = ["motion_features_type"]
+);

@@ -1,0 +1,58 @@
+"""Fixtures for the end-to-end tests: a fresh database with the extension, on the private cluster
+that tools/cluster.sh runs (tools/test.sh starts it and exports PGHOST/PGPORT/PGUSER)."""
+
+import json
+import os
+import pathlib
+
+import psycopg
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+FIXTURES = ROOT / "tests" / "fixtures"
+SHARED_DATA = pathlib.Path(os.environ.get("PGM_SHARED_DATA", ROOT.parent / "shared" / "data"))
+TEST_DB = os.environ.get("PGM_TEST_DB", "pg_motion_test")
+
+
+def _admin():
+    return psycopg.connect(dbname="postgres", autocommit=True)
+
+
+@pytest.fixture(scope="session")
+def database():
+    """A database made fresh for this test session, with the extension created in it."""
+    with _admin() as admin:
+        admin.execute(f'DROP DATABASE IF EXISTS "{TEST_DB}" WITH (FORCE)')
+        admin.execute(f'CREATE DATABASE "{TEST_DB}"')
+    with psycopg.connect(dbname=TEST_DB, autocommit=True) as c:
+        c.execute("CREATE EXTENSION pg_motion")
+    yield TEST_DB
+
+
+@pytest.fixture
+def conn(database):
+    """A connection in autocommit mode; each test cleans up what it creates."""
+    with psycopg.connect(dbname=database, autocommit=True) as c:
+        yield c
+
+
+@pytest.fixture(scope="session")
+def walk_fixture():
+    """The clip whose features `cargo test` computed (src/method/tests.rs)."""
+    return json.loads((FIXTURES / "walk_clip.json").read_text())
+
+
+def real_array_literal(frames):
+    """A Postgres real[] literal from nested lists, written so float4in reads each value exactly."""
+    def render(x):
+        if isinstance(x, list):
+            return "{" + ",".join(render(v) for v in x) + "}"
+        return repr(float(x))
+    return render(frames)
+
+
+def sqlstate_of(conn, sql, params=None):
+    """Runs `sql`, expecting an error; returns (sqlstate, message)."""
+    with pytest.raises(psycopg.Error) as info:
+        conn.execute(sql, params)
+    return info.value.sqlstate, str(info.value)

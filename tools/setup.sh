@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# Sets everything up from nothing; quick and harmless to run again.
+#   Debian packages (server headers, clang for bindgen), cargo-pgrx 0.18.1, pgrx initialised against
+#   the system pg_config, the extension built (release) and installed, a Python venv with pytest and
+#   psycopg, the private cluster started and a database with the extension in it.
+set -euo pipefail
+source "$(dirname "$0")/env.sh"
+cd "$PGM_REPO"
+
+PGRX_VERSION=0.18.1
+APT_PACKAGES=(postgresql-15 postgresql-server-dev-15 libclang-dev clang python3-venv pkg-config)
+
+missing=()
+for p in "${APT_PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  say "installing Debian packages: ${missing[*]}"
+  if [ "$(id -u)" = 0 ]; then SUDO=(); else SUDO=(sudo); fi
+  "${SUDO[@]}" apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive "${SUDO[@]}" apt-get install -y -qq "${missing[@]}" >/dev/null
+fi
+
+if ! command -v cargo >/dev/null 2>&1; then
+  [ -x "$HOME/.cargo/bin/cargo" ] && export PATH="$HOME/.cargo/bin:$PATH"
+fi
+command -v cargo >/dev/null 2>&1 || { say "cargo (Rust 1.95) is needed and not installed"; exit 1; }
+
+if ! cargo pgrx --version 2>/dev/null | grep -q "$PGRX_VERSION"; then
+  say "installing cargo-pgrx $PGRX_VERSION (about 4 minutes, once)"
+  cargo install cargo-pgrx --version "$PGRX_VERSION" --locked >/dev/null
+fi
+if ! grep -qs '^pg15' "${PGRX_HOME:-$HOME/.pgrx}/config.toml"; then
+  say "initialising pgrx against $PG_CONFIG"
+  cargo pgrx init --pg15 "$PG_CONFIG" >/dev/null
+fi
+
+say "building and installing the extension (release)"
+if [ "$(id -u)" = 0 ]; then
+  cargo pgrx install --release --pg-config "$PG_CONFIG" >/dev/null
+else
+  cargo pgrx install --release --sudo --pg-config "$PG_CONFIG" >/dev/null
+fi
+
+if [ ! -x "$PGM_VENV/bin/python" ]; then
+  say "creating the Python environment in $PGM_VENV"
+  python3 -m venv "$PGM_VENV"
+fi
+if ! "$PGM_VENV/bin/python" -c 'import pytest, psycopg' 2>/dev/null; then
+  "$PGM_VENV/bin/pip" install -q --disable-pip-version-check -r "$PGM_REPO/tests/requirements.txt"
+fi
+
+# A server started before this install keeps the old library loaded: restart it.
+"$PGM_REPO/tools/cluster.sh" restart
+"$PG_BIN/psql" -q -v ON_ERROR_STOP=1 -c "ALTER EXTENSION pg_motion UPDATE" >/dev/null 2>&1 || true
+say "ready: tools/cluster.sh psql opens psql on database $PGM_DB"
