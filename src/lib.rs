@@ -5,6 +5,7 @@
 //!   feature; without it the crate is plain Rust and `cargo test` needs no Postgres.
 
 pub mod error;
+pub mod import;
 pub mod method;
 
 #[cfg(feature = "pg15")]

@@ -12,8 +12,8 @@ use crate::method::runs::runs;
 use crate::method::skeleton::{coded_slot, joint_index, JOINT_NAMES, ROOT, VALUES_PER_FRAME};
 
 /// The flat values of a joint array after its shape and elements are checked:
-/// `[frames][17][3]` or `[frames][51]`, no NULLs.
-pub fn joint_values(joints: Array<'_, f32>) -> Vec<f32> {
+/// `[frames][17][3]` or `[frames][51]`, no NULLs. Also returns the array's rank (3 or 2).
+pub fn joint_values(joints: Array<'_, f32>) -> (Vec<f32>, usize) {
     if joints.contains_nulls() {
         let first = joints.iter().position(|v| v.is_none()).unwrap_or(0);
         raise(MotionError::new(
@@ -30,7 +30,7 @@ pub fn joint_values(joints: Array<'_, f32>) -> Vec<f32> {
     // SAFETY: `joints` came from Postgres as a valid array.
     let raw = unsafe { RawArray::from_array(joints) }.expect("a non-null array");
     frames_of_shape(raw.dims()).or_raise();
-    values
+    (values, raw.dims().len())
 }
 
 #[pg_extern(immutable, strict, parallel_safe, sql = false)]
@@ -41,7 +41,7 @@ fn motion_features_from_joints(
     noise_epsilon: f32,
     speed_threshold_scale: f32,
 ) -> Vec<u8> {
-    let values = joint_values(joints);
+    let (values, _) = joint_values(joints);
     let params = FeatureParams {
         lambda_scale,
         speed_threshold_scale,

@@ -2,7 +2,10 @@
 //! Every function here is declared in hand-written SQL (`sql/`), so each `#[pg_extern]` carries
 //! `sql = false`.
 
+mod arrays;
 mod errors;
 mod functions;
+mod import_functions;
 mod motion_features_type;
 mod schema;
+mod trigger;

@@ -10,3 +10,8 @@ pgrx::extension_sql_file!(
     name = "feature_functions",
     requires = ["motion_features_type"]
 );
+pgrx::extension_sql_file!(
+    "../../sql/import_functions.sql",
+    name = "import_functions",
+    requires = ["feature_functions"]
+);

@@ -1,0 +1,26 @@
+-- Importing mocap files, resampling, and the ingest trigger.
+
+CREATE TYPE motion_clip AS (fps real, joints real[]);
+COMMENT ON TYPE motion_clip IS
+    'An imported clip: frame rate and world positions of the 17 canonical joints, real[frames][17][3], Y up.';
+
+CREATE FUNCTION motion_joints_from_bvh(bvh text, joint_map jsonb DEFAULT NULL) RETURNS motion_clip
+    IMMUTABLE PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_joints_from_bvh_wrapper';
+COMMENT ON FUNCTION motion_joints_from_bvh(text, jsonb) IS
+    'World positions of the 17 canonical joints from a BVH file, by forward kinematics (any channel order, in the file''s units). Bandai Namco, Mixamo-style and CMU joint names map by themselves; joint_map {"canonical": "rig joint"} maps any other rig. NULL bvh gives NULL.';
+
+CREATE FUNCTION motion_joints_from_amc(asf text, amc text, fps real DEFAULT 120, joint_map jsonb DEFAULT NULL)
+    RETURNS motion_clip
+    IMMUTABLE PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_joints_from_amc_wrapper';
+COMMENT ON FUNCTION motion_joints_from_amc(text, text, real, jsonb) IS
+    'World positions (metres) of the 17 canonical joints from an ASF skeleton and AMC motion (HDM05 and CMU conventions). AMC does not record its frame rate: fps gives it (HDM05 and CMU: 120). joint_map {"canonical": "bone"} names the bone that starts at a canonical joint.';
+
+CREATE FUNCTION motion_resample(joints real[], from_fps real, to_fps real) RETURNS real[]
+    IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_resample_wrapper';
+COMMENT ON FUNCTION motion_resample(real[], real, real) IS
+    'A joint array resampled from from_fps to to_fps by linear interpolation, same duration and layout ([frames][17][3] or [frames][51]).';
+
+CREATE FUNCTION motion_features_trigger() RETURNS trigger
+    LANGUAGE c AS 'MODULE_PATHNAME', 'motion_features_trigger_wrapper';
+COMMENT ON FUNCTION motion_features_trigger() IS
+    'BEFORE INSERT OR UPDATE ... FOR EACH ROW EXECUTE FUNCTION motion_features_trigger(''joints column'', ''fps column'', ''features column''): computes the features column from the joint array and frame rate on insert and whenever either changes; bad input rejects the row.';

@@ -1,0 +1,34 @@
+//! Importers: mocap files to world positions of the 17 canonical joints. Plain Rust, no Postgres.
+//!
+//! - `bvh`: BVH hierarchies and motion, forward kinematics with any channel order.
+//! - `asf_amc`: ASF skeletons and AMC motion (Acclaim, as HDM05 and CMU write them).
+//! - `joint_map`: which joint or bone of a rig stands for each canonical joint.
+//! - `resample`: changing a clip's frame rate.
+
+pub mod asf_amc;
+pub mod bvh;
+pub mod joint_map;
+pub mod resample;
+pub mod rotation;
+
+#[cfg(test)]
+mod tests;
+
+/// A clip of world positions of the canonical joints.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Clip {
+    pub fps: f32,
+    /// `frames x 17 x 3`, flat, Y up.
+    pub positions: Vec<f32>,
+}
+
+impl Clip {
+    pub fn frames(&self) -> usize {
+        self.positions.len() / crate::method::skeleton::VALUES_PER_FRAME
+    }
+}
+
+/// Where in a file a parse error is, for messages: `line N`.
+pub(crate) fn at_line(line: usize) -> String {
+    format!("line {line}")
+}

@@ -1,0 +1,275 @@
+"""Importers, resampling, the ingest trigger and the bulk loader, end to end."""
+
+import gzip
+import math
+import pathlib
+import subprocess
+import sys
+
+import psycopg
+import pytest
+
+from conftest import FIXTURES, ROOT, SHARED_DATA, real_array_literal, sqlstate_of
+
+sys.path.insert(0, str(ROOT / "tools"))
+import generate_motions  # noqa: E402
+import load_motions  # noqa: E402
+
+# A rig in Bandai naming with no rotations: every joint sits at its parent plus its offset.
+OFFSETS = [
+    ("Hips", None, (0, 0, 0)), ("UpperLeg_L", "Hips", (10, -5, 1)), ("LowerLeg_L", "UpperLeg_L", (0, -42, 2)),
+    ("Foot_L", "LowerLeg_L", (1, -40, -1)), ("Toes_L", "Foot_L", (0, -6, 12)), ("UpperLeg_R", "Hips", (-10, -5, -1)),
+    ("LowerLeg_R", "UpperLeg_R", (0, -42, 3)), ("Foot_R", "LowerLeg_R", (-1, -40, 0)), ("Toes_R", "Foot_R", (0, -6, 12)),
+    ("Chest", "Hips", (1, 35, 2)), ("Head", "Chest", (0, 30, 2)), ("UpperArm_L", "Chest", (18, 10, 0)),
+    ("LowerArm_L", "UpperArm_L", (3, -28, 1)), ("Hand_L", "LowerArm_L", (2, -26, 4)), ("UpperArm_R", "Chest", (-18, 10, 0)),
+    ("LowerArm_R", "UpperArm_R", (-3, -28, 2)), ("Hand_R", "LowerArm_R", (-2, -26, 3)),
+]
+CANONICAL_ORDER = ["Hips", "UpperLeg_L", "UpperLeg_R", "LowerLeg_L", "LowerLeg_R", "Foot_L", "Foot_R", "Toes_L",
+                   "Toes_R", "Chest", "Head", "UpperArm_L", "UpperArm_R", "LowerArm_L", "LowerArm_R", "Hand_L", "Hand_R"]
+
+
+def translation_bvh(roots):
+    """A BVH whose frames only move the root to `roots`; returns the file and the joints' positions."""
+    children = {}
+    for name, parent, _ in OFFSETS:
+        children.setdefault(parent, []).append(name)
+    off = {n: o for n, _, o in OFFSETS}
+    lines = ["HIERARCHY"]
+
+    def emit(name, depth):
+        pad = " " * depth
+        lines.append(f"{pad}{'ROOT' if depth == 0 else 'JOINT'} {name}")
+        lines.append(pad + "{")
+        lines.append(f"{pad} OFFSET {off[name][0]} {off[name][1]} {off[name][2]}")
+        lines.append(f"{pad} CHANNELS {6 if depth == 0 else 3} " +
+                     ("Xposition Yposition Zposition " if depth == 0 else "") + "Zrotation Xrotation Yrotation")
+        for kid in children.get(name, []):
+            emit(kid, depth + 1)
+        if name not in children:
+            lines.extend([pad + " End Site", pad + " {", pad + "  OFFSET 0 -3 0", pad + " }"])
+        lines.append(pad + "}")
+
+    emit("Hips", 0)
+    lines.extend(["MOTION", f"Frames: {len(roots)}", "Frame Time: 0.0333333"])
+    world = {}
+    expected = []
+    for r in roots:
+        lines.append(" ".join(str(v) for v in list(r) + [0, 0, 0] + [0, 0, 0] * (len(OFFSETS) - 1)))
+        for name, parent, o in OFFSETS:
+            base = r if parent is None else world[parent]
+            world[name] = tuple(b + v for b, v in zip(base, o)) if parent else tuple(r)
+        expected.append([list(world[n]) for n in CANONICAL_ORDER])
+    return "\n".join(lines) + "\n", expected
+
+
+@pytest.fixture
+def generated(tmp_path_factory):
+    return generate_motions.generate(tmp_path_factory.mktemp("generated"), per_class=3, seed=5)
+
+
+def test_a_bvh_written_from_known_positions_imports_back_to_them(conn):
+    roots = [(5.0 + t, 95.0, 2.0 * t) for t in range(6)]
+    text, expected = translation_bvh(roots)
+    fps, joints = conn.execute("SELECT (c).fps, (c).joints FROM motion_joints_from_bvh(%s) c", (text,)).fetchone()
+    assert fps == 30.0
+    assert len(joints) == 6 and len(joints[0]) == 17
+    for t in range(6):
+        for j in range(17):
+            for k in range(3):
+                assert math.isclose(joints[t][j][k], expected[t][j][k], abs_tol=1e-3), (t, j, k)
+    same = conn.execute("SELECT motion_features((c).joints, (c).fps) = motion_features(%s::real[], 30)"
+                        " FROM motion_joints_from_bvh(%s) c", (real_array_literal(expected), text)).fetchone()[0]
+    assert same is True
+
+
+def test_generated_clips_of_every_class_import(conn, generated):
+    for path in sorted(pathlib.Path(generated).glob("*.bvh")):
+        frames = conn.execute("SELECT motion_frame_count(motion_features((c).joints, (c).fps))"
+                              " FROM motion_joints_from_bvh(%s) c", (path.read_text(),)).fetchone()[0]
+        assert frames >= 45, path.name
+
+
+def test_asf_amc_import_gives_metres_and_the_frames(conn):
+    asf, amc = (FIXTURES / "tiny.asf").read_text(), (FIXTURES / "tiny.amc").read_text()
+    fps, joints = conn.execute("SELECT (c).fps, (c).joints FROM motion_joints_from_amc(%s, %s) c", (asf, amc)).fetchone()
+    assert fps == 120.0 and len(joints) == 3
+    # The root moves 0.1 length units up each frame: 0.1 / 0.45 inches.
+    assert math.isclose(joints[1][0][1] - joints[0][0][1], 0.1 * 0.0254 / 0.45, rel_tol=1e-4)
+    fps = conn.execute("SELECT (c).fps FROM motion_joints_from_amc(%s, %s, fps => 60) c", (asf, amc)).fetchone()[0]
+    assert fps == 60.0
+
+
+def test_joint_maps_map_other_rigs_and_name_what_is_missing(conn):
+    text, _ = translation_bvh([(0, 95, 0), (1, 95, 1)])
+    renamed = text.replace("Hand_L", "Paw_L").replace("Head", "Skull")
+    state, message = sqlstate_of(conn, "SELECT motion_joints_from_bvh(%s)", (renamed,))
+    assert state == "22023" and "head" in message and "lwrist" in message
+    ok = conn.execute("SELECT (motion_joints_from_bvh(%s, '{\"head\": \"Skull\", \"lwrist\": \"Paw_L\"}')).fps",
+                      (renamed,)).fetchone()[0]
+    assert ok == 30.0
+    state, _ = sqlstate_of(conn, "SELECT motion_joints_from_bvh(%s, '{\"lwrist\": \"Nope\"}')", (renamed,))
+    assert state == "42704"
+    state, _ = sqlstate_of(conn, "SELECT motion_joints_from_bvh(%s, '{\"tail\": \"Paw_L\"}')", (renamed,))
+    assert state == "22023"
+    state, _ = sqlstate_of(conn, "SELECT motion_joints_from_bvh(%s, '[1]')", (renamed,))
+    assert state == "22023"
+
+
+def bad_bvh_cases():
+    text, _ = translation_bvh([(0, 95, 0), (1, 95, 1), (2, 95, 2)])
+    lines = text.splitlines()
+    n = len(lines)
+    short_last = lines[:-1] + [lines[-1].rsplit(" ", 1)[0]]
+    return [
+        ("\n".join(lines[:-1]), "truncated"),
+        ("\n".join(lines[:30]), "truncated"),
+        ("\n".join(short_last), f"line {n}"),
+        (text.replace("\n1 95 1 ", "\nnan 95 1 "), "finite"),
+        ("", "HIERARCHY"),
+        (text.replace("OFFSET 10 -5 1", "OFFSET 10 -5"), "line"),
+    ]
+
+
+@pytest.mark.parametrize("case", range(6))
+def test_malformed_bvh_is_an_error_naming_position_and_cause_and_inserts_nothing(conn, case):
+    text, words = bad_bvh_cases()[case]
+    conn.execute("CREATE TEMP TABLE clips (c motion_clip)")
+    state, message = sqlstate_of(conn, "INSERT INTO clips SELECT motion_joints_from_bvh(%s)", (text,))
+    assert state == "22P02", message
+    assert words in message, message
+    assert conn.execute("SELECT count(*) FROM clips").fetchone()[0] == 0
+    conn.execute("DROP TABLE clips")
+
+
+def test_malformed_asf_amc_is_an_error_naming_position_and_cause(conn):
+    asf, amc = (FIXTURES / "tiny.asf").read_text(), (FIXTURES / "tiny.amc").read_text()
+    for a, m, words in [
+        (asf, amc.replace("ltibia 0\n", "", 1), 'lacks bone "ltibia"'),
+        (asf.replace(":root", ":rooty"), amc, "no :root"),
+        (asf, amc.replace("lfemur 0 0 0", "lfemur 0 0", 1), "line"),
+        (asf, amc.replace("lfemur 0 0 0", "lfemur 0 NaN 0", 1), "finite"),
+    ]:
+        state, message = sqlstate_of(conn, "SELECT motion_joints_from_amc(%s, %s)", (a, m))
+        assert state == "22P02" and words in message, message
+
+
+def test_resampling_keeps_duration_and_layout(conn):
+    text, _ = translation_bvh([(t, 95, 0) for t in range(31)])
+    dims = conn.execute("SELECT array_dims(motion_resample((c).joints, 30, 120)),"
+                        " array_dims(motion_resample((c).joints, 30, 10))"
+                        " FROM motion_joints_from_bvh(%s) c", (text,)).fetchone()
+    assert dims == ("[1:121][1:17][1:3]", "[1:11][1:17][1:3]")
+    flat = conn.execute("SELECT array_dims(motion_resample(array_fill(1::real, ARRAY[4, 51]), 30, 60))").fetchone()[0]
+    assert flat == "[1:7][1:51]"
+    # Halfway between two frames is halfway between their positions.
+    x = conn.execute("SELECT (motion_resample((c).joints, 30, 60))[2][1][1] FROM motion_joints_from_bvh(%s) c",
+                     (text,)).fetchone()[0]
+    assert math.isclose(x, 0.5, abs_tol=1e-5)
+    state, _ = sqlstate_of(conn, "SELECT motion_resample(array_fill(1::real, ARRAY[4, 51]), 30, 0)")
+    assert state == "22023"
+
+
+TABLE = """CREATE TEMP TABLE "My Motions" ("Joint Data" real[], "frame rate" real, "f" motion_features, note text);
+CREATE TRIGGER fill BEFORE INSERT OR UPDATE ON "My Motions" FOR EACH ROW
+    EXECUTE FUNCTION motion_features_trigger('Joint Data', 'frame rate', 'f');"""
+
+
+def test_the_trigger_fills_features_on_insert_and_on_update_of_its_columns(conn, walk_fixture):
+    conn.execute(TABLE)
+    joints = real_array_literal(walk_fixture["joints"])
+    conn.execute('INSERT INTO "My Motions" ("Joint Data", "frame rate") VALUES (%s::real[], 30)', (joints,))
+    text = conn.execute('SELECT f::text FROM "My Motions"').fetchone()[0]
+    assert text == walk_fixture["features_text"]
+    # Another column changes: the features stay.
+    conn.execute("UPDATE \"My Motions\" SET note = 'x'")
+    assert conn.execute('SELECT f::text FROM "My Motions"').fetchone()[0] == text
+    # The frame rate changes: the features follow.
+    conn.execute('UPDATE "My Motions" SET "frame rate" = 60')
+    assert conn.execute('SELECT motion_fps(f) FROM "My Motions"').fetchone()[0] == 60.0
+    # Joints set to NULL: no features.
+    conn.execute('UPDATE "My Motions" SET "Joint Data" = NULL')
+    assert conn.execute('SELECT f IS NULL FROM "My Motions"').fetchone()[0] is True
+    conn.execute('DROP TABLE "My Motions"')
+
+
+def test_the_trigger_rejects_bad_rows_and_keeps_nothing_half_written(conn):
+    conn.execute(TABLE)
+    state, message = sqlstate_of(conn, "INSERT INTO \"My Motions\" VALUES (array_fill('NaN'::real, ARRAY[3,51]), 30)")
+    assert state == "22000" and "Joint Data" in message
+    state, _ = sqlstate_of(conn, 'INSERT INTO "My Motions" VALUES (array_fill(1::real, ARRAY[3,50]), 30)')
+    assert state == "22023"
+    assert conn.execute('SELECT count(*) FROM "My Motions"').fetchone()[0] == 0
+    conn.execute('DROP TABLE "My Motions"')
+
+
+@pytest.mark.parametrize("args, state", [
+    ("'joints', 'fps'", "22023"),
+    ("'nope', 'fps', 'f'", "42703"),
+    ("'joints', 'fps', 'note'", "42804"),
+    ("'note', 'fps', 'f'", "42804"),
+    ("'joints', 'note', 'f'", "42804"),
+])
+def test_a_misconfigured_trigger_says_what_is_wrong(conn, args, state):
+    conn.execute("CREATE TEMP TABLE t (joints real[], fps real, f motion_features, note text)")
+    conn.execute(f"CREATE TRIGGER fill BEFORE INSERT ON t FOR EACH ROW EXECUTE FUNCTION motion_features_trigger({args})")
+    got, message = sqlstate_of(conn, "INSERT INTO t VALUES (array_fill(1::real, ARRAY[3,51]), 30)")
+    assert got == state, message
+    conn.execute("DROP TABLE t")
+
+
+def test_an_after_trigger_is_refused(conn):
+    conn.execute("CREATE TEMP TABLE t (joints real[], fps real, f motion_features)")
+    conn.execute("CREATE TRIGGER fill AFTER INSERT ON t FOR EACH ROW EXECUTE FUNCTION motion_features_trigger('joints', 'fps', 'f')")
+    state, message = sqlstate_of(conn, "INSERT INTO t VALUES (array_fill(1::real, ARRAY[3,51]), 30)")
+    assert state == "22023" and "BEFORE" in message
+    conn.execute("DROP TABLE t")
+
+
+def test_the_loader_loads_a_folder_names_the_broken_file_and_skips_on_rerun(conn, generated, tmp_path):
+    folder = pathlib.Path(generated)
+    good = sorted(folder.glob("*.bvh"))
+    # One broken file (truncated), one compressed copy of a good file under another name.
+    text = good[0].read_text()
+    (folder / "broken_001.bvh").write_text(text[: len(text) // 2])
+    with gzip.open(folder / "zipped_001.bvh.gz", "wt") as f:
+        f.write(good[1].read_text().replace("Frame Time: 0.0333333", "Frame Time: 0.0333334"))
+    conn.execute("DROP TABLE IF EXISTS loader_test")
+    log = tmp_path / "log.txt"
+    with open(log, "w") as out:
+        s = load_motions.load(conn, [folder], table="loader_test", labels=[folder / "labels.tsv"], out=out)
+    assert s["loaded"] == len(good) + 1
+    assert len(s["failed"]) == 1 and "broken_001.bvh" in s["failed"][0][0]
+    assert "22P02" in s["failed"][0][1] and "truncated" in s["failed"][0][1]
+    labels = dict(conn.execute("SELECT label, count(*) FROM loader_test GROUP BY 1").fetchall())
+    assert labels["kick"] == 3 and labels["walk"] == 3
+    assert conn.execute("SELECT count(*) FROM loader_test WHERE features IS NULL").fetchone()[0] == 0
+    assert "clips/s" in log.read_text()
+    again = load_motions.load(conn, [folder], table="loader_test", labels=[folder / "labels.tsv"], out=open(log, "w"))
+    assert again["loaded"] == 0 and again["already_loaded"] == len(good) + 1
+    conn.execute("DROP TABLE loader_test")
+
+
+def test_the_loader_command_prints_a_summary(generated, database):
+    result = subprocess.run([sys.executable, str(ROOT / "tools" / "load_motions.py"), str(generated),
+                             "--table", "cli_test", "--fps", "60", "--label-pattern", r"(?P<label>[a-z]+)_\d+"],
+                            capture_output=True, text=True, env={**__import__("os").environ, "PGDATABASE": database})
+    assert result.returncode == 0, result.stderr
+    assert "18 loaded" in result.stdout and "0 failed" in result.stdout
+    with psycopg.connect(dbname=database, autocommit=True) as c:
+        assert c.execute("SELECT DISTINCT motion_fps(features) FROM cli_test").fetchall() == [(60.0,)]
+        c.execute("DROP TABLE cli_test")
+
+
+@pytest.mark.skipif(not (SHARED_DATA / "hdm05").is_dir(), reason="../shared/data is absent: real HDM05 clips not available")
+def test_real_hdm05_clips_load_with_their_labels(conn, tmp_path):
+    folder = SHARED_DATA / "hdm05"
+    picked = tmp_path / "hdm05"
+    picked.mkdir()
+    for name in ["HDM_bd.asf", "HDM_bd_kickLFront1Reps_001_120.amc.gz", "HDM_bd_squat1Reps_001_120.amc.gz"]:
+        (picked / name).write_bytes((folder / name).read_bytes())
+    conn.execute("DROP TABLE IF EXISTS hdm_test")
+    s = load_motions.load(conn, [picked], table="hdm_test", labels=[folder / "clips.tsv"], target_fps=30, out=open(tmp_path / "log", "w"))
+    assert s["loaded"] == 2 and not s["failed"]
+    rows = conn.execute("SELECT label, meta->>'actor', motion_fps(features) FROM hdm_test ORDER BY 1").fetchall()
+    assert rows == [("kickLFront1Reps", "bd", 30.0), ("squat1Reps", "bd", 30.0)]
+    conn.execute("DROP TABLE hdm_test")
