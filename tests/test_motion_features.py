@@ -52,7 +52,7 @@ def test_text_form_round_trips_to_an_equal_value(conn, walk):
                        "f::text::motion_features::text = f::text FROM walk").fetchone()
     assert row == (True, True)
     doc = json.loads(conn.execute("SELECT f::text FROM walk").fetchone()[0])
-    assert doc["format"] == 1 and doc["frames"] == len(walk["joints"])
+    assert doc["format"] == 2 and doc["frames"] == len(walk["joints"])
     assert set(doc["joints"]) == set(JOINTS[1:])
 
 
@@ -86,8 +86,8 @@ def copy_in(conn, table, stream):
 def test_binary_protocol_sends_the_versioned_format(conn, walk):
     with conn.cursor(binary=True) as cur:
         raw = cur.execute("SELECT f FROM walk").fetchone()[0]
-    # Format version 1, 16 coded joints, then the frame count, little-endian.
-    assert raw[:4] == b"\x01\x00\x10\x00"
+    # Format version 2, 16 coded joints, then the frame count, little-endian.
+    assert raw[:4] == b"\x02\x00\x10\x00"
     assert struct.unpack("<I", raw[4:8])[0] == len(walk["joints"])
     conn.execute("CREATE TEMP TABLE sent_back (f motion_features)")
     copy_in(conn, "sent_back", binary_copy_of([raw]))
@@ -99,7 +99,7 @@ def test_damaged_binary_input_is_rejected_and_nothing_is_written(conn, walk):
     with conn.cursor(binary=True) as cur:
         raw = cur.execute("SELECT f FROM walk").fetchone()[0]
     conn.execute("CREATE TEMP TABLE damaged (f motion_features)")
-    for damaged in (raw[:-1], b"\x09" + raw[1:], raw[:-1] + b"\x63", raw[:32] + b"\x01" + raw[33:]):
+    for damaged in (raw[:-1], b"\x09" + raw[1:], raw[:-1] + b"\x63", raw[:40] + b"\x01" + raw[41:]):
         with pytest.raises(psycopg.Error) as info:
             copy_in(conn, "damaged", binary_copy_of([raw, damaged]))
         assert info.value.sqlstate == "22P03", str(info.value)
@@ -177,7 +177,7 @@ FLAT_OK = "array_fill(0.5::real, ARRAY[3, 51])"
      "22004", "NULL"),
     ("SELECT motion_features(array_fill(0.5::real, ARRAY[100001, 51]), 30)", "54000", "at most 100000 frames"),
     ("SELECT 'not json'::motion_features", "22P02", "motion_features"),
-    ("SELECT '{\"format\": 1}'::motion_features", "22P02", "missing"),
+    ("SELECT '{\"format\": 2}'::motion_features", "22P02", "missing"),
     ("SELECT '[1,2]'::motion_features", "22P02", "object"),
 ])
 def test_bad_input_is_an_error_with_its_sqlstate(conn, sql, state, words):

@@ -1,9 +1,10 @@
-//! The `motion_features` value: what METHOD.md sections 1-5 compute from a clip, and its
-//! versioned on-disk format (little-endian, behind Postgres' varlena header):
+//! The `motion_features` value: what METHOD.md sections 1-5 compute from a clip, plus the compact
+//! trajectory of section 10, and its versioned on-disk format (little-endian, behind Postgres'
+//! varlena header). Format 2:
 //!
 //! | offset | type | field |
 //! |---|---|---|
-//! | 0 | u16 | format version (1) |
+//! | 0 | u16 | format version (2; version 1 had no code samples and no trajectory) |
 //! | 2 | u16 | coded joints (16) |
 //! | 4 | u32 | frames |
 //! | 8 | f32 | fps |
@@ -12,18 +13,36 @@
 //! | 20 | f32 | speed threshold scale used |
 //! | 24 | f32 | noise epsilon used |
 //! | 28 | u32 | noise bound in frames (runs shorter than this are noise) |
-//! | 32 | u32 | reserved, zero |
-//! | 36 | f32 x 16 | space transformation speed per joint (transitions per second) |
-//! | 100 | f32 x 16 | noise fraction per joint |
-//! | 164 | u8 x 16 x frames | space codes, joint-major |
+//! | 32 | u16 | code samples per joint, `Lc` |
+//! | 34 | u16 | trajectory samples, `Lt` |
+//! | 36 | f32 | trajectory quantum, body scales per step |
+//! | 40 | u32 | reserved, zero |
+//! | 44 | f32 x 16 | space transformation speed per joint (transitions per second) |
+//! | 108 | f32 x 16 | noise fraction per joint |
+//! | 172 | u8 x 16 x Lc | cleaned codes resampled to Lc samples over normalised time, joint-major |
+//! | . | i8 x Lt x 48 | trajectory, sample-major (16 joints x left, up, front) |
+//! | . | runs | space codes of every frame, run-length coded joint by joint (see `encode_runs`) |
+//!
+//! What the distances read (header, speed, code samples, trajectory) comes first and has a fixed
+//! size for a given Lc and Lt, so a scan never touches the runs.
+//! Format 1 (read, never written) ended its header at offset 36 with a reserved u32 at 32 and went
+//! on with speed, noise and the frame codes.
 
 use super::body_frame::{body_scale, Positions};
 use super::relations::{space_codes, RuleScales, SPACE_COUNT};
 use super::runs::{cleaned_codes, noise_fraction, noise_min_frames, transformation_speed};
 use super::skeleton::{CODED_JOINT_COUNT, VALUES_PER_FRAME};
+use super::trajectory::{compact_trajectory, QUANTUM, SAMPLE_WIDTH};
 use crate::error::{ErrorKind, MotionError, Result};
 
-pub const FORMAT_VERSION: u16 = 1;
+pub const FORMAT_VERSION: u16 = 2;
+/// The first format, which had neither code samples nor a trajectory.
+pub const FORMAT_VERSION_1: u16 = 1;
+/// Samples of each joint's cleaned code sequence the per-joint distance compares: METHOD.md
+/// section 10 measured 32 best (16 loses about 0.005 mAP, 64 gains nothing).
+pub const CODE_SAMPLES: usize = 16;
+/// Samples of the re-ranking trajectory (see `trajectory`).
+pub const TRAJECTORY_SAMPLES: usize = 16;
 /// Fewest frames a clip may have: the speed relation and runs need two.
 pub const MIN_FRAMES: usize = 2;
 /// Most frames a clip may have: 100,000 frames is 55 minutes at 30 fps or 14 at 120 fps, and keeps
@@ -31,10 +50,11 @@ pub const MIN_FRAMES: usize = 2;
 pub const MAX_FRAMES: usize = 100_000;
 /// Highest frame rate accepted: mocap systems record at up to a few hundred Hz.
 pub const MAX_FPS: f32 = 10_000.0;
-pub const HEADER_BYTES: usize = 36;
+pub const HEADER_BYTES: usize = 44;
 const SPEED_OFFSET: usize = HEADER_BYTES;
 const NOISE_OFFSET: usize = SPEED_OFFSET + 4 * CODED_JOINT_COUNT;
-pub const CODES_OFFSET: usize = NOISE_OFFSET + 4 * CODED_JOINT_COUNT;
+pub const SAMPLES_OFFSET: usize = NOISE_OFFSET + 4 * CODED_JOINT_COUNT;
+const V1_HEADER_BYTES: usize = 36;
 
 /// The optional parameters of `motion_features(...)`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -172,6 +192,11 @@ pub struct MotionFeatures {
     pub noise: [f32; CODED_JOINT_COUNT],
     /// Joint-major: `codes[slot * frames + t]`.
     pub codes: Vec<u8>,
+    /// Cleaned codes resampled to `CODE_SAMPLES` a joint, joint-major (derived from `codes`).
+    pub code_samples: Vec<u8>,
+    /// Trajectory, `samples x 48` (empty for a value read in format 1).
+    pub trajectory: Vec<i8>,
+    pub trajectory_quantum: f32,
 }
 
 impl MotionFeatures {
@@ -210,10 +235,11 @@ impl MotionFeatures {
             speed: [0.0; CODED_JOINT_COUNT],
             noise: [0.0; CODED_JOINT_COUNT],
             codes,
+            code_samples: Vec::new(),
+            trajectory: compact_trajectory(&positions, scale, TRAJECTORY_SAMPLES),
+            trajectory_quantum: QUANTUM,
         };
-        let (speed, noise) = value.time_properties();
-        value.speed = speed;
-        value.noise = noise;
+        value.derive();
         Ok(value)
     }
 
@@ -223,17 +249,33 @@ impl MotionFeatures {
         &self.codes[slot * n..(slot + 1) * n]
     }
 
-    /// Speed and noise fraction of every joint, derived from the codes.
-    pub fn time_properties(&self) -> ([f32; CODED_JOINT_COUNT], [f32; CODED_JOINT_COUNT]) {
+    /// Sets the fields derived from the codes: speed, noise and the code samples.
+    pub fn derive(&mut self) {
+        let (speed, noise, samples) = self.derived();
+        self.speed = speed;
+        self.noise = noise;
+        self.code_samples = samples;
+    }
+
+    /// Speed, noise fraction and code samples of every joint, derived from the codes.
+    #[allow(clippy::type_complexity)]
+    pub fn derived(&self) -> ([f32; CODED_JOINT_COUNT], [f32; CODED_JOINT_COUNT], Vec<u8>) {
         let mut speed = [0.0f32; CODED_JOINT_COUNT];
         let mut noise = [0.0f32; CODED_JOINT_COUNT];
+        let mut samples = Vec::with_capacity(CODED_JOINT_COUNT * CODE_SAMPLES);
         for slot in 0..CODED_JOINT_COUNT {
             let codes = self.joint_codes(slot);
             let cleaned = cleaned_codes(codes, self.noise_min_frames);
             speed[slot] = transformation_speed(&cleaned, self.fps as f64) as f32;
             noise[slot] = noise_fraction(codes, self.noise_min_frames) as f32;
+            samples.extend(sample_codes(&cleaned, CODE_SAMPLES));
         }
-        (speed, noise)
+        (speed, noise, samples)
+    }
+
+    /// Whether the value carries a trajectory (format 2 does; format 1 did not).
+    pub fn has_trajectory(&self) -> bool {
+        !self.trajectory.is_empty()
     }
 
     /// The motion's overall speed: the mean of the joints' space transformation speeds.
@@ -243,7 +285,9 @@ impl MotionFeatures {
 
     /// The on-disk bytes (without the varlena header).
     pub fn encode(&self) -> Vec<u8> {
-        let mut out = Vec::with_capacity(CODES_OFFSET + self.codes.len());
+        let mut out = Vec::with_capacity(
+            SAMPLES_OFFSET + self.code_samples.len() + self.trajectory.len() + self.codes.len(),
+        );
         out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
         out.extend_from_slice(&(CODED_JOINT_COUNT as u16).to_le_bytes());
         out.extend_from_slice(&self.frames.to_le_bytes());
@@ -257,11 +301,18 @@ impl MotionFeatures {
             out.extend_from_slice(&v.to_le_bytes());
         }
         out.extend_from_slice(&self.noise_min_frames.to_le_bytes());
+        out.extend_from_slice(&(CODE_SAMPLES as u16).to_le_bytes());
+        out.extend_from_slice(&((self.trajectory.len() / SAMPLE_WIDTH) as u16).to_le_bytes());
+        out.extend_from_slice(&self.trajectory_quantum.to_le_bytes());
         out.extend_from_slice(&0u32.to_le_bytes());
         for v in self.speed.iter().chain(self.noise.iter()) {
             out.extend_from_slice(&v.to_le_bytes());
         }
-        out.extend_from_slice(&self.codes);
+        out.extend_from_slice(&self.code_samples);
+        out.extend(self.trajectory.iter().map(|&v| v as u8));
+        for slot in 0..CODED_JOINT_COUNT {
+            encode_runs(self.joint_codes(slot), &mut out);
+        }
         out
     }
 
@@ -276,7 +327,7 @@ impl MotionFeatures {
     pub fn decode(bytes: &[u8], kind: ErrorKind) -> Result<Self> {
         let bad =
             |why: String| MotionError::new(kind, format!("invalid motion_features value: {why}"));
-        if bytes.len() < CODES_OFFSET {
+        if bytes.len() < 4 {
             return Err(bad(format!(
                 "{} bytes is shorter than the header",
                 bytes.len()
@@ -286,12 +337,32 @@ impl MotionFeatures {
         let u32_at = |o: usize| u32::from_le_bytes(bytes[o..o + 4].try_into().unwrap());
         let f32_at = |o: usize| f32::from_le_bytes(bytes[o..o + 4].try_into().unwrap());
         let version = u16_at(0);
-        if version != FORMAT_VERSION {
-            return Err(bad(format!(
-                "format version {version} is not known to this build (it reads version {FORMAT_VERSION})"
-            ))
-            .with_hint("The value was written by another version of pg_motion."));
-        }
+        let (header, code_samples, trajectory_samples, quantum) = match version {
+            FORMAT_VERSION if bytes.len() >= SAMPLES_OFFSET => {
+                if u32_at(40) != 0 {
+                    return Err(bad("reserved field is not zero".into()));
+                }
+                if u16_at(32) as usize != CODE_SAMPLES {
+                    return Err(bad(format!("{} code samples, this build compares {CODE_SAMPLES}", u16_at(32))));
+                }
+                (HEADER_BYTES, CODE_SAMPLES, u16_at(34) as usize, f32_at(36))
+            }
+            FORMAT_VERSION_1 if bytes.len() >= V1_HEADER_BYTES + 128 => {
+                if u32_at(32) != 0 {
+                    return Err(bad("reserved field is not zero".into()));
+                }
+                (V1_HEADER_BYTES, 0, 0, 0.0)
+            }
+            FORMAT_VERSION | FORMAT_VERSION_1 => {
+                return Err(bad(format!("{} bytes is shorter than the header", bytes.len())))
+            }
+            _ => {
+                return Err(bad(format!(
+                    "format version {version} is not known to this build (it reads versions 1 and {FORMAT_VERSION})"
+                ))
+                .with_hint("The value was written by another version of pg_motion."))
+            }
+        };
         if u16_at(2) as usize != CODED_JOINT_COUNT {
             return Err(bad(format!(
                 "{} coded joints, expected {CODED_JOINT_COUNT}",
@@ -299,23 +370,52 @@ impl MotionFeatures {
             )));
         }
         let frames = u32_at(4);
-        if u32_at(32) != 0 {
-            return Err(bad("reserved field is not zero".into()));
-        }
-        let expected = CODES_OFFSET as u64 + CODED_JOINT_COUNT as u64 * frames as u64;
-        if bytes.len() as u64 != expected {
+        let speed_at = header;
+        let noise_at = speed_at + 4 * CODED_JOINT_COUNT;
+        let samples_at = noise_at + 4 * CODED_JOINT_COUNT;
+        let trajectory_at = samples_at + CODED_JOINT_COUNT * code_samples;
+        let codes_at = trajectory_at + trajectory_samples * SAMPLE_WIDTH;
+        if frames as usize > MAX_FRAMES || bytes.len() < codes_at {
             return Err(bad(format!(
-                "{} bytes, expected {expected} for {frames} frames",
+                "{} bytes do not hold a value of {frames} frames",
                 bytes.len()
             )));
         }
+        let codes = if version == FORMAT_VERSION_1 {
+            let expected = codes_at as u64 + CODED_JOINT_COUNT as u64 * frames as u64;
+            if bytes.len() as u64 != expected {
+                return Err(bad(format!(
+                    "{} bytes, expected {expected} for {frames} frames",
+                    bytes.len()
+                )));
+            }
+            bytes[codes_at..].to_vec()
+        } else {
+            let mut codes = Vec::with_capacity(CODED_JOINT_COUNT * frames as usize);
+            let mut at = codes_at;
+            for slot in 0..CODED_JOINT_COUNT {
+                at = decode_runs(bytes, at, frames as usize, &mut codes).map_err(|why| {
+                    bad(format!(
+                        "runs of {}: {why}",
+                        super::skeleton::JOINT_NAMES[slot + 1]
+                    ))
+                })?;
+            }
+            if at != bytes.len() {
+                return Err(bad(format!(
+                    "{} bytes after the last run",
+                    bytes.len() - at
+                )));
+            }
+            codes
+        };
         let mut speed = [0.0f32; CODED_JOINT_COUNT];
         let mut noise = [0.0f32; CODED_JOINT_COUNT];
         for slot in 0..CODED_JOINT_COUNT {
-            speed[slot] = f32_at(SPEED_OFFSET + 4 * slot);
-            noise[slot] = f32_at(NOISE_OFFSET + 4 * slot);
+            speed[slot] = f32_at(speed_at + 4 * slot);
+            noise[slot] = f32_at(noise_at + 4 * slot);
         }
-        Ok(MotionFeatures {
+        let mut value = MotionFeatures {
             frames,
             fps: f32_at(8),
             body_scale: f32_at(12),
@@ -327,8 +427,19 @@ impl MotionFeatures {
             noise_min_frames: u32_at(28),
             speed,
             noise,
-            codes: bytes[CODES_OFFSET..].to_vec(),
-        })
+            codes,
+            code_samples: bytes[samples_at..trajectory_at].to_vec(),
+            trajectory: bytes[trajectory_at..codes_at]
+                .iter()
+                .map(|&b| b as i8)
+                .collect(),
+            trajectory_quantum: quantum,
+        };
+        if version == FORMAT_VERSION_1 && value.frames as usize >= MIN_FRAMES {
+            // Format 1 had no code samples: derive them, so every value compares alike.
+            value.code_samples = value.derived().2;
+        }
+        Ok(value)
     }
 
     /// Checks every field of a value from an untrusted source: ranges, codes, and that the derived
@@ -362,7 +473,22 @@ impl MotionFeatures {
                 self.noise_min_frames, self.params.noise_epsilon
             )));
         }
-        let (speed, noise) = self.time_properties();
+        if self.has_trajectory() {
+            if !(self.trajectory_quantum.is_finite() && self.trajectory_quantum > 0.0) {
+                return Err(bad(format!(
+                    "trajectory quantum {} is not a positive number",
+                    self.trajectory_quantum
+                )));
+            }
+            if self.trajectory.len() % SAMPLE_WIDTH != 0 || self.trajectory.len() < 2 * SAMPLE_WIDTH
+            {
+                return Err(bad("the trajectory does not hold whole samples".into()));
+            }
+        }
+        let (speed, noise, samples) = self.derived();
+        if samples != self.code_samples {
+            return Err(bad("the code samples do not follow from the codes".into()));
+        }
         for slot in 0..CODED_JOINT_COUNT {
             let name = super::skeleton::JOINT_NAMES[slot + 1];
             if speed[slot].to_bits() != self.speed[slot].to_bits() {
@@ -380,4 +506,82 @@ impl MotionFeatures {
         }
         Ok(())
     }
+}
+
+/// `samples` codes picked over normalised time from a sequence (nearest frame: codes are
+/// categories, not numbers to interpolate).
+pub fn sample_codes(codes: &[u8], samples: usize) -> impl Iterator<Item = u8> + '_ {
+    let n = codes.len();
+    (0..samples).map(move |k| {
+        let t = if samples > 1 {
+            (k as f64 * (n - 1) as f64 / (samples - 1) as f64).round() as usize
+        } else {
+            0
+        };
+        codes[t.min(n - 1)]
+    })
+}
+
+/// Run-length codes one joint's code sequence: a byte a run, the space in the low 5 bits and the
+/// length less one in the high 3 bits; a length over 7 stores 7 there and the rest (length - 8)
+/// follows as a little-endian base-128 varint. Flickering runs of 1-7 frames, the common case of
+/// real captures, take one byte.
+fn encode_runs(codes: &[u8], out: &mut Vec<u8>) {
+    for run in super::runs::runs(codes, 0) {
+        let len = run.frames;
+        if len <= 7 {
+            out.push(run.space | (((len - 1) as u8) << 5));
+        } else {
+            out.push(run.space | (7 << 5));
+            let mut rest = len - 8;
+            loop {
+                let byte = (rest & 0x7f) as u8;
+                rest >>= 7;
+                if rest == 0 {
+                    out.push(byte);
+                    break;
+                }
+                out.push(byte | 0x80);
+            }
+        }
+    }
+}
+
+/// Reads one joint's runs from `bytes[at..]` until they cover `frames` frames; returns where they
+/// end.
+fn decode_runs(
+    bytes: &[u8],
+    mut at: usize,
+    frames: usize,
+    out: &mut Vec<u8>,
+) -> std::result::Result<usize, String> {
+    let mut covered = 0usize;
+    while covered < frames {
+        let head = *bytes.get(at).ok_or("the value ends inside the runs")?;
+        at += 1;
+        let mut len = ((head >> 5) as usize) + 1;
+        if len == 8 {
+            let mut rest = 0usize;
+            let mut shift = 0;
+            loop {
+                let byte = *bytes.get(at).ok_or("the value ends inside a run length")?;
+                at += 1;
+                if shift > 21 {
+                    return Err("a run length is too long".into());
+                }
+                rest |= ((byte & 0x7f) as usize) << shift;
+                shift += 7;
+                if byte & 0x80 == 0 {
+                    break;
+                }
+            }
+            len = 8 + rest;
+        }
+        if covered + len > frames {
+            return Err(format!("runs cover more than {frames} frames"));
+        }
+        out.extend(std::iter::repeat_n(head & 0x1f, len));
+        covered += len;
+    }
+    Ok(at)
 }

@@ -2,19 +2,22 @@
 //! same bytes. Codes are written as runs, `space x frames`, e.g. `"20x14 21x3"`.
 //!
 //! ```text
-//! {"format":1,"frames":30,"fps":30,"body_scale":0.87,"lambda_scale":1,
+//! {"format":2,"frames":30,"fps":30,"body_scale":0.87,"lambda_scale":1,
 //!  "speed_threshold_scale":1,"noise_epsilon":0.03,"noise_min_frames":3,
-//!  "joints":{"lhip":{"runs":"18x30","speed":0,"noise":0}, ...}}
+//!  "joints":{"lhip":{"runs":"18x30","speed":0,"noise":0}, ...},
+//!  "trajectory":{"samples":32,"quantum":0.025,"hex":"04f2..."}}
 //! ```
 //!
 //! Speed and noise are derived from the runs; input may leave them out, and where it gives them
-//! they must agree with the runs.
+//! they must agree with the runs. The trajectory's bytes (i8, samples x 16 joints x left, up,
+//! front) are written in hex.
 
 use serde_json::{json, Map, Value};
 
 use super::features::{FeatureParams, MotionFeatures, FORMAT_VERSION};
 use super::runs::runs;
 use super::skeleton::{CODED_JOINT_COUNT, JOINT_NAMES};
+use super::trajectory::SAMPLE_WIDTH;
 use crate::error::{ErrorKind, MotionError, Result};
 
 fn runs_text(codes: &[u8]) -> String {
@@ -47,6 +50,11 @@ pub fn to_text(value: &MotionFeatures) -> String {
             }),
         );
     }
+    let hex: String = value
+        .trajectory
+        .iter()
+        .map(|&b| format!("{:02x}", b as u8))
+        .collect();
     let doc = json!({
         "format": FORMAT_VERSION,
         "frames": value.frames,
@@ -57,6 +65,11 @@ pub fn to_text(value: &MotionFeatures) -> String {
         "noise_epsilon": number(value.params.noise_epsilon),
         "noise_min_frames": value.noise_min_frames,
         "joints": Value::Object(joints),
+        "trajectory": {
+            "samples": value.trajectory.len() / SAMPLE_WIDTH,
+            "quantum": number(value.trajectory_quantum),
+            "hex": hex,
+        },
     });
     doc.to_string()
 }
@@ -120,7 +133,8 @@ fn parse_runs(text: &str, name: &str) -> Result<Vec<u8>> {
     Ok(codes)
 }
 
-const TOP_KEYS: [&str; 9] = [
+const TOP_KEYS: [&str; 10] = [
+    "trajectory",
     "format",
     "frames",
     "fps",
@@ -191,6 +205,29 @@ pub fn from_text(text: &str) -> Result<MotionFeatures> {
             .transpose()?;
         given.push((slot, speed, noise));
     }
+    let trajectory_doc = field(obj, "trajectory")?
+        .as_object()
+        .ok_or_else(|| bad("\"trajectory\" must be an object"))?;
+    let samples = u32_field(trajectory_doc, "samples")? as usize;
+    let quantum = f32_field(trajectory_doc, "quantum")?;
+    let hex = field(trajectory_doc, "hex")?
+        .as_str()
+        .ok_or_else(|| bad("\"hex\" of the trajectory must be a string"))?;
+    if hex.len() != 2 * samples * SAMPLE_WIDTH {
+        return Err(bad(format!(
+            "the trajectory holds {} hex digits, {samples} samples need {}",
+            hex.len(),
+            2 * samples * SAMPLE_WIDTH
+        )));
+    }
+    let trajectory = (0..hex.len() / 2)
+        .map(|i| {
+            hex.get(2 * i..2 * i + 2)
+                .and_then(|pair| u8::from_str_radix(pair, 16).ok())
+                .map(|b| b as i8)
+                .ok_or_else(|| bad("the trajectory's hex has a character that is not a hex digit"))
+        })
+        .collect::<Result<Vec<i8>>>()?;
     let mut value = MotionFeatures {
         frames,
         fps: f32_field(obj, "fps")?,
@@ -204,19 +241,21 @@ pub fn from_text(text: &str) -> Result<MotionFeatures> {
         speed: [0.0; CODED_JOINT_COUNT],
         noise: [0.0; CODED_JOINT_COUNT],
         codes,
+        code_samples: Vec::new(),
+        trajectory,
+        trajectory_quantum: quantum,
     };
     // Fill the derived fields where the text left them out, then validate everything.
-    let (speed, noise) = if value.frames as usize >= super::features::MIN_FRAMES
+    if value.frames as usize >= super::features::MIN_FRAMES
         && value.fps.is_finite()
         && value.fps > 0.0
     {
-        value.time_properties()
-    } else {
-        ([0.0; CODED_JOINT_COUNT], [0.0; CODED_JOINT_COUNT])
-    };
-    for (slot, s, n) in given {
-        value.speed[slot] = s.unwrap_or(speed[slot]);
-        value.noise[slot] = n.unwrap_or(noise[slot]);
+        let (speed, noise, samples) = value.derived();
+        value.code_samples = samples;
+        for (slot, s, n) in given {
+            value.speed[slot] = s.unwrap_or(speed[slot]);
+            value.noise[slot] = n.unwrap_or(noise[slot]);
+        }
     }
     value.validate(ErrorKind::InvalidText)?;
     Ok(value)

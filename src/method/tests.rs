@@ -181,8 +181,25 @@ fn binary_format_round_trips_and_rejects_damage() {
     assert!(MotionFeatures::decode_checked(&s, InvalidBinary).is_err());
     // Reserved field set.
     let mut r = bytes;
-    r[32] = 1;
+    r[40] = 1;
     assert!(MotionFeatures::decode_checked(&r, InvalidBinary).is_err());
+}
+
+#[test]
+fn format_1_values_still_decode_without_a_trajectory() {
+    use crate::error::ErrorKind::InvalidBinary;
+    let f = features(&walk_clip(45, 30.0, 5));
+    let v2 = f.encode();
+    // Format 1: the same first 32 bytes with version 1, a reserved zero, speed, noise, codes.
+    let mut v1 = v2[..32].to_vec();
+    v1[0] = 1;
+    v1.extend_from_slice(&[0, 0, 0, 0]);
+    v1.extend_from_slice(&v2[super::features::HEADER_BYTES..super::features::SAMPLES_OFFSET]);
+    v1.extend_from_slice(&f.codes);
+    let old = MotionFeatures::decode_checked(&v1, InvalidBinary).unwrap();
+    assert!(!old.has_trajectory());
+    assert_eq!(old.code_samples, f.code_samples);
+    assert_eq!(old.codes, f.codes);
 }
 
 #[test]
@@ -204,7 +221,7 @@ fn text_input_rejects_malformed_values() {
         String::new(),
         "{".to_string(),
         "[]".to_string(),
-        text.replace("\"format\":1", "\"format\":2"),
+        text.replace("\"format\":2", "\"format\":3"),
         text.replace("\"lhip\"", "\"tail\""),
         text.replacen("x1 ", "x2 ", 1),
         text.replacen("\"frames\":30", "\"frames\":30,\"extra\":1", 1),

@@ -15,3 +15,23 @@ pgrx::extension_sql_file!(
     name = "import_functions",
     requires = ["feature_functions"]
 );
+pgrx::extension_sql_file!(
+    "../../sql/model_tables.sql",
+    name = "model_tables",
+    requires = ["import_functions"]
+);
+pgrx::extension_sql_file!(
+    "../../sql/similarity.sql",
+    name = "similarity",
+    requires = ["model_tables"]
+);
+pgrx::extension_sql_file!(
+    "../../sql/retrain.sql",
+    name = "retrain",
+    requires = ["similarity"]
+);
+pgrx::extension_sql_file!(
+    "../../sql/default_model.sql",
+    name = "default_model",
+    requires = ["retrain"]
+);

@@ -1,0 +1,518 @@
+//! Retrieval quality and speed on the shared data, with honest splits, for four methods in one
+//! run: the cascade (tree + trajectory re-ranking), the paper's weighted all-joint baseline,
+//! multivariate DTW on body-normalised joint positions, and a fixed-length embedding with L2.
+//!
+//!     cargo run --release --no-default-features --example retrieval -- [--data ../shared/data]
+//!         [--out bench/results] [--threads 2]
+//!
+//! Splits: HDM05 leave-one-actor-out (queries from one actor, gallery and training from the other
+//! two, each actor in turn); Bandai-2 cross-style (queries in one style, gallery and training from
+//! the others; `--styles` picks which, default `normal`, METHOD.md section 10's split). HDM05 is
+//! resampled from 120 to 30 fps first, for every method alike.
+//! Writes `retrieval.json` (every number) into the output folder.
+
+use std::collections::BTreeMap;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use pg_motion::import::{asf_amc, bvh, resample::resample};
+use pg_motion::method::baselines::{embedding, l2, position_dtw, positions_for_dtw};
+use pg_motion::method::cascade::{all_joint_distance, walk};
+use pg_motion::method::features::MotionFeatures;
+use pg_motion::method::features_view::FeaturesView;
+use pg_motion::method::skeleton::VALUES_PER_FRAME;
+use pg_motion::method::tree::{train, GrowParams, Model, TrainParams};
+
+struct Clip {
+    label: String,
+    group: String,
+    view: FeaturesView<'static>,
+    positions: Vec<f32>,
+    embedding: Vec<f32>,
+}
+
+fn gunzip(path: &Path) -> String {
+    let mut bytes = Vec::new();
+    flate2::read::GzDecoder::new(std::fs::File::open(path).unwrap())
+        .read_to_end(&mut bytes)
+        .unwrap();
+    String::from_utf8_lossy(&bytes).into_owned()
+}
+
+fn tsv(path: &Path) -> Vec<BTreeMap<String, String>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines
+        .next()
+        .unwrap()
+        .split('\t')
+        .map(str::to_string)
+        .collect();
+    lines
+        .map(|l| {
+            header
+                .iter()
+                .cloned()
+                .zip(l.split('\t').map(str::to_string))
+                .collect()
+        })
+        .collect()
+}
+
+fn clip(values: Vec<f32>, fps: f32, label: &str, group: &str) -> Clip {
+    let (values, fps) = if fps > 31.0 {
+        (
+            resample(&values, VALUES_PER_FRAME, fps, 30.0).unwrap(),
+            30.0,
+        )
+    } else {
+        (values, fps)
+    };
+    let f = MotionFeatures::compute(&values, fps, Default::default()).unwrap();
+    Clip {
+        label: label.to_string(),
+        group: group.to_string(),
+        view: FeaturesView::owned(f),
+        positions: positions_for_dtw(&values),
+        embedding: embedding(&values),
+    }
+}
+
+fn load_hdm05(dir: &Path) -> Vec<Clip> {
+    let mut out = Vec::new();
+    let mut skeletons = BTreeMap::new();
+    for row in tsv(&dir.join("clips.tsv")) {
+        let asf = skeletons
+            .entry(row["skeleton"].clone())
+            .or_insert_with(|| std::fs::read_to_string(dir.join(&row["skeleton"])).unwrap())
+            .clone();
+        let c = asf_amc::import(&asf, &gunzip(&dir.join(&row["file"])), 120.0, None).unwrap();
+        out.push(clip(c.positions, c.fps, &row["class"], &row["actor"]));
+    }
+    out
+}
+
+fn load_bandai(dir: &Path) -> Vec<Clip> {
+    tsv(&dir.join("clips.tsv"))
+        .iter()
+        .map(|row| {
+            let c = bvh::import(&gunzip(&dir.join(&row["file"])), None).unwrap();
+            clip(c.positions, c.fps, &row["class"], &row["style"])
+        })
+        .collect()
+}
+
+#[derive(Default, Clone, serde::Serialize)]
+struct Quality {
+    p_at_1: f64,
+    p_at_10: f64,
+    map: f64,
+    queries: usize,
+}
+
+fn average_precision(scores: &[(f64, bool)]) -> (f64, f64, f64) {
+    let mut s = scores.to_vec();
+    s.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let relevant = s.iter().filter(|x| x.1).count();
+    let mut hits = 0;
+    let mut ap = 0.0;
+    for (rank, &(_, rel)) in s.iter().enumerate() {
+        if rel {
+            hits += 1;
+            ap += hits as f64 / (rank + 1) as f64;
+        }
+    }
+    let p1 = if s[0].1 { 1.0 } else { 0.0 };
+    let p10 = s.iter().take(10).filter(|x| x.1).count() as f64 / 10.0f64.min(s.len() as f64);
+    (
+        p1,
+        p10,
+        if relevant > 0 {
+            ap / relevant as f64
+        } else {
+            0.0
+        },
+    )
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Debug, serde::Serialize)]
+enum Method {
+    Cascade,
+    AllJoint,
+    PositionDtw,
+    Embedding,
+}
+
+const ALL_METHODS: [Method; 4] = [
+    Method::Cascade,
+    Method::AllJoint,
+    Method::PositionDtw,
+    Method::Embedding,
+];
+
+/// The methods of this run (`--skip-dtw` leaves the slowest out, for tuning runs only).
+fn methods() -> Vec<Method> {
+    if std::env::args().any(|a| a == "--skip-dtw") {
+        ALL_METHODS
+            .iter()
+            .copied()
+            .filter(|m| *m != Method::PositionDtw)
+            .collect()
+    } else {
+        ALL_METHODS.to_vec()
+    }
+}
+
+struct Fold<'a> {
+    queries: Vec<&'a Clip>,
+    gallery: Vec<&'a Clip>,
+    model: Model,
+    weights: [f64; 16],
+}
+
+fn score(method: Method, fold: &Fold, q: &Clip, g: &Clip) -> f64 {
+    match method {
+        Method::Cascade => walk(&fold.model, &q.view, &g.view).unwrap().score,
+        Method::AllJoint => all_joint_distance(&fold.weights, &q.view, &g.view),
+        Method::PositionDtw => position_dtw(&q.positions, &g.positions),
+        Method::Embedding => l2(&q.embedding, &g.embedding),
+    }
+}
+
+#[derive(Default, serde::Serialize)]
+struct FoldResult {
+    name: String,
+    queries: usize,
+    gallery: usize,
+    train_seconds: f64,
+    tree_leaves: usize,
+    held_out_accuracy: f64,
+    joint_order: Vec<String>,
+    quality: BTreeMap<String, Quality>,
+    /// Per class: recall and precision of the set the tree calls similar (Table 3).
+    accepted_recall: BTreeMap<String, f64>,
+    accepted_precision: BTreeMap<String, f64>,
+    /// Mean joint comparisons per candidate the cascade made (the all-joint baseline makes 16).
+    cascade_joint_comparisons: f64,
+    cascade_accepted_share: f64,
+}
+
+fn run_fold(
+    name: &str,
+    fold: &Fold,
+    threads: usize,
+    train_seconds: f64,
+    trained: &pg_motion::method::tree::Trained,
+) -> FoldResult {
+    let per_query: Vec<(
+        Vec<[f64; 3]>,
+        BTreeMap<String, (usize, usize, usize)>,
+        usize,
+        usize,
+    )> = std::thread::scope(|s| {
+        let chunks: Vec<Vec<&Clip>> = (0..threads)
+            .map(|t| {
+                fold.queries
+                    .iter()
+                    .skip(t)
+                    .step_by(threads)
+                    .copied()
+                    .collect()
+            })
+            .collect();
+        let handles: Vec<_> = chunks
+            .into_iter()
+            .map(|qs| {
+                s.spawn(move || {
+                    let mut out = Vec::new();
+                    for q in qs {
+                        let mut metrics = Vec::new();
+                        for &m in &methods() {
+                            let scores: Vec<(f64, bool)> = fold
+                                .gallery
+                                .iter()
+                                .map(|g| (score(m, fold, q, g), g.label == q.label))
+                                .collect();
+                            let (a, b, c) = average_precision(&scores);
+                            metrics.push([a, b, c]);
+                        }
+                        // The set the tree calls similar.
+                        let mut per_class = BTreeMap::new();
+                        let (mut visits, mut accepted_total) = (0usize, 0usize);
+                        let (mut tp, mut acc, mut rel) = (0, 0, 0);
+                        for g in &fold.gallery {
+                            let w = walk(&fold.model, &q.view, &g.view).unwrap();
+                            visits += w.visits.len();
+                            let same = g.label == q.label;
+                            if w.accepted {
+                                acc += 1;
+                                accepted_total += 1;
+                                if same {
+                                    tp += 1;
+                                }
+                            }
+                            if same {
+                                rel += 1;
+                            }
+                        }
+                        per_class.insert(q.label.clone(), (tp, acc, rel));
+                        out.push((metrics, per_class, visits, accepted_total));
+                    }
+                    out
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().unwrap())
+            .collect()
+    });
+    let n = per_query.len() as f64;
+    let mut quality = BTreeMap::new();
+    for (k, m) in methods().iter().enumerate() {
+        let sum = per_query.iter().fold([0.0; 3], |acc, (ms, ..)| {
+            [acc[0] + ms[k][0], acc[1] + ms[k][1], acc[2] + ms[k][2]]
+        });
+        quality.insert(
+            format!("{m:?}"),
+            Quality {
+                p_at_1: sum[0] / n,
+                p_at_10: sum[1] / n,
+                map: sum[2] / n,
+                queries: per_query.len(),
+            },
+        );
+    }
+    let mut counts: BTreeMap<String, (usize, usize, usize)> = BTreeMap::new();
+    for (_, pc, ..) in &per_query {
+        for (label, (tp, acc, rel)) in pc {
+            let e = counts.entry(label.clone()).or_default();
+            e.0 += tp;
+            e.1 += acc;
+            e.2 += rel;
+        }
+    }
+    let pairs = n * fold.gallery.len() as f64;
+    FoldResult {
+        name: name.to_string(),
+        queries: fold.queries.len(),
+        gallery: fold.gallery.len(),
+        train_seconds,
+        tree_leaves: fold.model.leaves(),
+        held_out_accuracy: trained.held_out_accuracy,
+        joint_order: fold
+            .model
+            .joint_order_names()
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
+        quality,
+        accepted_recall: counts
+            .iter()
+            .map(|(k, v)| (k.clone(), v.0 as f64 / v.2.max(1) as f64))
+            .collect(),
+        accepted_precision: counts
+            .iter()
+            .map(|(k, v)| (k.clone(), v.0 as f64 / v.1.max(1) as f64))
+            .collect(),
+        cascade_joint_comparisons: per_query.iter().map(|x| x.2).sum::<usize>() as f64 / pairs,
+        cascade_accepted_share: per_query.iter().map(|x| x.3).sum::<usize>() as f64 / pairs,
+    }
+}
+
+/// Seconds per query of each method over the first `n` gallery clips, one thread, same queries.
+fn timing(fold: &Fold, n: usize, queries: usize) -> BTreeMap<String, f64> {
+    let gallery: Vec<&Clip> = fold.gallery.iter().take(n).copied().collect();
+    let qs: Vec<&Clip> = fold.queries.iter().take(queries).copied().collect();
+    let mut out = BTreeMap::new();
+    for &m in &methods() {
+        let start = Instant::now();
+        let mut sink = 0.0;
+        for q in &qs {
+            for g in &gallery {
+                sink += score(m, fold, q, g);
+            }
+        }
+        std::hint::black_box(sink);
+        out.insert(
+            format!("{m:?}"),
+            start.elapsed().as_secs_f64() / qs.len() as f64,
+        );
+    }
+    out
+}
+
+/// Nanoseconds per call of each building block, over every pair of the first 60 clips.
+fn micro(clips: &[Clip]) {
+    use pg_motion::method::joint_distance::*;
+    let c: Vec<&Clip> = clips.iter().take(60).collect();
+    let pairs = (c.len() * c.len()) as f64;
+    let time = |name: &str, f: &dyn Fn(&Clip, &Clip) -> f64| {
+        let start = Instant::now();
+        let mut sink = 0.0;
+        for _ in 0..5 {
+            for a in &c {
+                for b in &c {
+                    sink += f(a, b);
+                }
+            }
+        }
+        std::hint::black_box(sink);
+        eprintln!(
+            "{name}: {:.0} ns",
+            start.elapsed().as_secs_f64() * 1e9 / pairs / 5.0
+        );
+    };
+    time("code_dtw (1 joint)", &|a, b| {
+        code_dtw(
+            a.view.codes(3),
+            b.view.codes(3),
+            band(a.view.codes(3).len()),
+            u32::MAX,
+        ) as f64
+    });
+    time("joint_trajectory_distance (1 joint)", &|a, b| {
+        joint_trajectory_distance(a.view.trajectory(), b.view.trajectory(), 3, 0.025)
+    });
+    time("joint_distance (1 joint)", &|a, b| {
+        joint_distance(&a.view, &b.view, 3)
+    });
+    time("joint_lower_bound (1 joint)", &|a, b| {
+        joint_lower_bound(&a.view, &b.view, 3)
+    });
+    time("trajectory_distance (all joints)", &|a, b| {
+        trajectory_distance(a.view.trajectory(), b.view.trajectory(), 0.025)
+    });
+    time("position_dtw (baseline)", &|a, b| {
+        position_dtw(&a.positions, &b.positions)
+    });
+}
+
+fn labels_of(clips: &[&Clip]) -> Vec<u32> {
+    let mut ids = BTreeMap::new();
+    clips
+        .iter()
+        .map(|c| {
+            let k = ids.len() as u32;
+            *ids.entry(c.label.clone()).or_insert(k)
+        })
+        .collect()
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let opt = |name: &str, default: &str| -> String {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1))
+            .cloned()
+            .unwrap_or_else(|| default.to_string())
+    };
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let data = PathBuf::from(opt("--data", root.join("../shared/data").to_str().unwrap()));
+    let out = PathBuf::from(opt("--out", root.join("bench/results").to_str().unwrap()));
+    let threads: usize = opt("--threads", "2").parse().unwrap();
+    let styles: Vec<String> = opt("--styles", "normal")
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    let sets: Vec<String> = opt("--sets", "hdm05,bandai2")
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    let timing_queries: usize = opt("--timing-queries", "20").parse().unwrap();
+    let params = TrainParams {
+        grow: GrowParams {
+            r: opt("--r", "2").parse().unwrap(),
+            min_leaf: opt("--min-leaf", "40").parse().unwrap(),
+            max_depth: opt("--max-depth", "8").parse().unwrap(),
+            accept_share: opt("--accept-share", "0.2").parse().unwrap(),
+            seed: 1,
+        },
+        pairs: opt("--pairs", "4000").parse().unwrap(),
+        held_out_share: 0.2,
+    };
+    if !data.is_dir() {
+        eprintln!("skipped: {} is absent", data.display());
+        return;
+    }
+    if args.iter().any(|a| a == "--micro") {
+        micro(&load_hdm05(&data.join("hdm05")));
+        return;
+    }
+    let started = Instant::now();
+    let mut folds_out = Vec::new();
+    let mut timings = BTreeMap::new();
+    for set in &sets {
+        let t = Instant::now();
+        let clips = if set == "hdm05" {
+            load_hdm05(&data.join("hdm05"))
+        } else {
+            load_bandai(&data.join("bandai2"))
+        };
+        eprintln!(
+            "{set}: {} clips loaded in {:.1} s",
+            clips.len(),
+            t.elapsed().as_secs_f64()
+        );
+        let groups: Vec<String> = if set == "hdm05" {
+            vec!["bd".into(), "bk".into(), "dg".into()]
+        } else {
+            styles.clone()
+        };
+        for group in &groups {
+            let queries: Vec<&Clip> = clips.iter().filter(|c| &c.group == group).collect();
+            let gallery: Vec<&Clip> = clips.iter().filter(|c| &c.group != group).collect();
+            let views: Vec<FeaturesView> = gallery.iter().map(|c| c.view.clone()).collect();
+            let t = Instant::now();
+            let trained = train(&views, &labels_of(&gallery), &params).unwrap();
+            let train_seconds = t.elapsed().as_secs_f64();
+            let weights = trained.model.joint_weights();
+            let fold = Fold {
+                queries,
+                gallery,
+                model: trained.model.clone(),
+                weights,
+            };
+            let name = format!("{set}:{group}");
+            let r = run_fold(&name, &fold, threads, train_seconds, &trained);
+            eprintln!(
+                "{name}: {} x {}; tree {} leaves ({:.1} s, held-out {:.3}); recall {:.3} precision {:.3}; mAP cascade {:.3} all-joint {:.3} dtw {:.3} embedding {:.3}; comparisons {:.2}, accepted {:.3}",
+                r.queries, r.gallery, r.tree_leaves, train_seconds, r.held_out_accuracy,
+                r.accepted_recall.values().sum::<f64>() / r.accepted_recall.len() as f64,
+                r.accepted_precision.values().sum::<f64>() / r.accepted_precision.len() as f64,
+                r.quality["Cascade"].map, r.quality["AllJoint"].map, r.quality.get("PositionDtw").map(|q| q.map).unwrap_or(f64::NAN), r.quality["Embedding"].map,
+                r.cascade_joint_comparisons, r.cascade_accepted_share
+            );
+            if group == &groups[0] {
+                let mut by_n = BTreeMap::new();
+                for n in [200usize, 800, fold.gallery.len()] {
+                    if n <= fold.gallery.len() {
+                        by_n.insert(n, timing(&fold, n, timing_queries));
+                    }
+                }
+                eprintln!("{name} seconds per query: {by_n:?}");
+                timings.insert(name.clone(), by_n);
+            }
+            folds_out.push(r);
+        }
+    }
+    let doc = serde_json::json!({
+        "command": format!("cargo run --release --no-default-features --example retrieval -- {}", args[1..].join(" ")),
+        "params": { "r": params.grow.r, "min_leaf": params.grow.min_leaf, "max_depth": params.grow.max_depth,
+                    "accept_share": params.grow.accept_share, "pairs": params.pairs },
+        "threads_for_quality": threads,
+        "timing_queries": timing_queries,
+        "folds": folds_out,
+        "seconds_per_query": timings,
+        "total_seconds": started.elapsed().as_secs_f64(),
+    });
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(
+        out.join("retrieval.json"),
+        serde_json::to_string_pretty(&doc).unwrap(),
+    )
+    .unwrap();
+    eprintln!("wrote {}", out.join("retrieval.json").display());
+}

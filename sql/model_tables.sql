@@ -1,0 +1,73 @@
+-- The learnt models: one row a model in motion.models, one row a tree node in
+-- motion.model_nodes. The active model (exactly one, or none) is the one <~> uses.
+
+CREATE SCHEMA motion;
+COMMENT ON SCHEMA motion IS 'pg_motion''s own tables: the learnt decision-tree models.';
+
+CREATE TABLE motion.models (
+    model_id          serial PRIMARY KEY,
+    created_at        timestamptz NOT NULL DEFAULT now(),
+    source            text,
+    params            jsonb NOT NULL,
+    motions           integer,
+    classes           integer,
+    pairs             integer NOT NULL,
+    held_out_pairs    integer,
+    held_out_accuracy double precision,
+    tree_nodes        integer NOT NULL,
+    tree_leaves       integer NOT NULL,
+    joint_order       text[] NOT NULL,
+    joint_weights     double precision[] NOT NULL,
+    training_seconds  double precision,
+    is_active         boolean NOT NULL DEFAULT false
+);
+COMMENT ON SEQUENCE motion.models_model_id_seq IS 'Numbers the models.';
+CREATE UNIQUE INDEX models_one_active ON motion.models ((true)) WHERE is_active;
+COMMENT ON TABLE motion.models IS 'Learnt LSID3 decision trees over pairs of motions; the row with is_active sets the joint order of <~>.';
+COMMENT ON COLUMN motion.models.model_id IS 'Model number (1 is the default model installed with the extension).';
+COMMENT ON COLUMN motion.models.created_at IS 'When the model was trained.';
+COMMENT ON COLUMN motion.models.source IS 'What it was trained on: table and columns.';
+COMMENT ON COLUMN motion.models.params IS 'Training parameters: r, pairs, min_leaf, max_depth, accept_share, seed.';
+COMMENT ON COLUMN motion.models.motions IS 'Labelled motions it learnt from.';
+COMMENT ON COLUMN motion.models.classes IS 'Distinct labels among them.';
+COMMENT ON COLUMN motion.models.pairs IS 'Training pairs (half same-class, half not).';
+COMMENT ON COLUMN motion.models.held_out_pairs IS 'Pairs of held-out motions the accuracy was measured on.';
+COMMENT ON COLUMN motion.models.held_out_accuracy IS 'Share of held-out pairs the tree classed right (same class or not).';
+COMMENT ON COLUMN motion.models.tree_nodes IS 'Nodes of the tree, leaves included.';
+COMMENT ON COLUMN motion.models.tree_leaves IS 'Leaves of the tree.';
+COMMENT ON COLUMN motion.models.joint_order IS 'The joints in the order the tree asks them (breadth first), then the rest by weight.';
+COMMENT ON COLUMN motion.models.joint_weights IS 'Per-joint weights of motion_distance_all, in motion_joint_names() order without the root.';
+COMMENT ON COLUMN motion.models.training_seconds IS 'Time the training took.';
+COMMENT ON COLUMN motion.models.is_active IS 'Whether <~> uses this model (at most one row).';
+
+CREATE TABLE motion.model_nodes (
+    model_id          integer NOT NULL REFERENCES motion.models ON DELETE CASCADE,
+    node_id           integer NOT NULL,
+    joint             text,
+    threshold         double precision,
+    similar_child     integer,
+    dissimilar_child  integer,
+    same_class_share  double precision NOT NULL,
+    pairs             integer NOT NULL,
+    same_class_pairs  integer NOT NULL,
+    calls_similar     boolean,
+    gain              double precision,
+    PRIMARY KEY (model_id, node_id),
+    CHECK ((joint IS NULL) = (threshold IS NULL)),
+    CHECK ((joint IS NULL) = (calls_similar IS NOT NULL))
+);
+COMMENT ON TABLE motion.model_nodes IS 'The nodes of every model''s tree; node 0 is the root.';
+COMMENT ON COLUMN motion.model_nodes.model_id IS 'The model the node belongs to.';
+COMMENT ON COLUMN motion.model_nodes.node_id IS 'Node number within the model, 0 the root; children come after their parent.';
+COMMENT ON COLUMN motion.model_nodes.joint IS 'The joint a split compares (NULL for a leaf).';
+COMMENT ON COLUMN motion.model_nodes.threshold IS 'A pair goes to similar_child when motion_joint_distance <= threshold.';
+COMMENT ON COLUMN motion.model_nodes.similar_child IS 'Child for a joint distance at or below the threshold.';
+COMMENT ON COLUMN motion.model_nodes.dissimilar_child IS 'Child for a joint distance above the threshold.';
+COMMENT ON COLUMN motion.model_nodes.same_class_share IS 'Share of same-class training pairs that reached the node.';
+COMMENT ON COLUMN motion.model_nodes.pairs IS 'Training pairs that reached the node.';
+COMMENT ON COLUMN motion.model_nodes.same_class_pairs IS 'Same-class training pairs that reached the node.';
+COMMENT ON COLUMN motion.model_nodes.calls_similar IS 'For a leaf: whether the tree calls the pairs reaching it similar (they are then ranked by trajectory DTW).';
+COMMENT ON COLUMN motion.model_nodes.gain IS 'For a split: its information gain on the training pairs.';
+
+GRANT USAGE ON SCHEMA motion TO PUBLIC;
+GRANT SELECT ON motion.models, motion.model_nodes TO PUBLIC;

@@ -1,0 +1,134 @@
+-- Retraining: CALL motion_retrain(source, features_column, label_column, ...) learns a new tree
+-- from labelled rows, writes it to motion.models / model_nodes and activates it, all in the
+-- caller's transaction: a query running beside it sees the old model or the new one, whole.
+
+CREATE FUNCTION motion.train_model(
+    features motion_features[], labels text[], r integer, pairs integer, min_leaf integer,
+    max_depth integer, accept_share double precision, seed bigint
+) RETURNS jsonb
+    VOLATILE PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_train_model_wrapper';
+COMMENT ON FUNCTION motion.train_model(motion_features[], text[], integer, integer, integer, integer, double precision, bigint) IS
+    'Learns a tree from motions and their labels and returns it as jsonb (nodes, joint order, weights, held-out accuracy); motion_retrain stores it.';
+
+CREATE FUNCTION motion.store_model(tree jsonb, source text, params jsonb, activate boolean)
+    RETURNS integer
+    VOLATILE LANGUAGE plpgsql AS $$
+DECLARE
+    new_id integer;
+BEGIN
+    INSERT INTO motion.models (source, params, motions, classes, pairs, held_out_pairs,
+                                  held_out_accuracy, tree_nodes, tree_leaves, joint_order,
+                                  joint_weights, training_seconds)
+    VALUES (source, params, (tree->>'motions')::int, (tree->>'classes')::int, (tree->>'pairs')::int,
+            (tree->>'held_out_pairs')::int, (tree->>'held_out_accuracy')::float8,
+            (tree->>'tree_nodes')::int, (tree->>'tree_leaves')::int,
+            ARRAY(SELECT jsonb_array_elements_text(tree->'joint_order')),
+            ARRAY(SELECT jsonb_array_elements_text(tree->'joint_weights')::float8),
+            (tree->>'seconds')::float8)
+    RETURNING model_id INTO new_id;
+    INSERT INTO motion.model_nodes
+    SELECT new_id, n.node_id, n.joint, n.threshold, n.similar_child, n.dissimilar_child,
+           n.same_class_share, n.pairs, n.same_class_pairs, n.calls_similar, n.gain
+    FROM jsonb_to_recordset(tree->'nodes') AS n(node_id int, joint text, threshold float8,
+         similar_child int, dissimilar_child int, same_class_share float8, pairs int,
+         same_class_pairs int, calls_similar boolean, gain float8);
+    IF activate THEN
+        PERFORM motion.activate_model(new_id);
+    END IF;
+    RETURN new_id;
+END
+$$;
+COMMENT ON FUNCTION motion.store_model(jsonb, text, jsonb, boolean) IS
+    'Writes a tree returned by motion.train_model into the model tables; activates it if asked.';
+
+CREATE FUNCTION motion.activate_model(model_id integer) RETURNS void
+    VOLATILE LANGUAGE plpgsql AS $$
+BEGIN
+    -- One activation at a time: a second retrain waits here, then sees the first one's model.
+    LOCK TABLE motion.models IN SHARE ROW EXCLUSIVE MODE;
+    IF NOT EXISTS (SELECT 1 FROM motion.models m WHERE m.model_id = activate_model.model_id) THEN
+        RAISE EXCEPTION 'pg_motion has no model %', activate_model.model_id USING ERRCODE = '42704';
+    END IF;
+    UPDATE motion.models m SET is_active = false WHERE m.is_active AND m.model_id <> activate_model.model_id;
+    UPDATE motion.models m SET is_active = true WHERE m.model_id = activate_model.model_id;
+END
+$$;
+COMMENT ON FUNCTION motion.activate_model(integer) IS
+    'Makes a model the one <~> uses (statements that started before keep the model they began with).';
+
+CREATE PROCEDURE motion_retrain(
+    source regclass,
+    features_column name,
+    label_column name,
+    r integer DEFAULT 2,
+    pairs integer DEFAULT 4000,
+    min_leaf integer DEFAULT 40,
+    max_depth integer DEFAULT 8,
+    accept_share double precision DEFAULT 0.2,
+    seed bigint DEFAULT 1,
+    activate boolean DEFAULT true
+) LANGUAGE plpgsql AS $$
+DECLARE
+    started timestamptz := clock_timestamp();
+    feature_type regtype;
+    total bigint;
+    null_labels bigint;
+    null_features bigint;
+    feats motion_features[];
+    labels text[];
+    tree jsonb;
+    new_id integer;
+    params jsonb := jsonb_build_object('r', r, 'pairs', pairs, 'min_leaf', min_leaf,
+        'max_depth', max_depth, 'accept_share', accept_share, 'seed', seed);
+BEGIN
+    IF source IS NULL OR features_column IS NULL OR label_column IS NULL THEN
+        RAISE EXCEPTION 'motion_retrain: source, features_column and label_column must not be NULL'
+            USING ERRCODE = '22004';
+    END IF;
+    SELECT a.atttypid::regtype INTO feature_type FROM pg_attribute a
+    WHERE a.attrelid = source AND a.attname = features_column AND a.attnum > 0 AND NOT a.attisdropped;
+    IF NOT FOUND THEN
+        RAISE EXCEPTION 'motion_retrain: % has no column %', source, quote_ident(features_column)
+            USING ERRCODE = '42703';
+    END IF;
+    IF feature_type <> 'motion_features'::regtype THEN
+        RAISE EXCEPTION 'motion_retrain: column % of % is %, not motion_features',
+            quote_ident(features_column), source, feature_type USING ERRCODE = '42804';
+    END IF;
+    PERFORM 1 FROM pg_attribute a
+    WHERE a.attrelid = source AND a.attname = label_column AND a.attnum > 0 AND NOT a.attisdropped;
+    IF NOT FOUND THEN
+        RAISE EXCEPTION 'motion_retrain: % has no column %', source, quote_ident(label_column)
+            USING ERRCODE = '42703';
+    END IF;
+    EXECUTE format('SELECT count(*), count(*) FILTER (WHERE %1$I IS NULL), count(*) FILTER (WHERE %2$I IS NULL) FROM %3$s',
+                   label_column, features_column, source)
+        INTO total, null_labels, null_features;
+    IF null_labels > 0 THEN
+        RAISE EXCEPTION 'motion_retrain: % of the % rows of % have a NULL %', null_labels, total, source,
+            quote_ident(label_column) USING ERRCODE = '22004',
+            HINT = 'Label every row, or train on a view that leaves the unlabelled ones out.';
+    END IF;
+    IF null_features > 0 THEN
+        RAISE EXCEPTION 'motion_retrain: % of the % rows of % have NULL %', null_features, total, source,
+            quote_ident(features_column) USING ERRCODE = '22004';
+    END IF;
+    -- A fixed order (by label, then by content), so the same rows and seed give the same tree
+    -- whatever the physical order of the table.
+    EXECUTE format('SELECT array_agg(%1$I ORDER BY %2$I::text, md5(motion_features_send(%1$I))),'
+                   ' array_agg(%2$I::text ORDER BY %2$I::text, md5(motion_features_send(%1$I))) FROM %3$s',
+                   features_column, label_column, source)
+        INTO feats, labels;
+    tree := motion.train_model(coalesce(feats, '{}'), coalesce(labels, '{}'), r, pairs, min_leaf,
+                                  max_depth, accept_share, seed);
+    new_id := motion.store_model(tree, format('%s (%I, %I)', source, features_column, label_column),
+                                    params, activate);
+    RAISE NOTICE 'motion_retrain: model % from % motions in % classes: held-out accuracy %, % leaves (% nodes), joint order %, % s',
+        new_id, tree->>'motions', tree->>'classes',
+        round((tree->>'held_out_accuracy')::numeric, 3), tree->>'tree_leaves', tree->>'tree_nodes',
+        array_to_string(ARRAY(SELECT jsonb_array_elements_text(tree->'joint_order')), ' > '),
+        round(extract(epoch FROM clock_timestamp() - started)::numeric, 2);
+END
+$$;
+COMMENT ON PROCEDURE motion_retrain(regclass, name, name, integer, integer, integer, integer, double precision, bigint, boolean) IS
+    'Learns a new LSID3 tree (r = 0 is ID3) from balanced same-class / different-class pairs of the labelled rows, stores it in motion.models and, unless activate => false, makes it the one <~> uses, in one transaction. Reports accuracy on held-out pairs, tree size, joint order and time with a NOTICE.';

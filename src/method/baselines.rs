@@ -1,0 +1,73 @@
+//! The comparison methods of the retrieval benchmark, kept beside the method so that every
+//! method is measured in the same language and process:
+//! - multivariate DTW on body-normalised joint positions (full length, Sakoe-Chiba band 15%), what
+//!   a DTW script would do;
+//! - a fixed-length embedding of the same positions (resampled to 32 frames, flattened), compared
+//!   by L2, what a pgvector user would do.
+
+use super::body_frame::{body_scale, Positions};
+use super::joint_distance::BAND_FRACTION;
+use super::trajectory::{normalised_positions, resample_rows, SAMPLE_WIDTH};
+
+/// Frames of the embedding.
+pub const EMBEDDING_FRAMES: usize = 32;
+
+/// Body-normalised positions of a clip, `frames x 48`.
+pub fn positions_for_dtw(values: &[f32]) -> Vec<f32> {
+    let p = Positions::new(values);
+    normalised_positions(&p, body_scale(&p))
+}
+
+/// The fixed-length embedding: 32 frames x 48 coordinates.
+pub fn embedding(values: &[f32]) -> Vec<f32> {
+    resample_rows(&positions_for_dtw(values), SAMPLE_WIDTH, EMBEDDING_FRAMES)
+}
+
+pub fn l2(a: &[f32], b: &[f32]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| ((x - y) as f64).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// Multivariate DTW between two clips of possibly different lengths: squared Euclidean local cost
+/// over the 48 coordinates, band of 15% of the longer clip (widened to the length difference so a
+/// path exists), root mean square along the best path normalised by the longer length.
+pub fn position_dtw(a: &[f32], b: &[f32]) -> f64 {
+    let n = a.len() / SAMPLE_WIDTH;
+    let m = b.len() / SAMPLE_WIDTH;
+    let w = ((BAND_FRACTION * n.max(m) as f64).ceil() as usize).max(n.abs_diff(m));
+    const INF: f64 = f64::INFINITY;
+    let mut prev = vec![INF; m];
+    let mut curr = vec![INF; m];
+    for i in 0..n {
+        // The band follows the diagonal of the n x m grid.
+        let centre = if n > 1 { i * (m - 1) / (n - 1) } else { 0 };
+        let lo = centre.saturating_sub(w);
+        let hi = (centre + w).min(m - 1);
+        let ra = &a[i * SAMPLE_WIDTH..(i + 1) * SAMPLE_WIDTH];
+        for c in curr.iter_mut() {
+            *c = INF;
+        }
+        for j in lo..=hi {
+            let rb = &b[j * SAMPLE_WIDTH..(j + 1) * SAMPLE_WIDTH];
+            let mut cost = 0f32;
+            for k in 0..SAMPLE_WIDTH {
+                let d = ra[k] - rb[k];
+                cost += d * d;
+            }
+            let best = if i == 0 && j == 0 {
+                0.0
+            } else {
+                let up = if i > 0 { prev[j] } else { INF };
+                let left = if j > 0 { curr[j - 1] } else { INF };
+                let diag = if i > 0 && j > 0 { prev[j - 1] } else { INF };
+                up.min(left).min(diag)
+            };
+            curr[j] = best + cost as f64;
+        }
+        std::mem::swap(&mut prev, &mut curr);
+    }
+    (prev[m - 1] / n.max(m) as f64).sqrt()
+}

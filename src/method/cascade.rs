@@ -1,0 +1,163 @@
+//! Cascaded retrieval (METHOD.md section 8): walk the tree for a pair, comparing only the joints on
+//! the path, and fold the result into one score, lower = more similar.
+//!
+//! The score:
+//! - a pair the tree calls similar (its leaf is accepted) pays for the trajectory DTW `T` and
+//!   scores `T / (1 + T)`, in [0, 1);
+//! - a pair the tree rejects never pays for it and scores `1 + (1 - p_leaf) + mean(d_j)` over the
+//!   joints on its path, in [1, 3].
+//!
+//! So every candidate the tree accepts ranks before every one it rejects; the accepted are ranked
+//! by the precise trajectory distance (METHOD.md section 10: the codes alone rank far worse than
+//! DTW on positions), the rejected by how sure the tree is and how far their joints are.
+
+use super::features_view::FeaturesView;
+use super::joint_distance::{joint_distance, joint_lower_bound, trajectory_distance};
+use super::tree::Model;
+use crate::error::{MotionError, Result};
+
+/// One node the walk visited.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Visit {
+    pub node: usize,
+    pub joint: usize,
+    pub distance: f64,
+    pub threshold: f64,
+    pub similar: bool,
+}
+
+/// The whole walk of a pair, for `motion_explain`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Walk {
+    pub visits: Vec<Visit>,
+    pub leaf: usize,
+    pub share: f64,
+    pub accepted: bool,
+    /// The trajectory distance, for accepted pairs only.
+    pub trajectory: Option<f64>,
+    pub score: f64,
+}
+
+fn require_trajectories(a: &FeaturesView, b: &FeaturesView) -> Result<()> {
+    if !a.has_trajectory() || !b.has_trajectory() {
+        return Err(MotionError::invalid(
+            "a motion_features value in format 1 has no trajectory to compare",
+        )
+        .with_hint("Recompute it: UPDATE t SET features = motion_features(joints, fps)."));
+    }
+    if a.trajectory().len() != b.trajectory().len() {
+        return Err(MotionError::invalid(
+            "the two values' trajectories have different sample counts",
+        ));
+    }
+    Ok(())
+}
+
+/// Score of a rejected pair from its leaf share and the distances on its path.
+fn rejected_score(share: f64, distances: &[f64]) -> f64 {
+    let mean = if distances.is_empty() {
+        0.0
+    } else {
+        distances.iter().sum::<f64>() / distances.len() as f64
+    };
+    1.0 + (1.0 - share) + mean
+}
+
+fn accepted_score(t: f64) -> f64 {
+    t / (1.0 + t)
+}
+
+/// Walks the tree for a pair and scores it.
+pub fn walk(model: &Model, a: &FeaturesView, b: &FeaturesView) -> Result<Walk> {
+    require_trajectories(a, b)?;
+    let mut visits = Vec::new();
+    let mut at = 0usize;
+    while let Some(joint) = model.nodes[at].joint {
+        let node = &model.nodes[at];
+        let distance = joint_distance(a, b, joint);
+        let similar = distance <= node.threshold;
+        visits.push(Visit {
+            node: at,
+            joint,
+            distance,
+            threshold: node.threshold,
+            similar,
+        });
+        at = if similar {
+            node.similar
+        } else {
+            node.dissimilar
+        } as usize;
+    }
+    let leaf = &model.nodes[at];
+    let (trajectory, score) = if leaf.accepted {
+        let t = trajectory_distance(a.trajectory(), b.trajectory(), a.trajectory_quantum);
+        (Some(t), accepted_score(t))
+    } else {
+        let d: Vec<f64> = visits.iter().map(|v| v.distance).collect();
+        (None, rejected_score(leaf.share(), &d))
+    };
+    Ok(Walk {
+        visits,
+        leaf: at,
+        share: leaf.share(),
+        accepted: leaf.accepted,
+        trajectory,
+        score,
+    })
+}
+
+/// The score alone (what `<~>` returns).
+pub fn score(model: &Model, a: &FeaturesView, b: &FeaturesView) -> Result<f64> {
+    walk(model, a, b).map(|w| w.score)
+}
+
+/// A lower bound of `score(model, a, b)` from the joints' lower bounds alone (no DTW): where a
+/// node's bound already exceeds its threshold only the dissimilar branch stays reachable; the
+/// bound is the smallest score over the reachable leaves (0 for an accepted one).
+pub fn score_lower_bound(model: &Model, a: &FeaturesView, b: &FeaturesView) -> f64 {
+    fn go(
+        model: &Model,
+        a: &FeaturesView,
+        b: &FeaturesView,
+        at: usize,
+        path: &mut Vec<f64>,
+    ) -> f64 {
+        let node = &model.nodes[at];
+        match node.joint {
+            None => {
+                if node.accepted {
+                    0.0
+                } else {
+                    rejected_score(node.share(), path)
+                }
+            }
+            Some(j) => {
+                let lb = joint_lower_bound(a, b, j);
+                path.push(lb);
+                let mut best = go(model, a, b, node.dissimilar as usize, path);
+                if lb <= node.threshold {
+                    best = best.min(go(model, a, b, node.similar as usize, path));
+                }
+                path.pop();
+                best
+            }
+        }
+    }
+    go(model, a, b, 0, &mut Vec::new())
+}
+
+/// The weighted all-joint baseline: `sum_j w_j d_j / sum_j w_j` over all 16 joints.
+pub fn all_joint_distance(weights: &[f64; 16], a: &FeaturesView, b: &FeaturesView) -> f64 {
+    let mut num = 0.0;
+    let mut den = 0.0;
+    for (slot, &w) in weights.iter().enumerate() {
+        num += w * joint_distance(a, b, slot);
+        den += w;
+    }
+    if den > 0.0 {
+        num / den
+    } else {
+        0.0
+    }
+}

@@ -1,0 +1,324 @@
+//! Comparing one joint of two motions (METHOD.md section 6), and the trajectory distance that
+//! re-ranks the candidates the tree calls similar (section 10).
+//!
+//! `d_j` in [0, 1] blends two parts, half each:
+//! - the paper's: `ALPHA * DTW(codes) + (1 - ALPHA) * |v_a - v_b| / max(v_a, v_b)`, DTW over the
+//!   joint's cleaned codes resampled over normalised time, local cost = Hamming distance between
+//!   codes / 5 bits, Sakoe-Chiba band of 15%, normalised by the sample count (the diagonal path
+//!   costs at most that, so the value stays in [0, 1], and the LB_Keogh-style bound below, where
+//!   every sample of one side is matched at least once, is then exact); `v` is the joint's space
+//!   transformation speed;
+//! - the joint's own body-normalised trajectory: banded DTW `T_j` (body scales), as
+//!   `T_j / (T_j + TRAJECTORY_HALF)`.
+//!
+//! Measured on the development data (bench/retrieval.rs, HDM05 leave-one-actor-out, 16 samples):
+//! with codes alone the cascade's mAP was 0.81-0.85, with half codes and half trajectory 0.92-0.93,
+//! DTW on positions 0.93. The trajectory part without warping was 10 times cheaper but lost 0.03
+//! to 0.05 mAP; one DTW over codes and positions together lost about 0.02.
+
+use super::features_view::FeaturesView;
+use super::relations::CODE_BITS;
+use super::skeleton::CODED_JOINT_COUNT;
+use super::trajectory::SAMPLE_WIDTH;
+
+/// Weight of the code DTW against the speed term: METHOD.md section 10's best (0.9 over 0.8).
+pub const ALPHA: f64 = 0.9;
+/// Sakoe-Chiba band as a share of the sequence length: 15% (wider bands hurt, section 10).
+pub const BAND_FRACTION: f64 = 0.15;
+/// Weight of the joint's own trajectory in `d_j` (0 would be METHOD.md section 6 exactly).
+pub const TRAJECTORY_WEIGHT: f64 = 0.5;
+/// The joint trajectory distance (body scales) that maps to 0.5 in `d_j`'s trajectory part.
+pub const TRAJECTORY_HALF: f64 = 0.3;
+
+/// The band half-width for sequences of `n` samples.
+#[inline]
+pub fn band(n: usize) -> usize {
+    (BAND_FRACTION * n as f64).ceil() as usize
+}
+
+/// Banded DTW over two sequences of `n` samples (n <= 64): the smallest sum of `cost(i, j)`
+/// along a warping path within `|i - j| <= w`. Two rows padded by one cell on each side and used
+/// in turn, the left neighbour kept in a register: the inner loop has no branches and one serial
+/// dependency (a min and an add). Stops early, returning `u32::MAX`, once every cell of a row
+/// exceeds `cutoff`.
+#[inline(always)]
+fn banded_dtw(n: usize, w: usize, cutoff: u32, mut cost: impl FnMut(usize, usize) -> u32) -> u32 {
+    const INF: u32 = u32::MAX / 4;
+    debug_assert!((1..=64).contains(&n));
+    // rows[i % 2][j + 1] holds D(i, j); index 0 stands for column -1.
+    let mut rows = [[INF; 66]; 2];
+    rows[1][0] = 0; // D(-1, -1): where every path starts
+    for i in 0..n {
+        let lo = i.saturating_sub(w);
+        let hi = (i + w).min(n - 1);
+        let (first, second) = rows.split_at_mut(1);
+        let (prev, curr) = if i % 2 == 0 {
+            (&mut second[0], &mut first[0])
+        } else {
+            (&mut first[0], &mut second[0])
+        };
+        curr[lo] = INF; // D(i, lo - 1): outside the band
+        let mut row_min = INF;
+        let mut left = INF;
+        for j in lo..=hi {
+            let v = prev[j + 1].min(left).min(prev[j]) + cost(i, j);
+            curr[j + 1] = v;
+            left = v;
+            row_min = row_min.min(v);
+        }
+        curr[hi + 2] = INF; // D(i, hi + 1): read as "above" by the next row
+        if i == 0 {
+            prev[0] = INF; // only D(0, 0) starts from D(-1, -1)
+        }
+        if row_min > cutoff {
+            return u32::MAX;
+        }
+    }
+    rows[(n - 1) % 2][n]
+}
+
+/// Bits set in each 5-bit value: a table, since x86-64's baseline has no popcount instruction
+/// and two codes XOR into 0..31.
+const POPCOUNT: [u32; 32] = {
+    let mut t = [0u32; 32];
+    let mut i = 0;
+    while i < 32 {
+        t[i] = (i as u32).count_ones();
+        i += 1;
+    }
+    t
+};
+
+/// Hamming distance between two space codes.
+#[inline(always)]
+pub fn hamming(a: u8, b: u8) -> u32 {
+    POPCOUNT[((a ^ b) & 31) as usize]
+}
+
+/// Minimal summed Hamming cost of a warping path between two code sequences of equal length
+/// within the band. Stops early, returning `u32::MAX`, once every cell of a row exceeds `cutoff`.
+pub fn code_dtw(a: &[u8], b: &[u8], w: usize, cutoff: u32) -> u32 {
+    debug_assert_eq!(a.len(), b.len());
+    banded_dtw(a.len(), w, cutoff, |i, j| hamming(a[i], b[j]))
+}
+
+/// A lower bound of `code_dtw(a, b)`: for each sample of `a`, the Hamming cost to the nearest
+/// code any sample of `b` in its band could be, from the OR / AND envelopes of `b` (bits set in
+/// `a` but in no code of the window, plus bits clear in `a` but set in every code of it).
+pub fn code_lower_bound(a: &[u8], b: &[u8], w: usize) -> u32 {
+    let n = a.len();
+    let mut total = 0;
+    for i in 0..n {
+        let lo = i.saturating_sub(w);
+        let hi = (i + w).min(n - 1);
+        let (mut any, mut all) = (0u8, 0x1fu8);
+        for &c in &b[lo..=hi] {
+            any |= c;
+            all &= c;
+        }
+        total += POPCOUNT[(((a[i] & !any) | (!a[i] & all)) & 0x1f) as usize];
+    }
+    total
+}
+
+#[inline]
+fn speed_term(va: f32, vb: f32) -> f64 {
+    let hi = va.max(vb) as f64;
+    if hi <= 0.0 {
+        0.0
+    } else {
+        (va as f64 - vb as f64).abs() / hi
+    }
+}
+
+#[inline]
+fn normalise(sum: u32, samples: usize) -> f64 {
+    sum as f64 / (CODE_BITS as usize * samples) as f64
+}
+
+#[inline]
+fn trajectory_part(t: f64) -> f64 {
+    t / (t + TRAJECTORY_HALF)
+}
+
+/// The paper's part of `d_j`: codes and speed.
+#[inline]
+fn code_part(a: &FeaturesView, b: &FeaturesView, slot: usize, dtw: u32) -> f64 {
+    ALPHA * normalise(dtw, a.codes(slot).len())
+        + (1.0 - ALPHA) * speed_term(a.speed[slot], b.speed[slot])
+}
+
+fn both_have_trajectories(a: &FeaturesView, b: &FeaturesView) -> bool {
+    a.has_trajectory() && b.has_trajectory() && a.trajectory().len() == b.trajectory().len()
+}
+
+/// `d_j(a, b)` for a coded joint slot, in [0, 1]. A value without a trajectory (format 1)
+/// compares codes alone, as METHOD.md section 6 does.
+pub fn joint_distance(a: &FeaturesView, b: &FeaturesView, slot: usize) -> f64 {
+    let (ca, cb) = (a.codes(slot), b.codes(slot));
+    let codes = code_part(a, b, slot, code_dtw(ca, cb, band(ca.len()), u32::MAX));
+    if !both_have_trajectories(a, b) {
+        return codes;
+    }
+    let t = joint_trajectory_distance(a.trajectory(), b.trajectory(), slot, a.trajectory_quantum);
+    (1.0 - TRAJECTORY_WEIGHT) * codes + TRAJECTORY_WEIGHT * trajectory_part(t)
+}
+
+/// An exact lower bound of `joint_distance(a, b, slot)`: the code envelope bound in place of the
+/// code DTW, the exact speed term, and no credit for the trajectory part.
+pub fn joint_lower_bound(a: &FeaturesView, b: &FeaturesView, slot: usize) -> f64 {
+    let (ca, cb) = (a.codes(slot), b.codes(slot));
+    let w = band(ca.len());
+    let lb = code_lower_bound(ca, cb, w).max(code_lower_bound(cb, ca, w));
+    let codes = code_part(a, b, slot, lb);
+    if both_have_trajectories(a, b) {
+        (1.0 - TRAJECTORY_WEIGHT) * codes
+    } else {
+        codes
+    }
+}
+
+/// All 16 joint distances.
+pub fn all_joint_distances(a: &FeaturesView, b: &FeaturesView) -> [f64; CODED_JOINT_COUNT] {
+    let mut d = [0.0; CODED_JOINT_COUNT];
+    for (slot, v) in d.iter_mut().enumerate() {
+        *v = joint_distance(a, b, slot);
+    }
+    d
+}
+
+/// Banded DTW over one joint's 3-D trajectory: root mean squared distance along the best path,
+/// in body scales.
+pub fn joint_trajectory_distance(a: &[i8], b: &[i8], slot: usize, quantum: f32) -> f64 {
+    let n = a.len() / SAMPLE_WIDTH;
+    let at = |t: &[i8], i: usize| {
+        let o = i * SAMPLE_WIDTH + 3 * slot;
+        (t[o] as i32, t[o + 1] as i32, t[o + 2] as i32)
+    };
+    let sum = banded_dtw(n, band(n), u32::MAX, |i, j| {
+        let (x, y) = (at(a, i), at(b, j));
+        ((x.0 - y.0).pow(2) + (x.1 - y.1).pow(2) + (x.2 - y.2).pow(2)) as u32
+    });
+    (sum as f64 / n as f64).sqrt() * quantum as f64
+}
+
+/// Squared Euclidean distance between two trajectory samples.
+#[inline(always)]
+fn sample_cost(a: &[i8; SAMPLE_WIDTH], b: &[i8; SAMPLE_WIDTH]) -> u32 {
+    let mut sum = 0i32;
+    for k in 0..SAMPLE_WIDTH {
+        let d = a[k] as i16 - b[k] as i16;
+        sum += (d as i32) * (d as i32);
+    }
+    sum as u32
+}
+
+fn sample(t: &[i8], i: usize) -> &[i8; SAMPLE_WIDTH] {
+    t[i * SAMPLE_WIDTH..(i + 1) * SAMPLE_WIDTH]
+        .try_into()
+        .unwrap()
+}
+
+/// Band of the re-ranking trajectory DTW, in samples. Measured on the development data
+/// (bench/retrieval.rs, 16 samples, cascade mAP HDM05 mean of three folds / Bandai-2 cross-style):
+/// band 3 (15%) 0.933 / 0.749, band 2 0.925 / 0.754, band 1 0.924 / 0.768, band 0 (no warping)
+/// 0.912 / 0.779. Bandai's takes are short and start and end alike, so warping helps less there
+/// than it costs; one sample of slack is the compromise kept. Adding velocities lost 0.01 to 0.1.
+pub const TRAJECTORY_BAND: usize = 1;
+
+/// Banded DTW between two trajectories (`samples x 51` i8 each, equal sample counts), local cost
+/// the squared Euclidean distance over every coordinate; returns the root mean squared distance
+/// along the best path, in body scales: `sqrt(sum / samples) * quantum`.
+pub fn trajectory_distance(a: &[i8], b: &[i8], quantum: f32) -> f64 {
+    let n = a.len() / SAMPLE_WIDTH;
+    debug_assert_eq!(a.len(), b.len());
+    let sum = banded_dtw(n, TRAJECTORY_BAND, u32::MAX, |i, j| {
+        sample_cost(sample(a, i), sample(b, j))
+    });
+    (sum as f64 / n as f64).sqrt() * quantum as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Plain full DTW, for checking the banded one.
+    fn reference_dtw(a: &[u8], b: &[u8], w: usize) -> u32 {
+        let n = a.len();
+        let mut d = vec![vec![u32::MAX / 2; n]; n];
+        for i in 0..n {
+            for j in 0..n {
+                if i.abs_diff(j) > w {
+                    continue;
+                }
+                let c = (a[i] ^ b[j]).count_ones();
+                let best = if i == 0 && j == 0 {
+                    0
+                } else {
+                    let mut m = u32::MAX / 2;
+                    if i > 0 {
+                        m = m.min(d[i - 1][j]);
+                    }
+                    if j > 0 {
+                        m = m.min(d[i][j - 1]);
+                    }
+                    if i > 0 && j > 0 {
+                        m = m.min(d[i - 1][j - 1]);
+                    }
+                    m
+                };
+                d[i][j] = best + c;
+            }
+        }
+        d[n - 1][n - 1]
+    }
+
+    fn codes(seed: u64) -> Vec<u8> {
+        let mut j = crate::method::test_poses::Jitter::new(seed);
+        let mut v = Vec::new();
+        let mut c = 0u8;
+        for _ in 0..32 {
+            if j.next() > 0.6 {
+                c = ((j.next() + 1.0) * 15.9) as u8 & 31;
+            }
+            v.push(c);
+        }
+        v
+    }
+
+    #[test]
+    fn banded_dtw_matches_a_reference_and_its_lower_bound_holds() {
+        for seed in 0..200 {
+            let (a, b) = (codes(seed), codes(seed + 1000));
+            let w = band(32);
+            let d = code_dtw(&a, &b, w, u32::MAX);
+            assert_eq!(d, reference_dtw(&a, &b, w), "seed {seed}");
+            assert_eq!(d, code_dtw(&b, &a, w, u32::MAX), "symmetric");
+            assert!(code_lower_bound(&a, &b, w) <= d);
+            assert!(code_lower_bound(&b, &a, w) <= d);
+            assert!(d <= 5 * 32);
+            // Early abandoning only ever gives up above the cutoff.
+            let abandoned = code_dtw(&a, &b, w, d.saturating_sub(1));
+            assert!(abandoned == u32::MAX || abandoned == d);
+            assert_eq!(code_dtw(&a, &b, w, d), d);
+        }
+    }
+
+    #[test]
+    fn identical_sequences_are_at_distance_zero() {
+        let a = codes(3);
+        assert_eq!(code_dtw(&a, &a, band(32), u32::MAX), 0);
+        let t: Vec<i8> = (0..32 * SAMPLE_WIDTH).map(|i| (i % 50) as i8).collect();
+        assert_eq!(trajectory_distance(&t, &t, 0.025), 0.0);
+    }
+
+    #[test]
+    fn a_time_shift_costs_little_under_warping() {
+        let a: Vec<u8> = (0..32).map(|i| if i < 16 { 0 } else { 31 }).collect();
+        let b: Vec<u8> = (0..32).map(|i| if i < 19 { 0 } else { 31 }).collect();
+        let c: Vec<u8> = (0..32).map(|i| if i < 16 { 31 } else { 0 }).collect();
+        let w = band(32);
+        assert_eq!(code_dtw(&a, &b, w, u32::MAX), 0);
+        assert!(code_dtw(&a, &c, w, u32::MAX) > 50);
+    }
+}

@@ -1,0 +1,182 @@
+//! A learnt tree: its nodes, the joint order it implies, and the joint weights of the all-joint
+//! baseline.
+
+use crate::method::skeleton::{CODED_JOINT_COUNT, JOINT_NAMES};
+
+/// One node. A split node compares joint `joint` and goes to `similar` when `d_j <= threshold`,
+/// else to `dissimilar`; a leaf has no joint. Every node keeps the training pairs that reached it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Node {
+    /// Coded joint slot (0..16), `None` for a leaf.
+    pub joint: Option<usize>,
+    pub threshold: f64,
+    pub similar: u32,
+    pub dissimilar: u32,
+    pub pairs: u32,
+    pub same_pairs: u32,
+    /// For a leaf: whether the tree calls the pairs that reach it similar.
+    pub accepted: bool,
+    /// For a split: its information gain on the training pairs.
+    pub gain: f64,
+}
+
+impl Node {
+    /// Share of same-class training pairs that reached the node.
+    pub fn share(&self) -> f64 {
+        if self.pairs == 0 {
+            0.0
+        } else {
+            self.same_pairs as f64 / self.pairs as f64
+        }
+    }
+
+    pub fn is_leaf(&self) -> bool {
+        self.joint.is_none()
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Model {
+    /// Node 0 is the root; children come after their parent.
+    pub nodes: Vec<Node>,
+}
+
+impl Model {
+    pub fn new(nodes: Vec<Node>) -> Self {
+        Model { nodes }
+    }
+
+    pub fn leaves(&self) -> usize {
+        self.nodes.iter().filter(|n| n.is_leaf()).count()
+    }
+
+    /// The leaf a pair with these joint distances reaches.
+    pub fn leaf_of(&self, distances: &[f32; CODED_JOINT_COUNT]) -> usize {
+        let mut at = 0usize;
+        while let Some(j) = self.nodes[at].joint {
+            let n = &self.nodes[at];
+            at = if distances[j] as f64 <= n.threshold {
+                n.similar
+            } else {
+                n.dissimilar
+            } as usize;
+        }
+        at
+    }
+
+    /// Joint importance: the information gain of every split on the joint, weighted by the share
+    /// of training pairs that reached it.
+    pub fn importance(&self) -> [f64; CODED_JOINT_COUNT] {
+        let total = self.nodes.first().map(|n| n.pairs.max(1)).unwrap_or(1) as f64;
+        let mut w = [0.0; CODED_JOINT_COUNT];
+        for n in &self.nodes {
+            if let Some(j) = n.joint {
+                w[j] += n.gain * n.pairs as f64 / total;
+            }
+        }
+        w
+    }
+
+    /// Weights of the weighted all-joint baseline: importance plus a floor of 5% of the largest,
+    /// so that a joint the tree never asks still counts a little (all-joint means all joints).
+    pub fn joint_weights(&self) -> [f64; CODED_JOINT_COUNT] {
+        let imp = self.importance();
+        let top = imp.iter().cloned().fold(0.0, f64::max);
+        let floor = if top > 0.0 { 0.05 * top } else { 1.0 };
+        let mut w = imp;
+        for v in w.iter_mut() {
+            *v += floor;
+        }
+        w
+    }
+
+    /// The joints by how much they decide similarity: in the order the tree first asks them
+    /// (breadth first from the root), then the others by weight.
+    pub fn joint_order(&self) -> Vec<usize> {
+        let mut order = Vec::new();
+        let mut queue = std::collections::VecDeque::from([0usize]);
+        while let Some(at) = queue.pop_front() {
+            let n = &self.nodes[at];
+            if let Some(j) = n.joint {
+                if !order.contains(&j) {
+                    order.push(j);
+                }
+                queue.push_back(n.similar as usize);
+                queue.push_back(n.dissimilar as usize);
+            }
+        }
+        let w = self.joint_weights();
+        let mut rest: Vec<usize> = (0..CODED_JOINT_COUNT)
+            .filter(|j| !order.contains(j))
+            .collect();
+        rest.sort_by(|&a, &b| w[b].total_cmp(&w[a]).then(a.cmp(&b)));
+        order.extend(rest);
+        order
+    }
+
+    pub fn joint_order_names(&self) -> Vec<&'static str> {
+        self.joint_order()
+            .iter()
+            .map(|&j| JOINT_NAMES[j + 1])
+            .collect()
+    }
+
+    /// Graphviz text of the tree.
+    pub fn to_dot(&self, title: &str) -> String {
+        let mut out = format!(
+            "digraph \"{}\" {{\n  node [fontname=\"Helvetica\"];\n",
+            title.replace('"', "'")
+        );
+        for (i, n) in self.nodes.iter().enumerate() {
+            match n.joint {
+                Some(j) => {
+                    out += &format!(
+                        "  n{i} [shape=box, label=\"{}\\nd <= {:.3}?\\n{} pairs, {:.0}% same\"];\n",
+                        JOINT_NAMES[j + 1],
+                        n.threshold,
+                        n.pairs,
+                        100.0 * n.share()
+                    );
+                    out += &format!("  n{i} -> n{} [label=\"similar\"];\n", n.similar);
+                    out += &format!(
+                        "  n{i} -> n{} [label=\"dissimilar\", style=dashed];\n",
+                        n.dissimilar
+                    );
+                }
+                None => {
+                    out += &format!(
+                        "  n{i} [shape=ellipse, style=filled, fillcolor=\"{}\", label=\"{}\\n{} pairs, {:.0}% same\"];\n",
+                        if n.accepted { "palegreen" } else { "mistyrose" },
+                        if n.accepted { "similar" } else { "not similar" },
+                        n.pairs,
+                        100.0 * n.share()
+                    );
+                }
+            }
+        }
+        out + "}\n"
+    }
+
+    /// Checks a tree read from rows: children in range and after their parent, leaves closed.
+    pub fn check(&self) -> Result<(), String> {
+        if self.nodes.is_empty() {
+            return Err("the tree has no nodes".into());
+        }
+        for (i, n) in self.nodes.iter().enumerate() {
+            if let Some(j) = n.joint {
+                if j >= CODED_JOINT_COUNT {
+                    return Err(format!("node {i} names joint slot {j}"));
+                }
+                for c in [n.similar, n.dissimilar] {
+                    if c as usize <= i || c as usize >= self.nodes.len() {
+                        return Err(format!("node {i} has child {c} out of order"));
+                    }
+                }
+                if !n.threshold.is_finite() {
+                    return Err(format!("node {i} has threshold {}", n.threshold));
+                }
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,84 @@
+//! The similarity operator `<~>` and the functions around it: the per-joint distance, the
+//! all-joint baseline, the explanation of a comparison, the tree's joint order and its Graphviz.
+
+use pgrx::prelude::*;
+use pgrx::JsonB;
+use serde_json::json;
+
+use super::errors::OrRaise;
+use super::model_store::{model_by_id, statement_model};
+use crate::error::{unknown_joint, MotionError};
+use crate::method::cascade::{all_joint_distance, walk};
+use crate::method::features_view::FeaturesView;
+use crate::method::joint_distance::joint_distance;
+use crate::method::skeleton::{coded_slot, joint_index, CODED_JOINT_COUNT, JOINT_NAMES, ROOT};
+
+fn view(bytes: &[u8]) -> FeaturesView<'_> {
+    FeaturesView::parse(bytes).or_raise()
+}
+
+#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+fn motion_similarity(a: &[u8], b: &[u8], fcinfo: pg_sys::FunctionCallInfo) -> f64 {
+    let model = statement_model(fcinfo);
+    crate::method::cascade::score(&model.model, &view(a), &view(b)).or_raise()
+}
+
+#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+fn motion_joint_distance(a: &[u8], b: &[u8], joint: &str) -> f64 {
+    let slot = match joint_index(joint) {
+        None => crate::postgres::errors::raise(unknown_joint(joint)),
+        Some(ROOT) => crate::postgres::errors::raise(MotionError::invalid(
+            "joint \"root\" has no space codes: its relations would be measured against itself",
+        )),
+        Some(j) => coded_slot(j),
+    };
+    joint_distance(&view(a), &view(b), slot)
+}
+
+#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+fn motion_distance_all(a: &[u8], b: &[u8], fcinfo: pg_sys::FunctionCallInfo) -> f64 {
+    let model = statement_model(fcinfo);
+    all_joint_distance(&model.weights, &view(a), &view(b))
+}
+
+#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+fn motion_explain(a: &[u8], b: &[u8], fcinfo: pg_sys::FunctionCallInfo) -> JsonB {
+    let model = statement_model(fcinfo);
+    let w = walk(&model.model, &view(a), &view(b)).or_raise();
+    let visited: Vec<usize> = w.visits.iter().map(|v| v.joint).collect();
+    let skipped: Vec<&str> = (0..CODED_JOINT_COUNT)
+        .filter(|j| !visited.contains(j))
+        .map(|j| JOINT_NAMES[j + 1])
+        .collect();
+    let leaf = &model.model.nodes[w.leaf];
+    JsonB(json!({
+        "model_id": model.id,
+        "score": w.score,
+        "similar": w.accepted,
+        "nodes": w.visits.iter().map(|v| json!({
+            "node": v.node,
+            "joint": JOINT_NAMES[v.joint + 1],
+            "distance": v.distance,
+            "threshold": v.threshold,
+            "branch": if v.similar { "similar" } else { "dissimilar" },
+        })).collect::<Vec<_>>(),
+        "leaf": {
+            "node": w.leaf,
+            "same_class_share": w.share,
+            "pairs": leaf.pairs,
+            "calls_similar": w.accepted,
+        },
+        "trajectory_distance": w.trajectory,
+        "joints_compared": w.visits.len(),
+        "joints_not_compared": skipped,
+    }))
+}
+
+#[pg_extern(stable, parallel_safe, sql = false)]
+fn motion_tree_dot(model_id: Option<i32>, fcinfo: pg_sys::FunctionCallInfo) -> String {
+    let model = match model_id {
+        Some(id) => model_by_id(id),
+        None => statement_model(fcinfo),
+    };
+    model.model.to_dot(&format!("pg_motion model {}", model.id))
+}

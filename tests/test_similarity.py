@@ -1,0 +1,224 @@
+"""The per-joint distance, the learnt tree in its tables, retraining, and the cascaded <~>
+operator with its explanation, end to end."""
+
+import re
+import sys
+import threading
+
+import psycopg
+import pytest
+
+from conftest import ROOT, sqlstate_of
+
+sys.path.insert(0, str(ROOT / "tools"))
+import generate_motions  # noqa: E402
+import load_motions  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def motions(database, tmp_path_factory):
+    """36 generated clips of six classes in a table `sim`."""
+    folder = generate_motions.generate(tmp_path_factory.mktemp("sim"), per_class=6, seed=11)
+    with psycopg.connect(dbname=database, autocommit=True) as c:
+        c.execute("DROP TABLE IF EXISTS sim")
+        load_motions.load(c, [folder], table="sim", labels=[folder / "labels.tsv"], out=open(folder / "log", "w"))
+        ids = [r[0] for r in c.execute("SELECT id FROM sim ORDER BY id")]
+    yield ids
+    with psycopg.connect(dbname=database, autocommit=True) as c:
+        c.execute("DROP TABLE sim")
+        c.execute("DELETE FROM motion.models WHERE model_id > 1")
+        c.execute("SELECT motion.activate_model(1)")
+
+
+def test_a_default_model_is_installed_and_active(conn):
+    row = conn.execute("SELECT model_id, tree_leaves, source FROM motion.models WHERE is_active").fetchone()
+    assert row[0] == 1 and row[1] >= 2 and "default model" in row[2]
+    order = conn.execute("SELECT motion_tree_order()").fetchone()[0]
+    assert sorted(order) == sorted(["lhip", "rhip", "lknee", "rknee", "lankle", "rankle", "ltoe", "rtoe", "chest",
+                                    "head", "lshoulder", "rshoulder", "lelbow", "relbow", "lwrist", "rwrist"])
+
+
+def test_the_operator_is_symmetric_and_every_clip_is_its_own_nearest_neighbour(conn, motions):
+    rows = conn.execute("SELECT a.id, b.id, a.features <~> b.features, b.features <~> a.features"
+                        " FROM sim a, sim b").fetchall()
+    assert len(rows) == len(motions) ** 2
+    for a, b, ab, ba in rows:
+        assert ab == ba, (a, b)
+        assert ab >= 0
+        if a == b:
+            assert ab == 0
+    for i in motions:
+        nearest = conn.execute("SELECT id FROM sim ORDER BY features <~> (SELECT features FROM sim WHERE id = %s), id LIMIT 1",
+                               (i,)).fetchone()[0]
+        assert nearest == i
+
+
+def test_similar_motions_come_first(conn, motions):
+    # Over the generated classes, the nearest other clip is usually of the same class.
+    hits = conn.execute("""
+        SELECT count(*) FILTER (WHERE q.label = n.label), count(*) FROM sim q
+        CROSS JOIN LATERAL (SELECT label FROM sim g WHERE g.id <> q.id
+                            ORDER BY g.features <~> q.features LIMIT 1) n""").fetchone()
+    assert hits[0] >= 0.8 * hits[1], hits
+
+
+def test_explain_agrees_with_the_operator(conn, motions):
+    rows = conn.execute("SELECT a.features <~> b.features, motion_explain(a.features, b.features)"
+                        " FROM sim a, sim b WHERE a.id % 5 = 0").fetchall()
+    for score, explain in rows:
+        assert explain["score"] == score
+        compared = [n["joint"] for n in explain["nodes"]]
+        assert explain["joints_compared"] == len(compared)
+        assert len(compared) + len(explain["joints_not_compared"]) == 16
+        assert set(compared).isdisjoint(explain["joints_not_compared"])
+        for n in explain["nodes"]:
+            assert (n["distance"] <= n["threshold"]) == (n["branch"] == "similar")
+        assert (explain["trajectory_distance"] is not None) == explain["similar"] == (score < 1)
+
+
+def test_joint_distance_is_bounded_symmetric_and_zero_on_itself(conn, motions):
+    rows = conn.execute("SELECT motion_joint_distance(a.features, b.features, 'rwrist'),"
+                        " motion_joint_distance(b.features, a.features, 'rwrist'), a.id = b.id"
+                        " FROM sim a, sim b WHERE a.id % 3 = 0").fetchall()
+    for ab, ba, same in rows:
+        assert 0 <= ab <= 1 and ab == ba
+        assert (ab == 0) if same else True
+    state, message = sqlstate_of(conn, "SELECT motion_joint_distance(a.features, a.features, 'tail') FROM sim a")
+    assert state == "22023" and "unknown joint" in message
+
+
+def test_the_all_joint_baseline_is_bounded_and_symmetric(conn, motions):
+    rows = conn.execute("SELECT motion_distance_all(a.features, b.features), motion_distance_all(b.features, a.features)"
+                        " FROM sim a, sim b WHERE a.id % 4 = 0").fetchall()
+    assert all(0 <= ab <= 1 and ab == ba for ab, ba in rows)
+
+
+def retrain(conn, *args):
+    notices = []
+    conn.add_notice_handler(lambda d: notices.append(d.message_primary))
+    conn.execute(f"CALL motion_retrain('sim', 'features', 'label'{''.join(', ' + a for a in args)})")
+    return notices
+
+
+def test_retrain_stores_activates_and_reports_a_new_model(conn, motions):
+    before = conn.execute("SELECT max(model_id) FROM motion.models").fetchone()[0]
+    notices = retrain(conn, "pairs => 600", "min_leaf => 5")
+    new = conn.execute("SELECT model_id, params, pairs, tree_nodes, tree_leaves, held_out_accuracy, motions, classes"
+                       " FROM motion.models WHERE is_active").fetchone()
+    assert new[0] > before
+    assert new[1]["pairs"] == 600 and new[1]["min_leaf"] == 5 and new[1]["r"] == 2
+    assert new[6] == 36 and new[7] == 6
+    nodes = conn.execute("SELECT count(*), count(*) FILTER (WHERE joint IS NULL) FROM motion.model_nodes WHERE model_id = %s",
+                         (new[0],)).fetchone()
+    assert nodes == (new[3], new[4])
+    message = [n for n in notices if "motion_retrain" in n][-1]
+    assert re.search(r"held-out accuracy [01]\.\d+", message) and "joint order" in message and " s" in message
+    assert conn.execute("SELECT motion_tree_order()").fetchone()[0] == \
+        conn.execute("SELECT joint_order FROM motion.models WHERE model_id = %s", (new[0],)).fetchone()[0]
+    # The operator now answers with the new model.
+    assert conn.execute("SELECT motion_explain(a.features, a.features)->>'model_id' FROM sim a LIMIT 1").fetchone()[0] == str(new[0])
+
+
+def test_the_same_seed_gives_the_same_tree_and_r_zero_is_id3(conn, motions):
+    columns = "joint, threshold, similar_child, dissimilar_child, pairs, same_class_pairs, calls_similar"
+    trees = []
+    for args in (("seed => 7", "activate => false"), ("seed => 7", "activate => false"), ("seed => 7", "r => 0", "activate => false")):
+        retrain(conn, "pairs => 400", "min_leaf => 5", *args)
+        model = conn.execute("SELECT max(model_id) FROM motion.models").fetchone()[0]
+        trees.append(conn.execute(f"SELECT {columns} FROM motion.model_nodes WHERE model_id = %s ORDER BY node_id",
+                                  (model,)).fetchall())
+    assert trees[0] == trees[1]
+    assert conn.execute("SELECT params->>'r' FROM motion.models ORDER BY model_id DESC LIMIT 1").fetchone()[0] == "0"
+
+
+def test_retrain_refuses_bad_input(conn, motions):
+    conn.execute("CREATE TEMP TABLE one_class AS SELECT features, 'walk'::text AS label FROM sim")
+    conn.execute("CREATE TEMP TABLE few AS SELECT DISTINCT ON (label) features, label FROM sim ORDER BY label LIMIT 5")
+    conn.execute("CREATE TEMP TABLE unlabelled AS SELECT features, CASE WHEN id % 7 = 0 THEN NULL ELSE label END AS label FROM sim")
+    for sql, state, words in [
+        ("CALL motion_retrain('one_class', 'features', 'label')", "22023", "two classes"),
+        ("CALL motion_retrain('few', 'features', 'label')", "22023", "at least 10"),
+        ("CALL motion_retrain('unlabelled', 'features', 'label')", "22004", "NULL"),
+        ("CALL motion_retrain('sim', 'nope', 'label')", "42703", "no column"),
+        ("CALL motion_retrain('sim', 'joints', 'label')", "42804", "not motion_features"),
+        ("CALL motion_retrain('sim', 'features', 'label', r => 99)", "22023", "r must"),
+        ("CALL motion_retrain('no_such_table', 'features', 'label')", "42P01", "no_such_table"),
+    ]:
+        before = conn.execute("SELECT count(*) FROM motion.models").fetchone()[0]
+        got, message = sqlstate_of(conn, sql)
+        assert got == state and words in message, message
+        assert conn.execute("SELECT count(*) FROM motion.models").fetchone()[0] == before
+    conn.execute("DROP TABLE one_class, few, unlabelled")
+
+
+def test_without_an_active_model_the_operator_says_so(conn, motions):
+    active = conn.execute("SELECT model_id FROM motion.models WHERE is_active").fetchone()[0]
+    conn.execute("UPDATE motion.models SET is_active = false")
+    try:
+        state, message = sqlstate_of(conn, "SELECT a.features <~> a.features FROM sim a")
+        assert state == "55000" and "no active model" in message
+    finally:
+        conn.execute("SELECT motion.activate_model(%s)", (active,))
+
+
+def test_tree_dot_draws_the_tree(conn):
+    dot = conn.execute("SELECT motion_tree_dot(1)").fetchone()[0]
+    nodes = conn.execute("SELECT tree_nodes FROM motion.models WHERE model_id = 1").fetchone()[0]
+    assert dot.startswith('digraph "pg_motion model 1"') and dot.count("[shape=") == nodes
+    assert conn.execute("SELECT motion_tree_dot()").fetchone()[0].startswith("digraph")
+    state, _ = sqlstate_of(conn, "SELECT motion_tree_dot(99999)")
+    assert state == "42704"
+
+
+def test_a_parallel_plan_returns_the_same_rows_as_a_serial_one(conn, motions):
+    conn.execute("CREATE TABLE sim_big AS SELECT s.*, g FROM sim s, generate_series(1, 40) g")
+    query = ("SELECT id, g, features <~> (SELECT features FROM sim WHERE id = %s) AS d FROM sim_big"
+             " ORDER BY d, id, g LIMIT 50") % motions[3]
+    try:
+        conn.execute("ANALYZE sim_big")
+        conn.execute("SET max_parallel_workers_per_gather = 2")
+        conn.execute("SET parallel_setup_cost = 0")
+        conn.execute("SET parallel_tuple_cost = 0")
+        conn.execute("SET min_parallel_table_scan_size = 0")
+        plan = "\n".join(r[0] for r in conn.execute("EXPLAIN " + query))
+        assert "Gather" in plan, plan
+        parallel = conn.execute(query).fetchall()
+        conn.execute("SET max_parallel_workers_per_gather = 0")
+        plan = "\n".join(r[0] for r in conn.execute("EXPLAIN " + query))
+        assert "Gather" not in plan
+        assert conn.execute(query).fetchall() == parallel
+    finally:
+        conn.execute("RESET ALL")
+        conn.execute("DROP TABLE sim_big")
+
+
+def test_a_retrain_beside_a_stream_of_queries_gives_no_error_and_no_mixed_result(database, motions):
+    errors = []
+    stop = threading.Event()
+
+    def retrainer():
+        try:
+            with psycopg.connect(dbname=database, autocommit=True) as c:
+                for seed in range(6):
+                    c.execute(f"CALL motion_retrain('sim', 'features', 'label', pairs => 400, min_leaf => 5, seed => {seed})")
+        except Exception as e:  # noqa: BLE001 - reported below
+            errors.append(e)
+        finally:
+            stop.set()
+
+    results = 0
+    t = threading.Thread(target=retrainer)
+    t.start()
+    try:
+        with psycopg.connect(dbname=database, autocommit=True) as c:
+            while not stop.is_set() or results < 5:
+                rows = c.execute("SELECT a.features <~> b.features, motion_explain(a.features, b.features)"
+                                 " FROM sim a, sim b WHERE a.id % 6 = 0 AND b.id % 2 = 0").fetchall()
+                models = {e["model_id"] for _, e in rows}
+                assert len(models) == 1, models
+                assert all(s == e["score"] for s, e in rows)
+                results += 1
+    finally:
+        t.join()
+    assert not errors, errors
+    assert results >= 5
