@@ -173,7 +173,9 @@ struct Fold<'a> {
 
 fn score(method: Method, fold: &Fold, q: &Clip, g: &Clip) -> f64 {
     match method {
-        Method::Cascade => walk(&fold.model, &q.view, &g.view).unwrap().score,
+        Method::Cascade => {
+            pg_motion::method::cascade::score(&fold.model, &q.view, &g.view).unwrap()
+        }
         Method::AllJoint => all_joint_distance(&fold.weights, &q.view, &g.view),
         Method::PositionDtw => position_dtw(&q.positions, &g.positions),
         Method::Embedding => l2(&q.embedding, &g.embedding),

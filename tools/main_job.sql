@@ -4,6 +4,25 @@
 SELECT label, count(*) AS clips, sum(motion_frame_count(features)) AS frames,
        round(avg(motion_overall_speed(features))::numeric, 2) AS mean_speed
 FROM motions GROUP BY label ORDER BY label;
-\echo 'The left ankle of the first clip, as runs of spaces:'
-SELECT m.name, r.* FROM (SELECT name, features FROM motions ORDER BY id LIMIT 1) m,
-       motion_runs(m.features, 'lankle') r LIMIT 12;
+
+\echo 'Retraining the joint-order tree on them:'
+CALL motion_retrain('motions', 'features', 'label');
+SELECT model_id, tree_leaves, round(held_out_accuracy::numeric, 3) AS held_out_accuracy,
+       motion_tree_order() AS joint_order
+FROM motion.models WHERE is_active;
+
+\echo 'The ten clips that move most like the first clip of each of three labels:'
+SELECT q.label AS query_label, q.name AS query, r.rank, r.name, r.label, round(r.score::numeric, 4) AS score
+FROM (SELECT DISTINCT ON (label) id, name, label, features FROM motions
+      WHERE label IN (SELECT label FROM motions GROUP BY label ORDER BY count(*) DESC LIMIT 3)
+      ORDER BY label, id) q
+CROSS JOIN LATERAL (
+    SELECT row_number() OVER (ORDER BY m.features <~> q.features) AS rank, m.name, m.label,
+           m.features <~> q.features AS score
+    FROM motions m ORDER BY m.features <~> q.features LIMIT 10) r
+ORDER BY q.label, r.rank;
+
+\echo 'Why the second of them matched (the joints compared, in the tree''s order):'
+SELECT jsonb_pretty(motion_explain(q.features, m.features) - 'nodes') AS explanation
+FROM (SELECT features FROM motions ORDER BY id LIMIT 1) q,
+     LATERAL (SELECT features FROM motions ORDER BY features <~> q.features OFFSET 1 LIMIT 1) m;

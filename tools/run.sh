@@ -9,7 +9,7 @@ DATA="${PGM_SHARED_DATA:-$PGM_REPO/../shared/data}"
 if [ -d "$DATA/bandai2" ] && [ -d "$DATA/hdm05" ]; then
   say "loading the real motions of $DATA (Bandai Namco BVH and HDM05 ASF/AMC)"
   "$PGM_VENV/bin/python" "$PGM_REPO/tools/load_motions.py" "$DATA/bandai2" "$DATA/hdm05" \
-    --labels "$DATA/bandai2/clips.tsv" --labels "$DATA/hdm05/clips.tsv"
+    --labels "$DATA/bandai2/clips.tsv" --labels "$DATA/hdm05/clips.tsv" --fps 30
 else
   GENERATED="$PGM_CLUSTER_DIR/generated"
   say "no shared data at $DATA: generating walk, run, jump, kick, punch and wave clips in $GENERATED"

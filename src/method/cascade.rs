@@ -107,9 +107,31 @@ pub fn walk(model: &Model, a: &FeaturesView, b: &FeaturesView) -> Result<Walk> {
     })
 }
 
-/// The score alone (what `<~>` returns).
+/// The score alone (what `<~>` returns): the same walk as `walk`, without keeping the visits.
 pub fn score(model: &Model, a: &FeaturesView, b: &FeaturesView) -> Result<f64> {
-    walk(model, a, b).map(|w| w.score)
+    require_trajectories(a, b)?;
+    let (mut at, mut sum, mut count) = (0usize, 0.0f64, 0usize);
+    while let Some(joint) = model.nodes[at].joint {
+        let node = &model.nodes[at];
+        let distance = joint_distance(a, b, joint);
+        sum += distance;
+        count += 1;
+        at = if distance <= node.threshold {
+            node.similar
+        } else {
+            node.dissimilar
+        } as usize;
+    }
+    let leaf = &model.nodes[at];
+    Ok(if leaf.accepted {
+        accepted_score(trajectory_distance(
+            a.trajectory(),
+            b.trajectory(),
+            a.trajectory_quantum,
+        ))
+    } else {
+        1.0 + (1.0 - leaf.share()) + if count > 0 { sum / count as f64 } else { 0.0 }
+    })
 }
 
 /// A lower bound of `score(model, a, b)` from the joints' lower bounds alone (no DTW): where a

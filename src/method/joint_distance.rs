@@ -77,6 +77,46 @@ fn banded_dtw(n: usize, w: usize, cutoff: u32, mut cost: impl FnMut(usize, usize
     rows[(n - 1) % 2][n]
 }
 
+/// Two banded DTWs over the same `n x n` band at once, `cost(i, j)` giving both local costs:
+/// the two serial chains interleave, so the pair costs about as much as one.
+#[inline(always)]
+fn banded_dtw_pair(
+    n: usize,
+    w: usize,
+    mut cost: impl FnMut(usize, usize) -> (u32, u32),
+) -> (u32, u32) {
+    const INF: u32 = u32::MAX / 4;
+    debug_assert!((1..=64).contains(&n));
+    let mut rows = [[[INF; 66]; 2]; 2]; // [chain][row parity][column + 1]
+    rows[0][1][0] = 0;
+    rows[1][1][0] = 0;
+    for i in 0..n {
+        let lo = i.saturating_sub(w);
+        let hi = (i + w).min(n - 1);
+        let (p, c) = (1 - i % 2, i % 2);
+        rows[0][c][lo] = INF;
+        rows[1][c][lo] = INF;
+        let (mut left0, mut left1) = (INF, INF);
+        for j in lo..=hi {
+            let (c0, c1) = cost(i, j);
+            let v0 = rows[0][p][j + 1].min(left0).min(rows[0][p][j]) + c0;
+            let v1 = rows[1][p][j + 1].min(left1).min(rows[1][p][j]) + c1;
+            rows[0][c][j + 1] = v0;
+            rows[1][c][j + 1] = v1;
+            left0 = v0;
+            left1 = v1;
+        }
+        rows[0][c][hi + 2] = INF;
+        rows[1][c][hi + 2] = INF;
+        if i == 0 {
+            rows[0][p][0] = INF;
+            rows[1][p][0] = INF;
+        }
+    }
+    let last = (n - 1) % 2;
+    (rows[0][last][n], rows[1][last][n])
+}
+
 /// Bits set in each 5-bit value: a table, since x86-64's baseline has no popcount instruction
 /// and two codes XOR into 0..31.
 const POPCOUNT: [u32; 32] = {
@@ -156,12 +196,26 @@ fn both_have_trajectories(a: &FeaturesView, b: &FeaturesView) -> bool {
 /// compares codes alone, as METHOD.md section 6 does.
 pub fn joint_distance(a: &FeaturesView, b: &FeaturesView, slot: usize) -> f64 {
     let (ca, cb) = (a.codes(slot), b.codes(slot));
-    let codes = code_part(a, b, slot, code_dtw(ca, cb, band(ca.len()), u32::MAX));
-    if !both_have_trajectories(a, b) {
-        return codes;
+    let n = ca.len();
+    if !both_have_trajectories(a, b) || a.trajectory().len() != n * SAMPLE_WIDTH {
+        return code_part(a, b, slot, code_dtw(ca, cb, band(n), u32::MAX));
     }
-    let t = joint_trajectory_distance(a.trajectory(), b.trajectory(), slot, a.trajectory_quantum);
-    (1.0 - TRAJECTORY_WEIGHT) * codes + TRAJECTORY_WEIGHT * trajectory_part(t)
+    // Both DTWs (codes, and the joint's trajectory at the same sample count) in one pass.
+    let (ta, tb) = (a.trajectory(), b.trajectory());
+    let at = |t: &[i8], i: usize| {
+        let o = i * SAMPLE_WIDTH + 3 * slot;
+        (t[o] as i32, t[o + 1] as i32, t[o + 2] as i32)
+    };
+    let (codes_sum, track_sum) = banded_dtw_pair(n, band(n), |i, j| {
+        let (x, y) = (at(ta, i), at(tb, j));
+        (
+            hamming(ca[i], cb[j]),
+            ((x.0 - y.0).pow(2) + (x.1 - y.1).pow(2) + (x.2 - y.2).pow(2)) as u32,
+        )
+    });
+    let t = (track_sum as f64 / n as f64).sqrt() * a.trajectory_quantum as f64;
+    (1.0 - TRAJECTORY_WEIGHT) * code_part(a, b, slot, codes_sum)
+        + TRAJECTORY_WEIGHT * trajectory_part(t)
 }
 
 /// An exact lower bound of `joint_distance(a, b, slot)`: the code envelope bound in place of the
@@ -202,21 +256,34 @@ pub fn joint_trajectory_distance(a: &[i8], b: &[i8], slot: usize, quantum: f32) 
     (sum as f64 / n as f64).sqrt() * quantum as f64
 }
 
-/// Squared Euclidean distance between two trajectory samples.
-#[inline(always)]
-fn sample_cost(a: &[i8; SAMPLE_WIDTH], b: &[i8; SAMPLE_WIDTH]) -> u32 {
-    let mut sum = 0i32;
-    for k in 0..SAMPLE_WIDTH {
-        let d = a[k] as i16 - b[k] as i16;
-        sum += (d as i32) * (d as i32);
-    }
-    sum as u32
+/// Lanes of a widened trajectory sample: 51 coordinates padded to 64, so the squared distance is
+/// four 16-lane integer multiply-adds.
+const LANES: usize = 64;
+
+fn widen(t: &[i8], n: usize) -> Vec<[i16; LANES]> {
+    (0..n)
+        .map(|i| {
+            let mut row = [0i16; LANES];
+            for (k, v) in t[i * SAMPLE_WIDTH..(i + 1) * SAMPLE_WIDTH]
+                .iter()
+                .enumerate()
+            {
+                row[k] = *v as i16;
+            }
+            row
+        })
+        .collect()
 }
 
-fn sample(t: &[i8], i: usize) -> &[i8; SAMPLE_WIDTH] {
-    t[i * SAMPLE_WIDTH..(i + 1) * SAMPLE_WIDTH]
-        .try_into()
-        .unwrap()
+/// Squared Euclidean distance between two widened samples.
+#[inline(always)]
+fn sample_cost(a: &[i16; LANES], b: &[i16; LANES]) -> u32 {
+    let mut sum = 0i32;
+    for k in 0..LANES {
+        let d = (a[k] - b[k]) as i32;
+        sum += d * d;
+    }
+    sum as u32
 }
 
 /// Band of the re-ranking trajectory DTW, in samples. Measured on the development data
@@ -232,8 +299,9 @@ pub const TRAJECTORY_BAND: usize = 1;
 pub fn trajectory_distance(a: &[i8], b: &[i8], quantum: f32) -> f64 {
     let n = a.len() / SAMPLE_WIDTH;
     debug_assert_eq!(a.len(), b.len());
+    let (wa, wb) = (widen(a, n), widen(b, n));
     let sum = banded_dtw(n, TRAJECTORY_BAND, u32::MAX, |i, j| {
-        sample_cost(sample(a, i), sample(b, j))
+        sample_cost(&wa[i], &wb[j])
     });
     (sum as f64 / n as f64).sqrt() * quantum as f64
 }

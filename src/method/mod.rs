@@ -6,6 +6,7 @@ pub mod cascade;
 pub mod features;
 pub mod features_text;
 pub mod features_view;
+pub mod index_key;
 pub mod joint_distance;
 pub mod relations;
 pub mod runs;

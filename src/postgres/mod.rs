@@ -5,6 +5,7 @@
 mod arrays;
 mod errors;
 mod functions;
+mod gist;
 mod import_functions;
 mod model_store;
 mod motion_features_type;

@@ -1,6 +1,7 @@
 //! The similarity operator `<~>` and the functions around it: the per-joint distance, the
 //! all-joint baseline, the explanation of a comparison, the tree's joint order and its Graphviz.
 
+use pgrx::iter::TableIterator;
 use pgrx::prelude::*;
 use pgrx::JsonB;
 use serde_json::json;
@@ -13,6 +14,21 @@ use crate::method::features_view::FeaturesView;
 use crate::method::joint_distance::joint_distance;
 use crate::method::skeleton::{coded_slot, joint_index, CODED_JOINT_COUNT, JOINT_NAMES, ROOT};
 
+thread_local! {
+    /// Exact `<~>` evaluations and index bounds computed by this backend (for benchmarks).
+    static COUNTS: std::cell::Cell<(i64, i64)> = const { std::cell::Cell::new((0, 0)) };
+}
+
+pub fn count_bound() {
+    COUNTS.with(|c| c.set((c.get().0, c.get().1 + 1)));
+}
+
+#[pg_extern(volatile, parallel_safe, sql = false)]
+fn motion_similarity_counters(
+) -> TableIterator<'static, (name!(evaluations, i64), name!(index_bounds, i64))> {
+    TableIterator::once(COUNTS.with(|c| c.get()))
+}
+
 fn view(bytes: &[u8]) -> FeaturesView<'_> {
     FeaturesView::parse(bytes).or_raise()
 }
@@ -20,6 +36,7 @@ fn view(bytes: &[u8]) -> FeaturesView<'_> {
 #[pg_extern(immutable, strict, parallel_safe, sql = false)]
 fn motion_similarity(a: &[u8], b: &[u8], fcinfo: pg_sys::FunctionCallInfo) -> f64 {
     let model = statement_model(fcinfo);
+    COUNTS.with(|c| c.set((c.get().0 + 1, c.get().1)));
     crate::method::cascade::score(&model.model, &view(a), &view(b)).or_raise()
 }
 

@@ -35,3 +35,8 @@ pgrx::extension_sql_file!(
     name = "default_model",
     requires = ["retrain"]
 );
+pgrx::extension_sql_file!(
+    "../../sql/gist.sql",
+    name = "gist",
+    requires = ["similarity"]
+);

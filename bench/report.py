@@ -1,0 +1,112 @@
+#!/usr/bin/env python3
+"""Turns bench/results/retrieval.json (and similarity_sql.json where present) into
+bench/results/retrieval.md and PNG plots beside it.
+
+    .venv/bin/python bench/report.py
+"""
+
+import json
+import pathlib
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+RESULTS = pathlib.Path(__file__).resolve().parent / "results"
+METHODS = [("Cascade", "cascade (tree + trajectory)"), ("AllJoint", "weighted all-joint"),
+           ("PositionDtw", "DTW on positions"), ("Embedding", "32-frame embedding, L2")]
+
+
+def split_of(fold):
+    return fold["name"].split(":")[0]
+
+
+def mean(values):
+    values = list(values)
+    return sum(values) / len(values) if values else float("nan")
+
+
+def main():
+    r = json.loads((RESULTS / "retrieval.json").read_text())
+    folds = r["folds"]
+    splits = sorted({split_of(f) for f in folds}, reverse=True)
+    lines = ["# Retrieval quality and speed", "",
+             f"Command: `{r['command']}` ({r['total_seconds']:.0f} s; quality on {r['threads_for_quality']} threads, "
+             f"timing on one thread over {r['timing_queries']} queries).",
+             f"Tree parameters: {json.dumps(r['params'])}.", "",
+             "Splits: HDM05 leave-one-actor-out (queries from one actor, gallery and training from the other two, each",
+             "actor in turn; 120 fps resampled to 30 for every method); Bandai-2 cross-style (queries in style `normal`,",
+             "gallery and training from the other six styles).", "", "## Quality (mean over folds)", "",
+             "| split | method | P@1 | P@10 | mAP |", "|---|---|---|---|---|"]
+    summary = {}
+    for split in splits:
+        fs = [f for f in folds if split_of(f) == split]
+        for key, label in METHODS:
+            if key not in fs[0]["quality"]:
+                continue
+            q = {m: mean(f["quality"][key][m] for f in fs) for m in ("p_at_1", "p_at_10", "map")}
+            summary[(split, key)] = q
+            lines.append(f"| {split} | {label} | {q['p_at_1']:.3f} | {q['p_at_10']:.3f} | {q['map']:.3f} |")
+    lines += ["", "## Per fold", "", "| fold | queries x gallery | tree leaves | held-out accuracy | joints compared per candidate (of 16) | share the tree calls similar | mAP cascade | all-joint | DTW | embedding |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+    for f in folds:
+        q = f["quality"]
+        lines.append(f"| {f['name']} | {f['queries']} x {f['gallery']} | {f['tree_leaves']} | {f['held_out_accuracy']:.3f} | "
+                     f"{f['cascade_joint_comparisons']:.2f} | {f['cascade_accepted_share']:.3f} | {q['Cascade']['map']:.3f} | "
+                     f"{q['AllJoint']['map']:.3f} | {q.get('PositionDtw', {}).get('map', float('nan')):.3f} | {q['Embedding']['map']:.3f} |")
+    lines += ["", "## Recall and precision of the set the tree calls similar, per class (the paper's Table 3)", "",
+              "| fold | class | recall | precision |", "|---|---|---|---|"]
+    for f in folds:
+        for c in f["accepted_recall"]:
+            lines.append(f"| {f['name']} | {c} | {f['accepted_recall'][c]:.2f} | {f['accepted_precision'][c]:.2f} |")
+    lines += ["", "## Speed: seconds per query over N gallery clips, one thread, same run (the paper's Table 2)", "",
+              "| fold | N | cascade | all-joint | DTW on positions | embedding | all-joint / cascade | DTW / cascade |",
+              "|---|---|---|---|---|---|---|---|"]
+    for name, by_n in r["seconds_per_query"].items():
+        for n, t in sorted(by_n.items(), key=lambda kv: int(kv[0])):
+            lines.append(f"| {name} | {n} | {t['Cascade'] * 1e3:.2f} ms | {t['AllJoint'] * 1e3:.2f} ms | "
+                         f"{t['PositionDtw'] * 1e3:.2f} ms | {t['Embedding'] * 1e3:.2f} ms | "
+                         f"{t['AllJoint'] / t['Cascade']:.1f} | {t['PositionDtw'] / t['Cascade']:.1f} |")
+    sql = RESULTS / "similarity_sql.json"
+    if sql.exists():
+        s = json.loads(sql.read_text())
+        lines += ["", "## Speed inside Postgres: `ORDER BY ... LIMIT 10`, milliseconds per query, one core", "",
+                  f"Command: `{s['command']}` on table `{s['table']}`.", "",
+                  "| N | `<~>` (cascade) | `motion_distance_all` | ratio |", "|---|---|---|---|"]
+        for g in s["galleries"]:
+            lines.append(f"| {g['n']} | {g['cascade_ms']} | {g['all_joint_ms']} | {g['all_joint_over_cascade']} |")
+    lines += ["", "![mAP per split and method](retrieval_map.png)", "", "![seconds per query against N](retrieval_speed.png)", ""]
+    (RESULTS / "retrieval.md").write_text("\n".join(lines))
+
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    width = 0.2
+    for k, (key, label) in enumerate(METHODS):
+        xs = [i + (k - 1.5) * width for i in range(len(splits))]
+        ys = [summary.get((s, key), {}).get("map", 0) for s in splits]
+        ax.bar(xs, ys, width, label=label)
+    ax.set_xticks(range(len(splits)), splits)
+    ax.set_ylabel("mAP")
+    ax.set_ylim(0, 1)
+    ax.legend(fontsize=8, loc="lower right")
+    ax.set_title("Retrieval quality, honest splits")
+    fig.tight_layout()
+    fig.savefig(RESULTS / "retrieval_map.png", dpi=110)
+
+    fig, axes = plt.subplots(1, len(r["seconds_per_query"]), figsize=(7, 3.2), squeeze=False)
+    for ax, (name, by_n) in zip(axes[0], r["seconds_per_query"].items()):
+        ns = sorted(by_n, key=int)
+        for key, label in METHODS:
+            ax.plot([int(n) for n in ns], [by_n[n][key] * 1e3 for n in ns], marker="o", label=label)
+        ax.set_xlabel("gallery clips N")
+        ax.set_ylabel("ms per query")
+        ax.set_yscale("log")
+        ax.set_title(name, fontsize=9)
+    axes[0][0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(RESULTS / "retrieval_speed.png", dpi=110)
+    print(f"wrote {RESULTS / 'retrieval.md'}")
+
+
+if __name__ == "__main__":
+    main()

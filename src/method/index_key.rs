@@ -1,0 +1,277 @@
+//! The key of the GiST index over `motion_features`: a box around the trajectories below an index
+//! entry, per trajectory sample and coordinate (min and max), and the lower bound of `<~>` that
+//! the box gives.
+//!
+//! The key depends on no model, so a retrain never invalidates an index. Its bound holds under
+//! every tree: a pair the tree accepts scores `T / (1 + T)` with `T` the trajectory DTW, a pair it
+//! rejects scores at least 1 (see `cascade`), so `min(f(LB_T), 1)` is a lower bound of the score
+//! for every value inside the box, where `LB_T` bounds `T` from below: along any warping path each
+//! query sample `i` meets some sample `j` of the candidate with `|i - j| <= band`, and its cost is
+//! at least the squared distance from the query sample to the union of the boxes of those `j`.
+//!
+//! Layout (little-endian): u16 key version (1), u16 samples S, u16 coordinates W, u16 reserved
+//! (0), then S x W minima (i8) and S x W maxima (i8). A key with S = 0 covers everything (a value
+//! in format 1 has no trajectory to bound).
+
+use super::features_view::FeaturesView;
+use super::joint_distance::TRAJECTORY_BAND;
+use super::trajectory::SAMPLE_WIDTH;
+
+pub const KEY_VERSION: u16 = 1;
+const HEADER: usize = 8;
+
+/// A decoded key.
+#[derive(Clone, Debug, PartialEq)]
+pub struct IndexKey {
+    pub samples: usize,
+    pub min: Vec<i8>,
+    pub max: Vec<i8>,
+}
+
+impl IndexKey {
+    /// The key that covers everything.
+    pub fn everything() -> Self {
+        IndexKey {
+            samples: 0,
+            min: Vec::new(),
+            max: Vec::new(),
+        }
+    }
+
+    /// The key of one value: a box of zero size around its trajectory.
+    pub fn of(value: &FeaturesView) -> Self {
+        if !value.has_trajectory() {
+            return Self::everything();
+        }
+        let t = value.trajectory();
+        IndexKey {
+            samples: t.len() / SAMPLE_WIDTH,
+            min: t.to_vec(),
+            max: t.to_vec(),
+        }
+    }
+
+    pub fn covers_everything(&self) -> bool {
+        self.samples == 0
+    }
+
+    pub fn encode(&self) -> Vec<u8> {
+        let mut out = Vec::with_capacity(HEADER + 2 * self.min.len());
+        out.extend_from_slice(&KEY_VERSION.to_le_bytes());
+        out.extend_from_slice(&(self.samples as u16).to_le_bytes());
+        out.extend_from_slice(&(SAMPLE_WIDTH as u16).to_le_bytes());
+        out.extend_from_slice(&0u16.to_le_bytes());
+        out.extend(self.min.iter().map(|&v| v as u8));
+        out.extend(self.max.iter().map(|&v| v as u8));
+        out
+    }
+
+    /// Decodes a key; anything malformed reads as the key that covers everything, which keeps
+    /// every answer correct (only slower).
+    pub fn decode(bytes: &[u8]) -> Self {
+        let u16_at = |o: usize| u16::from_le_bytes([bytes[o], bytes[o + 1]]) as usize;
+        if bytes.len() < HEADER || u16_at(0) != KEY_VERSION as usize || u16_at(4) != SAMPLE_WIDTH {
+            return Self::everything();
+        }
+        let samples = u16_at(2);
+        let n = samples * SAMPLE_WIDTH;
+        if samples == 0 || bytes.len() != HEADER + 2 * n {
+            return Self::everything();
+        }
+        let as_i8 = |s: &[u8]| s.iter().map(|&b| b as i8).collect::<Vec<i8>>();
+        IndexKey {
+            samples,
+            min: as_i8(&bytes[HEADER..HEADER + n]),
+            max: as_i8(&bytes[HEADER + n..]),
+        }
+    }
+
+    /// The smallest key covering both.
+    pub fn union(&self, other: &IndexKey) -> IndexKey {
+        if self.covers_everything() || other.covers_everything() || self.samples != other.samples {
+            return Self::everything();
+        }
+        IndexKey {
+            samples: self.samples,
+            min: self
+                .min
+                .iter()
+                .zip(&other.min)
+                .map(|(a, b)| *a.min(b))
+                .collect(),
+            max: self
+                .max
+                .iter()
+                .zip(&other.max)
+                .map(|(a, b)| *a.max(b))
+                .collect(),
+        }
+    }
+
+    /// Sum of the box's widths: how much the key spreads.
+    pub fn spread(&self) -> f64 {
+        if self.covers_everything() {
+            return f64::INFINITY;
+        }
+        self.min
+            .iter()
+            .zip(&self.max)
+            .map(|(a, b)| (*b as i32 - *a as i32) as f64)
+            .sum()
+    }
+
+    /// How much covering `other` too would widen this key (GiST's penalty).
+    pub fn growth(&self, other: &IndexKey) -> f64 {
+        if self.covers_everything() {
+            return 0.0;
+        }
+        let grown = self.union(other);
+        if grown.covers_everything() {
+            return f64::INFINITY;
+        }
+        grown.spread() - self.spread()
+    }
+
+    /// A lower bound of the trajectory DTW between `query` and any value inside the key, in body
+    /// scales (0 where nothing can be bounded).
+    pub fn trajectory_lower_bound(&self, query: &FeaturesView) -> f64 {
+        let t = query.trajectory();
+        if self.covers_everything() || t.len() != self.samples * SAMPLE_WIDTH {
+            return 0.0;
+        }
+        let n = self.samples;
+        let mut total = 0u64;
+        for i in 0..n {
+            let lo = i.saturating_sub(TRAJECTORY_BAND);
+            let hi = (i + TRAJECTORY_BAND).min(n - 1);
+            for k in 0..SAMPLE_WIDTH {
+                let (mut mn, mut mx) = (i8::MAX, i8::MIN);
+                for j in lo..=hi {
+                    mn = mn.min(self.min[j * SAMPLE_WIDTH + k]);
+                    mx = mx.max(self.max[j * SAMPLE_WIDTH + k]);
+                }
+                let q = t[i * SAMPLE_WIDTH + k];
+                let gap = if q < mn {
+                    mn as i32 - q as i32
+                } else if q > mx {
+                    q as i32 - mx as i32
+                } else {
+                    0
+                };
+                total += (gap * gap) as u64;
+            }
+        }
+        (total as f64 / n as f64).sqrt() * query.trajectory_quantum as f64
+    }
+
+    /// A lower bound of `query <~> v` for every value `v` inside the key, under any model.
+    pub fn score_lower_bound(&self, query: &FeaturesView) -> f64 {
+        let t = self.trajectory_lower_bound(query);
+        (t / (1.0 + t)).min(1.0)
+    }
+}
+
+/// Splits keys into two groups for a GiST page split (Guttman's quadratic split): the two keys
+/// that would waste most space together seed the groups, then each other key joins the group it
+/// widens least. Returns the indices of each group, both non-empty.
+pub fn pick_split(keys: &[IndexKey]) -> (Vec<usize>, Vec<usize>) {
+    let n = keys.len();
+    if n < 2 {
+        return ((0..n).collect(), Vec::new());
+    }
+    let (mut seed_a, mut seed_b, mut worst) = (0, 1, f64::NEG_INFINITY);
+    for a in 0..n {
+        for b in a + 1..n {
+            let waste = keys[a].union(&keys[b]).spread() - keys[a].spread() - keys[b].spread();
+            let waste = if waste.is_nan() { f64::INFINITY } else { waste };
+            if waste > worst {
+                (seed_a, seed_b, worst) = (a, b, waste);
+            }
+        }
+    }
+    let (mut left, mut right) = (vec![seed_a], vec![seed_b]);
+    let (mut left_key, mut right_key) = (keys[seed_a].clone(), keys[seed_b].clone());
+    for (i, key) in keys.iter().enumerate() {
+        if i == seed_a || i == seed_b {
+            continue;
+        }
+        let (gl, gr) = (left_key.growth(key), right_key.growth(key));
+        if gl < gr || (gl == gr && left.len() <= right.len()) {
+            left.push(i);
+            left_key = left_key.union(key);
+        } else {
+            right.push(i);
+            right_key = right_key.union(key);
+        }
+    }
+    (left, right)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::method::features::MotionFeatures;
+    use crate::method::joint_distance::trajectory_distance;
+    use crate::method::test_poses::walk_clip;
+
+    fn view(seed: u64, frames: usize) -> FeaturesView<'static> {
+        FeaturesView::owned(
+            MotionFeatures::compute(&walk_clip(frames, 30.0, seed), 30.0, Default::default())
+                .unwrap(),
+        )
+    }
+
+    #[test]
+    fn the_bound_never_exceeds_the_trajectory_distance() {
+        let values: Vec<_> = (0..12).map(|s| view(s, 40 + 5 * s as usize)).collect();
+        let keys: Vec<IndexKey> = values.iter().map(IndexKey::of).collect();
+        let all = keys
+            .iter()
+            .skip(1)
+            .fold(keys[0].clone(), |acc, k| acc.union(k));
+        for q in &values {
+            for (v, k) in values.iter().zip(&keys) {
+                let t = trajectory_distance(q.trajectory(), v.trajectory(), q.trajectory_quantum);
+                assert!(k.trajectory_lower_bound(q) <= t + 1e-9);
+                assert!(all.trajectory_lower_bound(q) <= t + 1e-9);
+            }
+            // A value's own key bounds its distance to itself by 0.
+            assert_eq!(IndexKey::of(q).trajectory_lower_bound(q), 0.0);
+        }
+    }
+
+    #[test]
+    fn keys_round_trip_and_damage_covers_everything() {
+        let k = IndexKey::of(&view(1, 50));
+        assert_eq!(IndexKey::decode(&k.encode()), k);
+        assert!(IndexKey::decode(&[1, 2, 3]).covers_everything());
+        let mut bytes = k.encode();
+        bytes.pop();
+        assert!(IndexKey::decode(&bytes).covers_everything());
+    }
+
+    #[test]
+    fn a_split_separates_distinct_groups() {
+        let near: Vec<IndexKey> = (0..3).map(|s| IndexKey::of(&view(s, 60))).collect();
+        let mut far = view(7, 60);
+        // A second group: the same walk scaled up in the trajectory by hand.
+        let shifted: Vec<i8> = far
+            .trajectory()
+            .iter()
+            .map(|v| v.saturating_add(60))
+            .collect();
+        far = FeaturesView::owned(MotionFeatures {
+            trajectory: shifted,
+            ..MotionFeatures::compute(&walk_clip(60, 30.0, 7), 30.0, Default::default()).unwrap()
+        });
+        let mut keys = near.clone();
+        keys.push(IndexKey::of(&far));
+        keys.push(IndexKey::of(&far).union(&IndexKey::of(&far)));
+        let (l, r) = pick_split(&keys);
+        assert!(!l.is_empty() && !r.is_empty());
+        let group_of = |i: usize| l.contains(&i);
+        assert_eq!(group_of(0), group_of(1));
+        assert_eq!(group_of(1), group_of(2));
+        assert_ne!(group_of(0), group_of(3));
+    }
+}
