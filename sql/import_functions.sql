@@ -24,3 +24,8 @@ CREATE FUNCTION motion_features_trigger() RETURNS trigger
     LANGUAGE c AS 'MODULE_PATHNAME', 'motion_features_trigger_wrapper';
 COMMENT ON FUNCTION motion_features_trigger() IS
     'BEFORE INSERT OR UPDATE ... FOR EACH ROW EXECUTE FUNCTION motion_features_trigger(''joints column'', ''fps column'', ''features column''): computes the features column from the joint array and frame rate on insert and whenever either changes; bad input rejects the row.';
+
+CREATE FUNCTION motion_variation(joints real[], seed bigint, mirror boolean DEFAULT false) RETURNS real[]
+    IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_variation_wrapper';
+COMMENT ON FUNCTION motion_variation(real[], bigint, boolean) IS
+    'A documented variation of a clip, label kept: a smooth time warp (the middle moves by up to a tenth of the clip), noise of 1% of the body scale, and a left/right mirror if asked. The same seed gives the same variation. For growing test and benchmark libraries.';

@@ -5,6 +5,8 @@
 #   tools/cluster.sh status   is it running, and where
 #   tools/cluster.sh psql     open psql on the database (extra arguments go to psql)
 #   tools/cluster.sh env      print the PG* variables, for `eval "$(tools/cluster.sh env)"`
+#   tools/cluster.sh crash    stop it as a crash would (immediate shutdown, no checkpoint) and start
+#                             it again, so that it recovers from its WAL (the tests use it)
 set -euo pipefail
 source "$(dirname "$0")/env.sh"
 
@@ -49,7 +51,10 @@ case "${1:-status}" in
     start ;;
   status)
     if running; then say "running: data $PGM_DATA, socket $PGM_SOCKET, port $PGM_PORT, database $PGM_DB"; else say "not running (data $PGM_DATA)"; exit 3; fi ;;
+  crash)
+    as_server_user "$PG_BIN/pg_ctl" -D "$PGM_DATA" -m immediate -w stop >/dev/null
+    start ;;
   psql) shift; exec "$PG_BIN/psql" "$@" ;;
   env) printf 'export PGHOST=%q PGPORT=%q PGUSER=%q PGDATABASE=%q\n' "$PGHOST" "$PGPORT" "$PGUSER" "$PGDATABASE" ;;
-  *) echo "usage: $0 start|stop|restart|status|psql|env" >&2; exit 2 ;;
+  *) echo "usage: $0 start|stop|restart|status|psql|env|crash" >&2; exit 2 ;;
 esac

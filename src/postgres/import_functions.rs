@@ -55,3 +55,20 @@ fn motion_resample(joints: Array<'_, f32>, from_fps: f32, to_fps: f32) -> RealAr
         }
     }
 }
+
+#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+fn motion_variation(joints: Array<'_, f32>, seed: i64, mirror: bool) -> RealArray {
+    let (values, rank) = joint_values(joints);
+    crate::method::features::check_finite(&values).or_raise();
+    let out = crate::method::augment::variation(&values, seed as u64, mirror);
+    let width = crate::method::skeleton::VALUES_PER_FRAME;
+    if rank == 3 {
+        RealArray::joints(out)
+    } else {
+        let frames = (out.len() / width) as i32;
+        RealArray {
+            values: out,
+            dims: vec![frames, width as i32],
+        }
+    }
+}

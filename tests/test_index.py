@@ -1,0 +1,146 @@
+"""The GiST index for ORDER BY features <~> q LIMIT k: the same answers as a sequential scan,
+through inserts, updates, deletes, VACUUM, REINDEX, CREATE INDEX CONCURRENTLY, a retrain and a
+crash; used by the planner, also under WHERE filters."""
+
+import subprocess
+import sys
+
+import psycopg
+import pytest
+
+from conftest import ROOT
+
+sys.path.insert(0, str(ROOT / "tools"))
+import generate_motions  # noqa: E402
+import load_motions  # noqa: E402
+
+K = 10
+
+
+@pytest.fixture(scope="module")
+def library(database, tmp_path_factory):
+    """Generated clips plus variations (time warp, noise, mirror; label kept): about 360 rows."""
+    folder = generate_motions.generate(tmp_path_factory.mktemp("idx"), per_class=10, seed=23)
+    with psycopg.connect(dbname=database, autocommit=True) as c:
+        c.execute("DROP TABLE IF EXISTS idx_src, idx")
+        load_motions.load(c, [folder], table="idx_src", labels=[folder / "labels.tsv"], out=open(folder / "log", "w"))
+        c.execute("CREATE TABLE idx (id bigserial PRIMARY KEY, label text, joints real[], fps real, features motion_features)")
+        c.execute("CREATE TRIGGER fill BEFORE INSERT OR UPDATE ON idx FOR EACH ROW "
+                  "EXECUTE FUNCTION motion_features_trigger('joints', 'fps', 'features')")
+        c.execute("INSERT INTO idx (label, joints, fps) SELECT label, joints, fps FROM idx_src")
+        c.execute("INSERT INTO idx (label, joints, fps) SELECT label, motion_variation(joints, v, v % 2 = 0), fps"
+                  " FROM idx_src, generate_series(1, 5) v")
+        c.execute("CREATE INDEX idx_features ON idx USING gist (features)")
+        c.execute("ANALYZE idx")
+    yield
+    with psycopg.connect(dbname=database, autocommit=True) as c:
+        c.execute("DROP TABLE IF EXISTS idx_src, idx")
+        c.execute("DELETE FROM motion.models WHERE model_id > 1")
+        c.execute("SELECT motion.activate_model(1)")
+
+
+QUERY = ("SELECT id, features <~> (SELECT features FROM idx_src WHERE id = %s) AS d FROM idx {where}"
+         " ORDER BY d LIMIT %s")
+
+
+def nearest(conn, qid, index, where="", k=K):
+    conn.execute(f"SET enable_indexscan = {'on' if index else 'off'}")
+    conn.execute(f"SET enable_bitmapscan = {'on' if index else 'off'}")
+    try:
+        return conn.execute(QUERY.format(where=where), (qid, k)).fetchall()
+    finally:
+        conn.execute("RESET enable_indexscan")
+        conn.execute("RESET enable_bitmapscan")
+
+
+def assert_same_answers(conn, queries, where=""):
+    for qid in queries:
+        a, b = nearest(conn, qid, True, where), nearest(conn, qid, False, where)
+        assert [d for _, d in a] == [d for _, d in b], qid
+        # Ties aside, the same ids in the same order.
+        by_score = lambda rows: sorted((d, i) for i, d in rows)  # noqa: E731
+        cutoff = a[-1][1] if a else None
+        assert [x for x in by_score(a) if x[0] != cutoff] == [x for x in by_score(b) if x[0] != cutoff], qid
+
+
+def queries(conn, n=60):
+    # Queries are the source clips (they stay put while the indexed table changes).
+    return [r[0] for r in conn.execute("SELECT id FROM idx_src ORDER BY md5(id::text) LIMIT %s", (n,))]
+
+
+def test_the_planner_uses_the_index_for_knn(conn, library):
+    plan = "\n".join(r[0] for r in conn.execute("EXPLAIN " + QUERY.format(where="") % (1, K)))
+    assert "Index Scan using idx_features" in plan and "Order By: (features <~> $0)" in plan, plan
+
+
+def test_index_answers_equal_a_sequential_scan(conn, library):
+    assert_same_answers(conn, queries(conn, 60))
+
+
+def test_the_index_computes_fewer_exact_distances(conn, library):
+    total = conn.execute("SELECT count(*) FROM idx").fetchone()[0]
+    before = conn.execute("SELECT evaluations FROM motion_similarity_counters()").fetchone()[0]
+    qs = queries(conn, 20)
+    for qid in qs:
+        nearest(conn, qid, True)
+    after = conn.execute("SELECT evaluations FROM motion_similarity_counters()").fetchone()[0]
+    per_query = (after - before) / len(qs)
+    assert per_query < total / 2, (per_query, total)
+
+
+def test_filters_still_return_k_rows(conn, library):
+    # A filter that keeps most rows: the planner still takes the index.
+    plan = "\n".join(r[0] for r in conn.execute("EXPLAIN " + QUERY.format(where="WHERE label <> 'wave'") % (1, K)))
+    assert "idx_features" in plan, plan
+    assert_same_answers(conn, queries(conn, 20), "WHERE label <> 'wave'")
+    # A selective one, through the index (forced): the scan goes on until k rows pass.
+    kicks = conn.execute("SELECT count(*) FROM idx WHERE label = 'kick'").fetchone()[0]
+    assert kicks >= K
+    conn.execute("SET enable_seqscan = off")
+    try:
+        plan = "\n".join(r[0] for r in conn.execute("EXPLAIN " + QUERY.format(where="WHERE label = 'kick'") % (1, K)))
+        assert "idx_features" in plan, plan
+        for qid in queries(conn, 20):
+            rows = nearest(conn, qid, True, "WHERE label = 'kick'")
+            assert len(rows) == K
+        # Asking for more than qualify gives every qualifying row.
+        assert len(nearest(conn, 1, True, "WHERE label = 'kick'", k=kicks + 50)) == kicks
+    finally:
+        conn.execute("RESET enable_seqscan")
+    assert_same_answers(conn, queries(conn, 20), "WHERE label = 'kick'")
+
+
+def test_answers_stay_exact_through_updates_deletes_and_vacuum(conn, library):
+    conn.execute("DELETE FROM idx WHERE id % 7 = 3")
+    conn.execute("UPDATE idx SET joints = motion_variation(joints, id, false) WHERE id % 11 = 5")
+    conn.execute("INSERT INTO idx (label, joints, fps) SELECT label, motion_variation(joints, 99, true), fps FROM idx_src LIMIT 30")
+    assert_same_answers(conn, queries(conn, 40))
+    conn.execute("VACUUM idx")
+    assert_same_answers(conn, queries(conn, 40))
+
+
+def test_answers_stay_exact_after_reindex_and_a_concurrent_build(conn, library):
+    conn.execute("REINDEX INDEX idx_features")
+    assert_same_answers(conn, queries(conn, 30))
+    conn.execute("DROP INDEX idx_features")
+    conn.execute("CREATE INDEX CONCURRENTLY idx_features ON idx USING gist (features)")
+    assert conn.execute("SELECT indisvalid FROM pg_index WHERE indexrelid = 'idx_features'::regclass").fetchone()[0]
+    assert_same_answers(conn, queries(conn, 30))
+
+
+def test_answers_stay_exact_after_a_retrain(conn, library):
+    conn.execute("CALL motion_retrain('idx', 'features', 'label', pairs => 800, min_leaf => 10, seed => 3)")
+    assert_same_answers(conn, queries(conn, 60))
+    # A retrain never touches the index: its keys hold no model.
+    plan = "\n".join(r[0] for r in conn.execute("EXPLAIN " + QUERY.format(where="") % (1, K)))
+    assert "idx_features" in plan
+
+
+def test_answers_stay_exact_after_a_crash(database, library):
+    with psycopg.connect(dbname=database, autocommit=True) as c:
+        c.execute("INSERT INTO idx (label, joints, fps) SELECT label, motion_variation(joints, 7, false), fps FROM idx_src LIMIT 40")
+    # The last inserts live only in the WAL when the server dies.
+    subprocess.run(["bash", str(ROOT / "tools" / "cluster.sh"), "crash"], check=True, capture_output=True)
+    with psycopg.connect(dbname=database, autocommit=True) as c:
+        assert c.execute("SELECT count(*) FROM idx").fetchone()[0] > 0
+        assert_same_answers(c, queries(c, 40))
