@@ -27,7 +27,7 @@ def main():
     args = ap.parse_args()
     out = {"command": "python bench/similarity_sql.py " + " ".join(f"--{k} {v}" for k, v in vars(args).items()),
            "table": args.table, "galleries": []}
-    with psycopg.connect(autocommit=True) as conn:
+    with psycopg.connect(autocommit=True, prepare_threshold=None) as conn:
         conn.execute("SET max_parallel_workers_per_gather = 0")  # one core, as the paper measured
         total = conn.execute(f"SELECT count(*) FROM {args.table}").fetchone()[0]
         # Queries: every k-th clip; galleries: a fixed random sample of the others.

@@ -3,14 +3,15 @@
 
 CREATE FUNCTION motion_joint_distance(a motion_features, b motion_features, joint text)
     RETURNS double precision
-    IMMUTABLE STRICT PARALLEL SAFE COST 200 LANGUAGE c AS 'MODULE_PATHNAME', 'motion_joint_distance_wrapper';
+    IMMUTABLE STRICT PARALLEL SAFE COST 25 LANGUAGE c AS 'MODULE_PATHNAME', 'motion_joint_distance_wrapper';
 COMMENT ON FUNCTION motion_joint_distance(motion_features, motion_features, text) IS
     'Distance of one joint of two motions, in [0, 1]: banded DTW over the joint''s space codes (Hamming cost) and its space transformation speed, blended with banded DTW over the joint''s body-normalised trajectory.';
 
--- COST: a comparison takes a few microseconds, about a thousand times a plain operator's
--- cpu_operator_cost; saying so lets the planner weigh index and parallel plans honestly.
+-- COST: a comparison takes 3-5 microseconds, some 150 times a plain operator (cpu_operator_cost);
+-- saying so lets the planner weigh index and parallel plans honestly (1000 overstated it enough
+-- to make every scan of a few thousand rows pay for JIT compilation).
 CREATE FUNCTION motion_similarity(a motion_features, b motion_features) RETURNS double precision
-    STABLE STRICT PARALLEL SAFE COST 1000 LANGUAGE c AS 'MODULE_PATHNAME', 'motion_similarity_wrapper';
+    STABLE STRICT PARALLEL SAFE COST 150 LANGUAGE c AS 'MODULE_PATHNAME', 'motion_similarity_wrapper';
 COMMENT ON FUNCTION motion_similarity(motion_features, motion_features) IS
     'The cascaded comparison behind <~>: walks the active model''s tree comparing only the joints on the path; a pair the tree calls similar scores trajectory DTW T as T/(1+T) in [0,1), a rejected pair 1 + (1 - leaf share) + mean path distance in [1,3]. Lower = more similar.';
 
@@ -22,12 +23,12 @@ COMMENT ON OPERATOR <~> (motion_features, motion_features) IS
     'Cascaded motion similarity under the active model: lower = more similar; ORDER BY features <~> query LIMIT k.';
 
 CREATE FUNCTION motion_distance_all(a motion_features, b motion_features) RETURNS double precision
-    STABLE STRICT PARALLEL SAFE COST 2000 LANGUAGE c AS 'MODULE_PATHNAME', 'motion_distance_all_wrapper';
+    STABLE STRICT PARALLEL SAFE COST 400 LANGUAGE c AS 'MODULE_PATHNAME', 'motion_distance_all_wrapper';
 COMMENT ON FUNCTION motion_distance_all(motion_features, motion_features) IS
     'The paper''s weighted all-joint baseline: sum of w_j * motion_joint_distance over all 16 joints / sum of w_j, weights from the active model. For comparisons with <~>.';
 
 CREATE FUNCTION motion_explain(a motion_features, b motion_features) RETURNS jsonb
-    STABLE STRICT PARALLEL SAFE COST 1000 LANGUAGE c AS 'MODULE_PATHNAME', 'motion_explain_wrapper';
+    STABLE STRICT PARALLEL SAFE COST 150 LANGUAGE c AS 'MODULE_PATHNAME', 'motion_explain_wrapper';
 COMMENT ON FUNCTION motion_explain(motion_features, motion_features) IS
     'Why a <~> b is what it is: every node visited (joint, distance, threshold, branch), the leaf, the trajectory distance where paid, the score, and the joints never compared.';
 

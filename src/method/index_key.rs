@@ -9,9 +9,13 @@
 //! query sample `i` meets some sample `j` of the candidate with `|i - j| <= band`, and its cost is
 //! at least the squared distance from the query sample to the union of the boxes of those `j`.
 //!
-//! Layout (little-endian): u16 key version (1), u16 samples S, u16 coordinates W, u16 reserved
-//! (0), then S x W minima (i8) and S x W maxima (i8). A key with S = 0 covers everything (a value
-//! in format 1 has no trajectory to bound).
+//! Time is pooled: each box covers `POOL` consecutive trajectory samples, which keeps a key under
+//! the 512 bytes past which Postgres compresses index tuples (a key decompressed at every visit
+//! cost more than the looser bound).
+//!
+//! Layout (little-endian): u16 key version (1), u16 pooled samples S, u16 coordinates W, u16
+//! samples per pool P, then S x W minima (i8) and S x W maxima (i8). A key with S = 0 covers
+//! everything (a value in format 1 has no trajectory to bound).
 
 use super::features_view::FeaturesView;
 use super::joint_distance::TRAJECTORY_BAND;
@@ -19,6 +23,8 @@ use super::trajectory::SAMPLE_WIDTH;
 
 pub const KEY_VERSION: u16 = 1;
 const HEADER: usize = 8;
+/// Trajectory samples a box covers: 16 samples pool into 4 boxes, 416 bytes a key.
+pub const POOL: usize = 4;
 
 /// A decoded key.
 #[derive(Clone, Debug, PartialEq)]
@@ -44,10 +50,21 @@ impl IndexKey {
             return Self::everything();
         }
         let t = value.trajectory();
+        let n = t.len() / SAMPLE_WIDTH;
+        let pooled = n.div_ceil(POOL);
+        let mut min = vec![i8::MAX; pooled * SAMPLE_WIDTH];
+        let mut max = vec![i8::MIN; pooled * SAMPLE_WIDTH];
+        for i in 0..n {
+            for k in 0..SAMPLE_WIDTH {
+                let (p, v) = ((i / POOL) * SAMPLE_WIDTH + k, t[i * SAMPLE_WIDTH + k]);
+                min[p] = min[p].min(v);
+                max[p] = max[p].max(v);
+            }
+        }
         IndexKey {
-            samples: t.len() / SAMPLE_WIDTH,
-            min: t.to_vec(),
-            max: t.to_vec(),
+            samples: pooled,
+            min,
+            max,
         }
     }
 
@@ -60,7 +77,7 @@ impl IndexKey {
         out.extend_from_slice(&KEY_VERSION.to_le_bytes());
         out.extend_from_slice(&(self.samples as u16).to_le_bytes());
         out.extend_from_slice(&(SAMPLE_WIDTH as u16).to_le_bytes());
-        out.extend_from_slice(&0u16.to_le_bytes());
+        out.extend_from_slice(&(POOL as u16).to_le_bytes());
         out.extend(self.min.iter().map(|&v| v as u8));
         out.extend(self.max.iter().map(|&v| v as u8));
         out
@@ -70,7 +87,11 @@ impl IndexKey {
     /// every answer correct (only slower).
     pub fn decode(bytes: &[u8]) -> Self {
         let u16_at = |o: usize| u16::from_le_bytes([bytes[o], bytes[o + 1]]) as usize;
-        if bytes.len() < HEADER || u16_at(0) != KEY_VERSION as usize || u16_at(4) != SAMPLE_WIDTH {
+        if bytes.len() < HEADER
+            || u16_at(0) != KEY_VERSION as usize
+            || u16_at(4) != SAMPLE_WIDTH
+            || u16_at(6) != POOL
+        {
             return Self::everything();
         }
         let samples = u16_at(2);
@@ -136,14 +157,15 @@ impl IndexKey {
     /// scales (0 where nothing can be bounded).
     pub fn trajectory_lower_bound(&self, query: &FeaturesView) -> f64 {
         let t = query.trajectory();
-        if self.covers_everything() || t.len() != self.samples * SAMPLE_WIDTH {
+        let n = t.len() / SAMPLE_WIDTH;
+        if self.covers_everything() || n.div_ceil(POOL) != self.samples {
             return 0.0;
         }
-        let n = self.samples;
         let mut total = 0u64;
         for i in 0..n {
-            let lo = i.saturating_sub(TRAJECTORY_BAND);
-            let hi = (i + TRAJECTORY_BAND).min(n - 1);
+            // The boxes of every candidate sample the query sample may meet.
+            let lo = i.saturating_sub(TRAJECTORY_BAND) / POOL;
+            let hi = (i + TRAJECTORY_BAND).min(n - 1) / POOL;
             for k in 0..SAMPLE_WIDTH {
                 let (mut mn, mut mx) = (i8::MAX, i8::MIN);
                 for j in lo..=hi {
@@ -171,9 +193,11 @@ impl IndexKey {
     }
 }
 
-/// Splits keys into two groups for a GiST page split (Guttman's quadratic split): the two keys
-/// that would waste most space together seed the groups, then each other key joins the group it
-/// widens least. Returns the indices of each group, both non-empty.
+/// Splits keys into two groups for a GiST page split: the two keys that would waste most space
+/// together seed the groups (Guttman's quadratic pick), then the others are ordered by how much
+/// more they widen one seed than the other and cut in the middle, so both halves are even (a
+/// greedy "join the group you widen least" lets one group swallow everything, which left GiST
+/// with pages of one entry).
 pub fn pick_split(keys: &[IndexKey]) -> (Vec<usize>, Vec<usize>) {
     let n = keys.len();
     if n < 2 {
@@ -189,19 +213,22 @@ pub fn pick_split(keys: &[IndexKey]) -> (Vec<usize>, Vec<usize>) {
             }
         }
     }
-    let (mut left, mut right) = (vec![seed_a], vec![seed_b]);
-    let (mut left_key, mut right_key) = (keys[seed_a].clone(), keys[seed_b].clone());
-    for (i, key) in keys.iter().enumerate() {
-        if i == seed_a || i == seed_b {
-            continue;
-        }
-        let (gl, gr) = (left_key.growth(key), right_key.growth(key));
-        if gl < gr || (gl == gr && left.len() <= right.len()) {
+    let mut rest: Vec<(f64, usize)> = (0..n)
+        .filter(|&i| i != seed_a && i != seed_b)
+        .map(|i| {
+            let d = keys[seed_a].growth(&keys[i]) - keys[seed_b].growth(&keys[i]);
+            (if d.is_nan() { 0.0 } else { d }, i)
+        })
+        .collect();
+    rest.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+    let half = n / 2;
+    let mut left = vec![seed_a];
+    let mut right = vec![seed_b];
+    for (_, i) in rest {
+        if left.len() < half {
             left.push(i);
-            left_key = left_key.union(key);
         } else {
             right.push(i);
-            right_key = right_key.union(key);
         }
     }
     (left, right)
@@ -238,6 +265,18 @@ mod tests {
             // A value's own key bounds its distance to itself by 0.
             assert_eq!(IndexKey::of(q).trajectory_lower_bound(q), 0.0);
         }
+        // And the bound is worth having: it separates walks of different lengths and seeds.
+        let positive = values
+            .iter()
+            .flat_map(|q| keys.iter().map(move |k| k.trajectory_lower_bound(q)))
+            .filter(|&lb| lb > 0.0)
+            .count();
+        assert!(positive > values.len() * values.len() / 2, "{positive}");
+        assert_eq!(keys[0].samples, 16usize.div_ceil(POOL));
+        assert!(
+            keys[0].encode().len() < 512,
+            "keys stay under Postgres' index compression threshold"
+        );
     }
 
     #[test]
@@ -267,6 +306,7 @@ mod tests {
         let mut keys = near.clone();
         keys.push(IndexKey::of(&far));
         keys.push(IndexKey::of(&far).union(&IndexKey::of(&far)));
+        keys.push(IndexKey::of(&far));
         let (l, r) = pick_split(&keys);
         assert!(!l.is_empty() && !r.is_empty());
         let group_of = |i: usize| l.contains(&i);
