@@ -53,23 +53,8 @@ fn amc_err(line: usize, why: impl std::fmt::Display) -> MotionError {
     MotionError::text(format!("AMC {}: {why}", super::at_line(line)))
 }
 
-fn number(
-    tok: &str,
-    line: usize,
-    what: &str,
-    err: fn(usize, String) -> MotionError,
-) -> Result<f64> {
-    let v: f64 = tok
-        .parse()
-        .map_err(|_| err(line, format!("{what} \"{tok}\" is not a number")))?;
-    if !v.is_finite() {
-        return Err(err(line, format!("{what} is {tok}: values must be finite")));
-    }
-    Ok(v)
-}
-
 fn asf_number(tok: &str, line: usize, what: &str) -> Result<f64> {
-    number(tok, line, what, |l, s| asf_err(l, s))
+    super::finite_number(tok, line, what, |l, s| asf_err(l, s))
 }
 
 fn axis_of(c: char) -> Option<Axis> {
@@ -451,7 +436,7 @@ fn parse_amc(asf: &Asf, text: &str) -> Result<Amc> {
         }
         row[bone] = toks[1..]
             .iter()
-            .map(|t| number(t, line, "value", |l, s| amc_err(l, s)))
+            .map(|t| super::finite_number(t, line, "value", |l, s| amc_err(l, s)))
             .collect::<Result<Vec<_>>>()?;
         present[bone] = true;
     }

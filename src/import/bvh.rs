@@ -79,13 +79,7 @@ impl<'a> Tokens<'a> {
 }
 
 fn parse_number(tok: &str, line: usize, what: &str) -> Result<f64> {
-    let v: f64 = tok
-        .parse()
-        .map_err(|_| err(line, format!("{what} \"{tok}\" is not a number")))?;
-    if !v.is_finite() {
-        return Err(err(line, format!("{what} is {tok}: values must be finite")));
-    }
-    Ok(v)
+    super::finite_number(tok, line, what, |l, s| err(l, s))
 }
 
 fn parse_channel(tok: &str, line: usize) -> Result<Channel> {

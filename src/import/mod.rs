@@ -28,6 +28,22 @@ impl Clip {
     }
 }
 
+/// A finite number from a token of a mocap file, or the error `err` builds for its line.
+pub(crate) fn finite_number(
+    tok: &str,
+    line: usize,
+    what: &str,
+    err: impl Fn(usize, String) -> crate::error::MotionError,
+) -> crate::error::Result<f64> {
+    let v: f64 = tok
+        .parse()
+        .map_err(|_| err(line, format!("{what} \"{tok}\" is not a number")))?;
+    if !v.is_finite() {
+        return Err(err(line, format!("{what} is {tok}: values must be finite")));
+    }
+    Ok(v)
+}
+
 /// Where in a file a parse error is, for messages: `line N`.
 pub(crate) fn at_line(line: usize) -> String {
     format!("line {line}")

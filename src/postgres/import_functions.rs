@@ -43,16 +43,19 @@ fn motion_joints_from_amc(
 fn motion_resample(joints: Array<'_, f32>, from_fps: f32, to_fps: f32) -> RealArray {
     let (values, rank) = joint_values(joints);
     let width = crate::method::skeleton::VALUES_PER_FRAME;
-    let out = resample(&values, width, from_fps, to_fps).or_raise();
-    // Keep the caller's layout: [frames][17][3] stays so, [frames][51] stays so.
+    joints_like(resample(&values, width, from_fps, to_fps).or_raise(), rank)
+}
+
+/// Joint values in the caller's layout: `[frames][17][3]` for rank 3, `[frames][51]` otherwise.
+fn joints_like(values: Vec<f32>, rank: usize) -> RealArray {
     if rank == 3 {
-        RealArray::joints(out)
-    } else {
-        let frames = (out.len() / width) as i32;
-        RealArray {
-            values: out,
-            dims: vec![frames, width as i32],
-        }
+        return RealArray::joints(values);
+    }
+    let width = crate::method::skeleton::VALUES_PER_FRAME;
+    let frames = (values.len() / width) as i32;
+    RealArray {
+        values,
+        dims: vec![frames, width as i32],
     }
 }
 
@@ -60,15 +63,8 @@ fn motion_resample(joints: Array<'_, f32>, from_fps: f32, to_fps: f32) -> RealAr
 fn motion_variation(joints: Array<'_, f32>, seed: i64, mirror: bool) -> RealArray {
     let (values, rank) = joint_values(joints);
     crate::method::features::check_finite(&values).or_raise();
-    let out = crate::method::augment::variation(&values, seed as u64, mirror);
-    let width = crate::method::skeleton::VALUES_PER_FRAME;
-    if rank == 3 {
-        RealArray::joints(out)
-    } else {
-        let frames = (out.len() / width) as i32;
-        RealArray {
-            values: out,
-            dims: vec![frames, width as i32],
-        }
-    }
+    joints_like(
+        crate::method::augment::variation(&values, seed as u64, mirror),
+        rank,
+    )
 }
