@@ -19,12 +19,34 @@ COMMENT ON FUNCTION motion_gist_union(internal, internal) IS 'GiST support: the 
 COMMENT ON FUNCTION motion_gist_penalty(internal, internal, internal) IS 'GiST support: how much a key would grow to take in a new one.';
 COMMENT ON FUNCTION motion_gist_picksplit(internal, internal) IS 'GiST support: quadratic split of a full page.';
 COMMENT ON FUNCTION motion_gist_same(bytea, bytea, internal) IS 'GiST support: key equality.';
-COMMENT ON FUNCTION motion_gist_consistent(internal, motion_features, smallint, oid, internal) IS 'GiST support: every entry may match; rows are rechecked.';
+COMMENT ON FUNCTION motion_gist_consistent(internal, motion_features, smallint, oid, internal) IS 'GiST support: for <~|, whether an entry''s lower bound is below the radius; rows are rechecked.';
 COMMENT ON FUNCTION motion_gist_distance(internal, motion_features, smallint, oid, internal) IS 'GiST support: a lower bound of <~> for everything below an entry, under any model; leaf rows are rechecked.';
+
+CREATE TYPE motion_radius AS (query motion_features, radius double precision);
+COMMENT ON TYPE motion_radius IS 'A query motion and a radius, for features <~| (q, r)::motion_radius: the rows with features <~> q < r.';
+
+CREATE FUNCTION motion_within_radius(features motion_features, query motion_radius) RETURNS boolean
+    STABLE STRICT PARALLEL SAFE COST 150 LANGUAGE c AS 'MODULE_PATHNAME', 'motion_within_radius_wrapper';
+COMMENT ON FUNCTION motion_within_radius(motion_features, motion_radius) IS
+    'True when features <~> query.query < query.radius (the function behind <~|).';
+
+CREATE OPERATOR <~| (
+    LEFTARG = motion_features, RIGHTARG = motion_radius, FUNCTION = motion_within_radius,
+    RESTRICT = scalarltsel, JOIN = scalarltjoinsel
+);
+COMMENT ON OPERATOR <~| (motion_features, motion_radius) IS
+    'Within a radius: features <~| (q, r)::motion_radius is features <~> q < r, and an index on features can answer it.';
+
+CREATE FUNCTION motion_within(features motion_features, query motion_features, radius double precision)
+    RETURNS boolean STABLE PARALLEL SAFE LANGUAGE sql
+    AS $$ SELECT features <~| ROW(query, radius)::motion_radius $$;
+COMMENT ON FUNCTION motion_within(motion_features, motion_features, double precision) IS
+    'features <~> query < radius, written so that an index on features can answer it (the SQL function inlines to the <~| operator).';
 
 CREATE OPERATOR CLASS motion_features_ops
     DEFAULT FOR TYPE motion_features USING gist AS
     OPERATOR 1 <~> (motion_features, motion_features) FOR ORDER BY float_ops,
+    OPERATOR 2 <~| (motion_features, motion_radius),
     FUNCTION 1 motion_gist_consistent(internal, motion_features, smallint, oid, internal),
     FUNCTION 2 motion_gist_union(internal, internal),
     FUNCTION 3 motion_gist_compress(internal),

@@ -144,3 +144,33 @@ def test_answers_stay_exact_after_a_crash(database, library):
     with psycopg.connect(dbname=database, autocommit=True) as c:
         assert c.execute("SELECT count(*) FROM idx").fetchone()[0] > 0
         assert_same_answers(c, queries(c, 40))
+
+
+def within(conn, qid, radius, index):
+    conn.execute(f"SET enable_indexscan = {'on' if index else 'off'}")
+    conn.execute(f"SET enable_bitmapscan = {'on' if index else 'off'}")
+    try:
+        sql = ("SELECT id FROM idx WHERE motion_within(features, (SELECT features FROM idx_src WHERE id = %s), %s)"
+               " ORDER BY id")
+        plan = "\n".join(r[0] for r in conn.execute("EXPLAIN " + sql % (qid, radius)))
+        return [r[0] for r in conn.execute(sql, (qid, radius))], plan
+    finally:
+        conn.execute("RESET enable_indexscan")
+        conn.execute("RESET enable_bitmapscan")
+
+
+def test_a_radius_query_uses_the_index_and_matches_the_operator(conn, library):
+    for qid in queries(conn, 15):
+        for radius in (0.05, 0.15, 0.3, 1.5):
+            through_index, plan = within(conn, qid, radius, True)
+            assert "idx_features" in plan, plan
+            scanned, plan = within(conn, qid, radius, False)
+            assert "idx_features" not in plan
+            assert through_index == scanned, (qid, radius)
+            exact = [r[0] for r in conn.execute(
+                "SELECT id FROM idx WHERE features <~> (SELECT features FROM idx_src WHERE id = %s) < %s ORDER BY id",
+                (qid, radius))]
+            assert through_index == exact
+    # The operator form, with an explicit radius value.
+    n = conn.execute("SELECT count(*) FROM idx WHERE features <~| ROW((SELECT features FROM idx_src LIMIT 1), 1.5)::motion_radius").fetchone()[0]
+    assert n > 0

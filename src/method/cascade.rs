@@ -3,7 +3,8 @@
 //!
 //! The score:
 //! - a pair the tree calls similar (its leaf is accepted) pays for the trajectory DTW `T` and
-//!   scores `T / (1 + T)`, in [0, 1);
+//!   scores `R / (1 + R)`, in [0, 1), with `R = T + PATH_WEIGHT * mean(d_j)` over the joints on its
+//!   path (already computed, so free);
 //! - a pair the tree rejects never pays for it and scores `1 + (1 - p_leaf) + mean(d_j)` over the
 //!   joints on its path, in [1, 3].
 //!
@@ -15,6 +16,12 @@ use super::features_view::FeaturesView;
 use super::joint_distance::{joint_distance, joint_lower_bound, trajectory_distance};
 use super::tree::Model;
 use crate::error::{MotionError, Result};
+
+/// Weight of the path's mean joint distance in the re-ranking distance of an accepted pair.
+/// Measured on the development data (bench/retrieval.rs, cascade mAP, HDM05 mean of three folds /
+/// Bandai-2): 0 gave 0.924 / 0.768, 0.5 0.928 / 0.769, 1 0.931 / 0.769, 2 0.934 / 0.767, 4 0.935 /
+/// 0.759. The joints the tree compared carry what the whole trajectory blurs.
+pub const PATH_WEIGHT: f64 = 2.0;
 
 /// One node the walk visited.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -92,7 +99,12 @@ pub fn walk(model: &Model, a: &FeaturesView, b: &FeaturesView) -> Result<Walk> {
     let leaf = &model.nodes[at];
     let (trajectory, score) = if leaf.accepted {
         let t = trajectory_distance(a.trajectory(), b.trajectory(), a.trajectory_quantum);
-        (Some(t), accepted_score(t))
+        let m = if visits.is_empty() {
+            0.0
+        } else {
+            visits.iter().map(|v| v.distance).sum::<f64>() / visits.len() as f64
+        };
+        (Some(t), accepted_score(t + PATH_WEIGHT * m))
     } else {
         let d: Vec<f64> = visits.iter().map(|v| v.distance).collect();
         (None, rejected_score(leaf.share(), &d))
@@ -124,11 +136,11 @@ pub fn score(model: &Model, a: &FeaturesView, b: &FeaturesView) -> Result<f64> {
     }
     let leaf = &model.nodes[at];
     Ok(if leaf.accepted {
-        accepted_score(trajectory_distance(
-            a.trajectory(),
-            b.trajectory(),
-            a.trajectory_quantum,
-        ))
+        let m = if count > 0 { sum / count as f64 } else { 0.0 };
+        accepted_score(
+            trajectory_distance(a.trajectory(), b.trajectory(), a.trajectory_quantum)
+                + PATH_WEIGHT * m,
+        )
     } else {
         1.0 + (1.0 - leaf.share()) + if count > 0 { sum / count as f64 } else { 0.0 }
     })

@@ -135,21 +135,29 @@ fn motion_gist_same(a: &[u8], b: &[u8], mut result: Internal) -> Internal {
     result
 }
 
+/// The strategy of the radius operator `<~|`.
+const WITHIN_RADIUS: i16 = 2;
+
 #[pg_extern(immutable, strict, parallel_safe, sql = false)]
 fn motion_gist_consistent(
-    _entry: Internal,
-    _query: &[u8],
-    _strategy: i16,
+    entry_in: Internal,
+    query: Internal,
+    strategy: i16,
     _subtype: pg_sys::Oid,
     mut recheck: Internal,
 ) -> bool {
-    // The class indexes only the ordering operator; any qual is rechecked on the heap row.
     unsafe {
+        // Every match is rechecked on the heap row: the key only bounds the score.
         if let Some(r) = recheck.get_mut::<bool>() {
             *r = true;
         }
+        if strategy != WITHIN_RADIUS {
+            return true;
+        }
+        let (features, radius) = super::operator::radius_query(query.unwrap().expect("a query"));
+        let key = key_of(entry(&entry_in).key);
+        key.score_lower_bound(&FeaturesView::parse(&features).or_raise()) < radius
     }
-    true
 }
 
 #[pg_extern(immutable, strict, parallel_safe, sql = false)]

@@ -3,7 +3,7 @@
 
 use pgrx::iter::TableIterator;
 use pgrx::prelude::*;
-use pgrx::JsonB;
+use pgrx::{FromDatum, JsonB};
 use serde_json::json;
 
 use super::errors::OrRaise;
@@ -98,4 +98,40 @@ fn motion_tree_dot(model_id: Option<i32>, fcinfo: pg_sys::FunctionCallInfo) -> S
         None => statement_model(fcinfo),
     };
     model.model.to_dot(&format!("pg_motion model {}", model.id))
+}
+
+/// The query and radius of a `motion_radius` value.
+///
+/// # Safety
+/// `datum` must be a non-null `motion_radius` composite datum.
+pub unsafe fn radius_query(datum: pg_sys::Datum) -> (Vec<u8>, f64) {
+    unsafe {
+        let header = pg_sys::pg_detoast_datum(datum.cast_mut_ptr()) as pg_sys::HeapTupleHeader;
+        let (mut null_query, mut null_radius) = (false, false);
+        let query = pg_sys::GetAttributeByNum(header, 1, &mut null_query);
+        let radius = pg_sys::GetAttributeByNum(header, 2, &mut null_radius);
+        match (
+            <&[u8]>::from_datum(query, null_query),
+            f64::from_datum(radius, null_radius),
+        ) {
+            (Some(f), Some(r)) => (f.to_vec(), r),
+            _ => crate::postgres::errors::raise(MotionError::new(
+                crate::error::ErrorKind::NullValue,
+                "a motion_radius needs both its query and its radius",
+            )),
+        }
+    }
+}
+
+#[pg_extern(stable, strict, parallel_safe, sql = false)]
+fn motion_within_radius(
+    features: &[u8],
+    query: pgrx::Internal,
+    fcinfo: pg_sys::FunctionCallInfo,
+) -> bool {
+    // The motion_radius composite arrives as a plain datum (declared in SQL, read here).
+    let (q, radius) = unsafe { radius_query(query.unwrap().expect("a motion_radius")) };
+    let model = statement_model(fcinfo);
+    COUNTS.with(|c| c.set((c.get().0 + 1, c.get().1)));
+    crate::method::cascade::score(&model.model, &view(features), &view(&q)).or_raise() < radius
 }
