@@ -13,7 +13,7 @@
 //! DTW on positions), the rejected by how sure the tree is and how far their joints are.
 
 use super::features_view::FeaturesView;
-use super::joint_distance::{joint_distance, joint_lower_bound, trajectory_distance};
+use super::joint_distance::{joint_distance, trajectory_distance};
 use super::tree::Model;
 use crate::error::{MotionError, Result};
 
@@ -146,39 +146,52 @@ pub fn score(model: &Model, a: &FeaturesView, b: &FeaturesView) -> Result<f64> {
     })
 }
 
-/// A lower bound of `score(model, a, b)` from the joints' lower bounds alone (no DTW): where a
-/// node's bound already exceeds its threshold only the dissimilar branch stays reachable; the
-/// bound is the smallest score over the reachable leaves (0 for an accepted one).
-pub fn score_lower_bound(model: &Model, a: &FeaturesView, b: &FeaturesView) -> f64 {
-    fn go(
-        model: &Model,
-        a: &FeaturesView,
-        b: &FeaturesView,
-        at: usize,
-        path: &mut Vec<f64>,
-    ) -> f64 {
+/// A lower bound of `score(model, a, b)` for every pair whose joint distances are at least
+/// `joint_bounds` and whose trajectory distance is at least `trajectory_bound`: the tree is walked
+/// with the bounds; where a node's bound exceeds its threshold only the dissimilar branch stays
+/// reachable (a real pair's path is always among the walked ones), and the bound is the smallest
+/// score over the reachable leaves, each taken with the bounds along its path.
+pub fn score_lower_bound_given(
+    model: &Model,
+    joint_bounds: &[f64; 16],
+    trajectory_bound: f64,
+) -> f64 {
+    fn go(model: &Model, bounds: &[f64; 16], t: f64, at: usize, sum: f64, count: usize) -> f64 {
         let node = &model.nodes[at];
         match node.joint {
             None => {
+                let mean = if count > 0 { sum / count as f64 } else { 0.0 };
                 if node.accepted {
-                    0.0
+                    accepted_score(t + PATH_WEIGHT * mean)
                 } else {
-                    rejected_score(node.share(), path)
+                    1.0 + (1.0 - node.share()) + mean
                 }
             }
             Some(j) => {
-                let lb = joint_lower_bound(a, b, j);
-                path.push(lb);
-                let mut best = go(model, a, b, node.dissimilar as usize, path);
+                let lb = bounds[j];
+                let mut best = go(
+                    model,
+                    bounds,
+                    t,
+                    node.dissimilar as usize,
+                    sum + lb,
+                    count + 1,
+                );
                 if lb <= node.threshold {
-                    best = best.min(go(model, a, b, node.similar as usize, path));
+                    best = best.min(go(
+                        model,
+                        bounds,
+                        t,
+                        node.similar as usize,
+                        sum + lb,
+                        count + 1,
+                    ));
                 }
-                path.pop();
                 best
             }
         }
     }
-    go(model, a, b, 0, &mut Vec::new())
+    go(model, joint_bounds, trajectory_bound, 0, 0.0, 0)
 }
 
 /// The weighted all-joint baseline: `sum_j w_j d_j / sum_j w_j` over all 16 joints.

@@ -167,6 +167,7 @@ fn motion_gist_distance(
     _strategy: i16,
     _subtype: pg_sys::Oid,
     mut recheck: Internal,
+    fcinfo: pg_sys::FunctionCallInfo,
 ) -> f64 {
     super::operator::count_bound();
     unsafe {
@@ -175,7 +176,9 @@ fn motion_gist_distance(
         if let Some(r) = recheck.get_mut::<bool>() {
             *r = true;
         }
+        // The bound under the statement's model (the one <~> uses for the rechecks too).
+        let model = super::model_store::statement_model(fcinfo);
         let key = key_of(entry(&entry_in).key);
-        key.score_lower_bound(&FeaturesView::parse(query).or_raise())
+        key.model_score_lower_bound(&model.model, &FeaturesView::parse(query).or_raise())
     }
 }

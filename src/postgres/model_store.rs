@@ -1,10 +1,10 @@
 //! Reading models from their tables, and the per-backend cache.
 //!
 //! A backend keeps the models it has read, keyed by model id. A statement asks once which model
-//! is active (one SPI query under its own snapshot, so a retrain that has not committed is never
-//! seen and one that has is seen whole) and remembers the answer in the call site's `fn_extra`,
-//! which lives as long as the statement's expression: every row of one statement uses the same
-//! model, even while a retrain commits beside it.
+//! is active (one SPI query, so a retrain that has not committed is never seen and one that has
+//! is seen whole), keyed by the statement's start, and each call site pins the answer in its
+//! `fn_extra`: every row of one statement uses the same model, even while a retrain commits
+//! beside it, and the index's bounds and the `<~>` that rechecks them use the same tree.
 
 use std::cell::RefCell;
 use std::rc::Rc;
@@ -161,7 +161,33 @@ pub fn model_by_id(id: i32) -> Rc<LoadedModel> {
     loaded
 }
 
-/// The model this statement uses: the active one when the statement first asked.
+thread_local! {
+    /// The model the current statement chose: (statement start, transaction start, model id).
+    static STATEMENT_CHOICE: std::cell::Cell<(i64, i64, i32)> = const { std::cell::Cell::new((0, 0, 0)) };
+}
+
+/// The model of the statement now running: asked once per statement (keyed by the statement's
+/// and the transaction's start), so every call site of one statement agrees, the GiST distance
+/// function and the `<~>` it rechecks with included.
+fn statement_choice() -> i32 {
+    // SAFETY: plain reads of the backend's transaction state.
+    let now = unsafe {
+        (
+            pg_sys::GetCurrentStatementStartTimestamp(),
+            pg_sys::GetCurrentTransactionStartTimestamp(),
+        )
+    };
+    let (statement, transaction, id) = STATEMENT_CHOICE.with(|c| c.get());
+    if id != 0 && (statement, transaction) == now {
+        return id;
+    }
+    let id = active_model_id();
+    STATEMENT_CHOICE.with(|c| c.set((now.0, now.1, id)));
+    id
+}
+
+/// The model this call site uses: the statement's choice, pinned in the call site's `fn_extra`
+/// for as long as the expression lives (a cursor fetched in several steps keeps its model).
 pub fn statement_model(fcinfo: pg_sys::FunctionCallInfo) -> Rc<LoadedModel> {
     // SAFETY: Postgres passes a valid fcinfo whose flinfo lives for the statement; fn_extra is
     // ours to use, allocated in fn_mcxt so it goes with the statement.
@@ -171,7 +197,7 @@ pub fn statement_model(fcinfo: pg_sys::FunctionCallInfo) -> Rc<LoadedModel> {
             let id = *((*flinfo).fn_extra as *const i32);
             return model_by_id(id);
         }
-        let model = model_by_id(active_model_id());
+        let model = model_by_id(statement_choice());
         if !flinfo.is_null() {
             let slot = pg_sys::MemoryContextAlloc((*flinfo).fn_mcxt, std::mem::size_of::<i32>())
                 as *mut i32;
