@@ -13,7 +13,7 @@ COMMENT ON FUNCTION motion_joint_distance(motion_features, motion_features, text
 CREATE FUNCTION motion_similarity(a motion_features, b motion_features) RETURNS double precision
     STABLE STRICT PARALLEL SAFE COST 150 LANGUAGE c AS 'MODULE_PATHNAME', 'motion_similarity_wrapper';
 COMMENT ON FUNCTION motion_similarity(motion_features, motion_features) IS
-    'The cascaded comparison behind <~>: walks the active model''s tree comparing only the joints on the path; a pair the tree calls similar scores R/(1+R) in [0,1), R = trajectory DTW + 2 x mean path distance, a rejected pair 1 + (1 - leaf share) + mean path distance in [1,3]. Lower = more similar.';
+    'The cascaded comparison behind <~>: walks the active model''s tree comparing only the joints on the path; a pair the tree calls similar scores its trajectory DTW T as T/(1+T) in [0,1), a rejected pair 1 + (1 - leaf share) + mean path distance in [1,3]. Lower = more similar.';
 
 CREATE OPERATOR <~> (
     LEFTARG = motion_features, RIGHTARG = motion_features,

@@ -20,8 +20,11 @@ use crate::error::{MotionError, Result};
 /// Weight of the path's mean joint distance in the re-ranking distance of an accepted pair.
 /// Measured on the development data (bench/retrieval.rs, cascade mAP, HDM05 mean of three folds /
 /// Bandai-2): 0 gave 0.924 / 0.768, 0.5 0.928 / 0.769, 1 0.931 / 0.769, 2 0.934 / 0.767, 4 0.935 /
-/// 0.759. The joints the tree compared carry what the whole trajectory blurs.
-pub const PATH_WEIGHT: f64 = 2.0;
+/// 0.759. But the index bounds the score by the trajectory alone, and with weight 2 that bound
+/// loosened enough (bench/index.py, 100k rows: 8,500 exact evaluations a query instead of 3,300,
+/// p50 2.9 instead of 8.2 times faster than a sequential scan) to cost more than the 0.01 of mAP
+/// it bought; kept at 0 until the index bounds the path term too.
+pub const PATH_WEIGHT: f64 = 0.0;
 
 /// One node the walk visited.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -144,54 +147,6 @@ pub fn score(model: &Model, a: &FeaturesView, b: &FeaturesView) -> Result<f64> {
     } else {
         1.0 + (1.0 - leaf.share()) + if count > 0 { sum / count as f64 } else { 0.0 }
     })
-}
-
-/// A lower bound of `score(model, a, b)` for every pair whose joint distances are at least
-/// `joint_bounds` and whose trajectory distance is at least `trajectory_bound`: the tree is walked
-/// with the bounds; where a node's bound exceeds its threshold only the dissimilar branch stays
-/// reachable (a real pair's path is always among the walked ones), and the bound is the smallest
-/// score over the reachable leaves, each taken with the bounds along its path.
-pub fn score_lower_bound_given(
-    model: &Model,
-    joint_bounds: &[f64; 16],
-    trajectory_bound: f64,
-) -> f64 {
-    fn go(model: &Model, bounds: &[f64; 16], t: f64, at: usize, sum: f64, count: usize) -> f64 {
-        let node = &model.nodes[at];
-        match node.joint {
-            None => {
-                let mean = if count > 0 { sum / count as f64 } else { 0.0 };
-                if node.accepted {
-                    accepted_score(t + PATH_WEIGHT * mean)
-                } else {
-                    1.0 + (1.0 - node.share()) + mean
-                }
-            }
-            Some(j) => {
-                let lb = bounds[j];
-                let mut best = go(
-                    model,
-                    bounds,
-                    t,
-                    node.dissimilar as usize,
-                    sum + lb,
-                    count + 1,
-                );
-                if lb <= node.threshold {
-                    best = best.min(go(
-                        model,
-                        bounds,
-                        t,
-                        node.similar as usize,
-                        sum + lb,
-                        count + 1,
-                    ));
-                }
-                best
-            }
-        }
-    }
-    go(model, joint_bounds, trajectory_bound, 0, 0.0, 0)
 }
 
 /// The weighted all-joint baseline: `sum_j w_j d_j / sum_j w_j` over all 16 joints.

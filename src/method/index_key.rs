@@ -18,8 +18,7 @@
 //! everything (a value in format 1 has no trajectory to bound).
 
 use super::features_view::FeaturesView;
-use super::joint_distance::{band, TRAJECTORY_BAND, TRAJECTORY_HALF, TRAJECTORY_WEIGHT};
-use super::skeleton::CODED_JOINT_COUNT;
+use super::joint_distance::TRAJECTORY_BAND;
 use super::trajectory::SAMPLE_WIDTH;
 
 pub const KEY_VERSION: u16 = 1;
@@ -160,19 +159,6 @@ impl IndexKey {
         self.gap_bound(query, 0..SAMPLE_WIDTH, TRAJECTORY_BAND)
     }
 
-    /// Lower bounds of every coded joint's distance `d_j` between `query` and any value inside
-    /// the key: the trajectory half of `d_j` from the joint's own coordinates (the code half, not
-    /// in the key, counts as 0).
-    pub fn joint_lower_bounds(&self, query: &FeaturesView) -> [f64; CODED_JOINT_COUNT] {
-        let mut out = [0.0; CODED_JOINT_COUNT];
-        let n = query.trajectory().len() / SAMPLE_WIDTH;
-        for (slot, v) in out.iter_mut().enumerate() {
-            let t = self.gap_bound(query, 3 * slot..3 * slot + 3, band(n));
-            *v = TRAJECTORY_WEIGHT * (t / (t + TRAJECTORY_HALF));
-        }
-        out
-    }
-
     /// `sqrt(sum / n) * quantum` over the squared gaps between each query sample's coordinates in
     /// `coords` and the boxes of every sample within `band` of it: a lower bound of a banded DTW
     /// over those coordinates.
@@ -210,19 +196,6 @@ impl IndexKey {
     pub fn score_lower_bound(&self, query: &FeaturesView) -> f64 {
         let t = self.trajectory_lower_bound(query);
         (t / (1.0 + t)).min(1.0)
-    }
-
-    /// A tighter lower bound of `query <~> v` under `model`: the tree walked with the joints'
-    /// lower bounds (see `cascade::score_lower_bound_given`).
-    pub fn model_score_lower_bound(&self, model: &super::tree::Model, query: &FeaturesView) -> f64 {
-        if self.covers_everything() || !query.has_trajectory() {
-            return 0.0;
-        }
-        super::cascade::score_lower_bound_given(
-            model,
-            &self.joint_lower_bounds(query),
-            self.trajectory_lower_bound(query),
-        )
     }
 }
 
@@ -297,13 +270,6 @@ mod tests {
             }
             // A value's own key bounds its distance to itself by 0.
             assert_eq!(IndexKey::of(q).trajectory_lower_bound(q), 0.0);
-            // Joint bounds never exceed the joint distances.
-            for (v, k) in values.iter().zip(&keys) {
-                for (slot, lb) in k.joint_lower_bounds(q).iter().enumerate() {
-                    let d = crate::method::joint_distance::joint_distance(q, v, slot);
-                    assert!(*lb <= d + 1e-9, "joint {slot}: {lb} > {d}");
-                }
-            }
         }
         // And the bound is worth having: it separates walks of different lengths and seeds.
         let positive = values
