@@ -12,13 +12,13 @@ use super::trajectory::{normalised_positions, resample_rows, SAMPLE_WIDTH};
 /// Frames of the embedding.
 pub const EMBEDDING_FRAMES: usize = 32;
 
-/// Body-normalised positions of a clip, `frames x 48`.
+/// Body-normalised positions of a clip, `frames x 51` (16 joints and the root).
 pub fn positions_for_dtw(values: &[f32]) -> Vec<f32> {
     let p = Positions::new(values);
     normalised_positions(&p, body_scale(&p))
 }
 
-/// The fixed-length embedding: 32 frames x 48 coordinates.
+/// The fixed-length embedding: 32 frames x 51 coordinates.
 pub fn embedding(values: &[f32]) -> Vec<f32> {
     resample_rows(&positions_for_dtw(values), SAMPLE_WIDTH, EMBEDDING_FRAMES)
 }
@@ -32,7 +32,7 @@ pub fn l2(a: &[f32], b: &[f32]) -> f64 {
 }
 
 /// Multivariate DTW between two clips of possibly different lengths: squared Euclidean local cost
-/// over the 48 coordinates, band of 15% of the longer clip (widened to the length difference so a
+/// over the 51 coordinates, band of 15% of the longer clip (widened to the length difference so a
 /// path exists), root mean square along the best path normalised by the longer length.
 pub fn position_dtw(a: &[f32], b: &[f32]) -> f64 {
     let n = a.len() / SAMPLE_WIDTH;

@@ -20,7 +20,7 @@
 //! | 44 | f32 x 16 | space transformation speed per joint (transitions per second) |
 //! | 108 | f32 x 16 | noise fraction per joint |
 //! | 172 | u8 x 16 x Lc | cleaned codes resampled to Lc samples over normalised time, joint-major |
-//! | . | i8 x Lt x 48 | trajectory, sample-major (16 joints x left, up, front) |
+//! | . | i8 x Lt x 51 | trajectory, sample-major (16 joints and the root x left, up, front) |
 //! | . | runs | space codes of every frame, run-length coded joint by joint (see `encode_runs`) |
 //!
 //! What the distances read (header, speed, code samples, trajectory) comes first and has a fixed
@@ -194,7 +194,7 @@ pub struct MotionFeatures {
     pub codes: Vec<u8>,
     /// Cleaned codes resampled to `CODE_SAMPLES` a joint, joint-major (derived from `codes`).
     pub code_samples: Vec<u8>,
-    /// Trajectory, `samples x 48` (empty for a value read in format 1).
+    /// Trajectory, `samples x 51` (empty for a value read in format 1).
     pub trajectory: Vec<i8>,
     pub trajectory_quantum: f32,
 }

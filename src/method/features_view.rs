@@ -88,7 +88,7 @@ impl<'a> FeaturesView<'a> {
         &self.code_samples[slot * CODE_SAMPLES..(slot + 1) * CODE_SAMPLES]
     }
 
-    /// The trajectory, `samples x 48` (empty for a format-1 value).
+    /// The trajectory, `samples x 51` (empty for a format-1 value).
     #[inline]
     pub fn trajectory(&self) -> &[i8] {
         &self.trajectory

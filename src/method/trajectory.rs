@@ -96,7 +96,7 @@ pub fn resample_rows(rows: &[f32], width: usize, samples: usize) -> Vec<f32> {
     out
 }
 
-/// The quantised trajectory: `samples x 48` bytes (as i8), frame-major.
+/// The quantised trajectory: `samples x 51` bytes (as i8), frame-major.
 pub fn compact_trajectory(positions: &Positions, scale: f64, samples: usize) -> Vec<i8> {
     let rows = normalised_positions(positions, scale);
     resample_rows(&rows, SAMPLE_WIDTH, samples)
