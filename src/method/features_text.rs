@@ -9,8 +9,8 @@
 //! ```
 //!
 //! Speed and noise are derived from the runs; input may leave them out, and where it gives them
-//! they must agree with the runs. The trajectory's bytes (i8, samples x 17 rows, the 16 joints and the root, x left, up,
-//! front) are written in hex.
+//! they must agree with the runs. The trajectory's bytes (i8: samples x 17 rows, the 16 joints and
+//! the root, x left, up, front) are written in hex.
 
 use serde_json::{json, Map, Value};
 
