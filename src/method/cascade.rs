@@ -63,36 +63,34 @@ fn require_trajectories(a: &FeaturesView, b: &FeaturesView) -> Result<()> {
     Ok(())
 }
 
-/// Score of a rejected pair from its leaf share and the distances on its path.
-fn rejected_score(share: f64, distances: &[f64]) -> f64 {
-    let mean = if distances.is_empty() {
-        0.0
-    } else {
-        distances.iter().sum::<f64>() / distances.len() as f64
-    };
-    1.0 + (1.0 - share) + mean
-}
-
 fn accepted_score(t: f64) -> f64 {
     t / (1.0 + t)
 }
 
-/// Walks the tree for a pair and scores it.
-pub fn walk(model: &Model, a: &FeaturesView, b: &FeaturesView) -> Result<Walk> {
+/// The one walk behind `walk` and `score`: from the root to a leaf, computing each node's joint
+/// distance once and handing every visit to `visit`; then the leaf's score. Returns the leaf,
+/// the trajectory distance where it was paid, and the score.
+fn walk_with(
+    model: &Model,
+    a: &FeaturesView,
+    b: &FeaturesView,
+    mut visit: impl FnMut(Visit),
+) -> Result<(usize, Option<f64>, f64)> {
     require_trajectories(a, b)?;
-    let mut visits = Vec::new();
-    let mut at = 0usize;
+    let (mut at, mut sum, mut count) = (0usize, 0.0f64, 0usize);
     while let Some(joint) = model.nodes[at].joint {
         let node = &model.nodes[at];
         let distance = joint_distance(a, b, joint);
         let similar = distance <= node.threshold;
-        visits.push(Visit {
+        visit(Visit {
             node: at,
             joint,
             distance,
             threshold: node.threshold,
             similar,
         });
+        sum += distance;
+        count += 1;
         at = if similar {
             node.similar
         } else {
@@ -100,53 +98,33 @@ pub fn walk(model: &Model, a: &FeaturesView, b: &FeaturesView) -> Result<Walk> {
         } as usize;
     }
     let leaf = &model.nodes[at];
-    let (trajectory, score) = if leaf.accepted {
+    let mean = if count > 0 { sum / count as f64 } else { 0.0 };
+    Ok(if leaf.accepted {
         let t = trajectory_distance(a.trajectory(), b.trajectory(), a.trajectory_quantum);
-        let m = if visits.is_empty() {
-            0.0
-        } else {
-            visits.iter().map(|v| v.distance).sum::<f64>() / visits.len() as f64
-        };
-        (Some(t), accepted_score(t + PATH_WEIGHT * m))
+        (at, Some(t), accepted_score(t + PATH_WEIGHT * mean))
     } else {
-        let d: Vec<f64> = visits.iter().map(|v| v.distance).collect();
-        (None, rejected_score(leaf.share(), &d))
-    };
+        (at, None, 1.0 + (1.0 - leaf.share()) + mean)
+    })
+}
+
+/// Walks the tree for a pair and scores it, keeping every visit (for `motion_explain`).
+pub fn walk(model: &Model, a: &FeaturesView, b: &FeaturesView) -> Result<Walk> {
+    let mut visits = Vec::new();
+    let (leaf, trajectory, score) = walk_with(model, a, b, |v| visits.push(v))?;
+    let node = &model.nodes[leaf];
     Ok(Walk {
         visits,
-        leaf: at,
-        share: leaf.share(),
-        accepted: leaf.accepted,
+        leaf,
+        share: node.share(),
+        accepted: node.accepted,
         trajectory,
         score,
     })
 }
 
-/// The score alone (what `<~>` returns): the same walk as `walk`, without keeping the visits.
+/// The score alone (what `<~>` returns): the same walk, keeping nothing.
 pub fn score(model: &Model, a: &FeaturesView, b: &FeaturesView) -> Result<f64> {
-    require_trajectories(a, b)?;
-    let (mut at, mut sum, mut count) = (0usize, 0.0f64, 0usize);
-    while let Some(joint) = model.nodes[at].joint {
-        let node = &model.nodes[at];
-        let distance = joint_distance(a, b, joint);
-        sum += distance;
-        count += 1;
-        at = if distance <= node.threshold {
-            node.similar
-        } else {
-            node.dissimilar
-        } as usize;
-    }
-    let leaf = &model.nodes[at];
-    Ok(if leaf.accepted {
-        let m = if count > 0 { sum / count as f64 } else { 0.0 };
-        accepted_score(
-            trajectory_distance(a.trajectory(), b.trajectory(), a.trajectory_quantum)
-                + PATH_WEIGHT * m,
-        )
-    } else {
-        1.0 + (1.0 - leaf.share()) + if count > 0 { sum / count as f64 } else { 0.0 }
-    })
+    walk_with(model, a, b, |_| {}).map(|(_, _, score)| score)
 }
 
 /// The weighted all-joint baseline: `sum_j w_j d_j / sum_j w_j` over all 16 joints.

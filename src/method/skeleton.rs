@@ -84,6 +84,18 @@ pub fn mirror_joint(joint: usize) -> usize {
     }
 }
 
+/// The slot of a coded joint by name: the root (its relations would be measured against itself)
+/// and unknown names are errors.
+pub fn coded_joint(name: &str) -> crate::error::Result<usize> {
+    match joint_index(name) {
+        None => Err(crate::error::unknown_joint(name)),
+        Some(ROOT) => Err(crate::error::MotionError::invalid(
+            "joint \"root\" has no space codes: its relations would be measured against itself",
+        )),
+        Some(j) => Ok(coded_slot(j)),
+    }
+}
+
 /// Position of a coded joint inside per-joint arrays of length [`CODED_JOINT_COUNT`].
 #[inline]
 pub fn coded_slot(joint: usize) -> usize {

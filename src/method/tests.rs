@@ -324,3 +324,19 @@ fn golden_fixture_matches_the_features_computed_here() {
         "the fixture is stale: run PGM_UPDATE_FIXTURES=1 cargo test"
     );
 }
+
+#[test]
+fn the_joint_lower_bound_never_exceeds_the_joint_distance() {
+    use super::features_view::FeaturesView;
+    use super::joint_distance::{joint_distance, joint_lower_bound};
+    let views: Vec<FeaturesView> = (0..6)
+        .map(|s| FeaturesView::owned(features(&walk_clip(40 + 7 * s, 30.0, s as u64))))
+        .collect();
+    for a in &views {
+        for b in &views {
+            for slot in 0..CODED_JOINT_COUNT {
+                assert!(joint_lower_bound(a, b, slot) <= joint_distance(a, b, slot) + 1e-12);
+            }
+        }
+    }
+}

@@ -6,10 +6,10 @@ use pgrx::prelude::*;
 
 use super::errors::{raise, OrRaise};
 use super::motion_features_type::stored;
-use crate::error::{unknown_joint, ErrorKind, MotionError, Result};
+use crate::error::{ErrorKind, MotionError};
 use crate::method::features::{frames_of_shape, FeatureParams, MotionFeatures};
 use crate::method::runs::runs;
-use crate::method::skeleton::{coded_slot, joint_index, JOINT_NAMES, ROOT, VALUES_PER_FRAME};
+use crate::method::skeleton::{coded_joint, JOINT_NAMES, VALUES_PER_FRAME};
 
 /// The flat values of a joint array after its shape and elements are checked:
 /// `[frames][17][3]` or `[frames][51]`, no NULLs. Also returns the array's rank (3 or 2).
@@ -50,17 +50,6 @@ fn motion_features_from_joints(
     MotionFeatures::compute(&values, fps, params)
         .or_raise()
         .encode()
-}
-
-/// The slot of a coded joint by name; the root and unknown names are errors.
-fn coded_joint(name: &str) -> Result<usize> {
-    match joint_index(name) {
-        None => Err(unknown_joint(name)),
-        Some(ROOT) => Err(MotionError::invalid(
-            "joint \"root\" has no space codes: its relations would be measured against itself",
-        )),
-        Some(j) => Ok(coded_slot(j)),
-    }
 }
 
 #[pg_extern(immutable, parallel_safe, sql = false)]

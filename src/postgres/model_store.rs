@@ -12,8 +12,8 @@ use std::rc::Rc;
 use pgrx::prelude::*;
 use pgrx::PgSqlErrorCode;
 
-use crate::error::unknown_joint;
-use crate::method::skeleton::{coded_slot, joint_index, CODED_JOINT_COUNT, ROOT};
+use super::errors::OrRaise;
+use crate::method::skeleton::{coded_joint, CODED_JOINT_COUNT};
 use crate::method::tree::{Model, Node};
 
 /// A model as the operator uses it.
@@ -87,10 +87,7 @@ fn read_model(id: i32) -> LoadedModel {
         for row in rows {
             let node_id: i32 = row.get(1)?.unwrap_or(-1);
             let joint: Option<String> = row.get(2)?;
-            let joint = joint.map(|name| match joint_index(&name) {
-                Some(j) if j != ROOT => coded_slot(j),
-                _ => crate::postgres::errors::raise(unknown_joint(&name)),
-            });
+            let joint = joint.map(|name| coded_joint(&name).or_raise());
             if node_id != nodes.len() as i32 {
                 error(
                     PgSqlErrorCode::ERRCODE_DATA_CORRUPTED,

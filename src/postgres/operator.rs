@@ -8,11 +8,11 @@ use serde_json::json;
 
 use super::errors::OrRaise;
 use super::model_store::{model_by_id, statement_model};
-use crate::error::{unknown_joint, MotionError};
+use crate::error::MotionError;
 use crate::method::cascade::{all_joint_distance, walk};
 use crate::method::features_view::FeaturesView;
 use crate::method::joint_distance::joint_distance;
-use crate::method::skeleton::{coded_slot, joint_index, CODED_JOINT_COUNT, JOINT_NAMES, ROOT};
+use crate::method::skeleton::{coded_joint, CODED_JOINT_COUNT, JOINT_NAMES};
 
 thread_local! {
     /// Exact `<~>` evaluations and index bounds computed by this backend (for benchmarks).
@@ -42,13 +42,7 @@ fn motion_similarity(a: &[u8], b: &[u8], fcinfo: pg_sys::FunctionCallInfo) -> f6
 
 #[pg_extern(immutable, strict, parallel_safe, sql = false)]
 fn motion_joint_distance(a: &[u8], b: &[u8], joint: &str) -> f64 {
-    let slot = match joint_index(joint) {
-        None => crate::postgres::errors::raise(unknown_joint(joint)),
-        Some(ROOT) => crate::postgres::errors::raise(MotionError::invalid(
-            "joint \"root\" has no space codes: its relations would be measured against itself",
-        )),
-        Some(j) => coded_slot(j),
-    };
+    let slot = coded_joint(joint).or_raise();
     joint_distance(&view(a), &view(b), slot)
 }
 
