@@ -5,6 +5,8 @@ import json
 import os
 import pathlib
 
+import sys
+
 import psycopg
 import pytest
 
@@ -12,6 +14,25 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 FIXTURES = ROOT / "tests" / "fixtures"
 SHARED_DATA = pathlib.Path(os.environ.get("PGM_SHARED_DATA", ROOT.parent / "shared" / "data"))
 TEST_DB = os.environ.get("PGM_TEST_DB", "pg_motion_test")
+
+sys.path.insert(0, str(ROOT / "tools"))
+import generate_motions  # noqa: E402
+import load_motions  # noqa: E402
+
+
+def load_generated(conn, folder, table, per_class, seed):
+    """Generated clips (tools/generate_motions.py) written to `folder` and loaded into a fresh
+    `table` with tools/load_motions.py."""
+    generate_motions.generate(folder, per_class=per_class, seed=seed)
+    conn.execute(f"DROP TABLE IF EXISTS {table}")
+    with open(folder / "log", "w") as log:
+        return load_motions.load(conn, [folder], table=table, labels=[folder / "labels.tsv"], out=log)
+
+
+def restore_default_model(conn):
+    """Forgets the models a test trained and makes the default one active again."""
+    conn.execute("DELETE FROM motion.models WHERE model_id > 1")
+    conn.execute("SELECT motion.activate_model(1)")
 
 
 def _admin():

@@ -3,16 +3,11 @@ through inserts, updates, deletes, VACUUM, REINDEX, CREATE INDEX CONCURRENTLY, a
 crash; used by the planner, also under WHERE filters."""
 
 import subprocess
-import sys
 
 import psycopg
 import pytest
 
-from conftest import ROOT
-
-sys.path.insert(0, str(ROOT / "tools"))
-import generate_motions  # noqa: E402
-import load_motions  # noqa: E402
+from conftest import ROOT, load_generated, restore_default_model
 
 K = 10
 
@@ -20,10 +15,9 @@ K = 10
 @pytest.fixture(scope="module")
 def library(database, tmp_path_factory):
     """Generated clips plus variations (time warp, noise, mirror; label kept): about 360 rows."""
-    folder = generate_motions.generate(tmp_path_factory.mktemp("idx"), per_class=10, seed=23)
     with psycopg.connect(dbname=database, autocommit=True) as c:
-        c.execute("DROP TABLE IF EXISTS idx_src, idx")
-        load_motions.load(c, [folder], table="idx_src", labels=[folder / "labels.tsv"], out=open(folder / "log", "w"))
+        c.execute("DROP TABLE IF EXISTS idx")
+        load_generated(c, tmp_path_factory.mktemp("idx"), "idx_src", per_class=10, seed=23)
         c.execute("CREATE TABLE idx (id bigserial PRIMARY KEY, label text, joints real[], fps real, features motion_features)")
         c.execute("CREATE TRIGGER fill BEFORE INSERT OR UPDATE ON idx FOR EACH ROW "
                   "EXECUTE FUNCTION motion_features_trigger('joints', 'fps', 'features')")
@@ -35,8 +29,7 @@ def library(database, tmp_path_factory):
     yield
     with psycopg.connect(dbname=database, autocommit=True) as c:
         c.execute("DROP TABLE IF EXISTS idx_src, idx")
-        c.execute("DELETE FROM motion.models WHERE model_id > 1")
-        c.execute("SELECT motion.activate_model(1)")
+        restore_default_model(c)
 
 
 QUERY = ("SELECT id, features <~> (SELECT features FROM idx_src WHERE id = %s) AS d FROM idx {where}"

@@ -11,9 +11,7 @@ import pytest
 
 from conftest import FIXTURES, ROOT, SHARED_DATA, real_array_literal, sqlstate_of
 
-sys.path.insert(0, str(ROOT / "tools"))
-import generate_motions  # noqa: E402
-import load_motions  # noqa: E402
+from conftest import generate_motions, load_motions  # tools/, put on the path by conftest
 
 # A rig in Bandai naming with no rotations: every joint sits at its parent plus its offset.
 OFFSETS = [

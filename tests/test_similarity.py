@@ -2,32 +2,24 @@
 operator with its explanation, end to end."""
 
 import re
-import sys
 import threading
 
 import psycopg
 import pytest
 
-from conftest import ROOT, sqlstate_of
-
-sys.path.insert(0, str(ROOT / "tools"))
-import generate_motions  # noqa: E402
-import load_motions  # noqa: E402
+from conftest import load_generated, restore_default_model, sqlstate_of
 
 
 @pytest.fixture(scope="module")
 def motions(database, tmp_path_factory):
     """36 generated clips of six classes in a table `sim`."""
-    folder = generate_motions.generate(tmp_path_factory.mktemp("sim"), per_class=6, seed=11)
     with psycopg.connect(dbname=database, autocommit=True) as c:
-        c.execute("DROP TABLE IF EXISTS sim")
-        load_motions.load(c, [folder], table="sim", labels=[folder / "labels.tsv"], out=open(folder / "log", "w"))
+        load_generated(c, tmp_path_factory.mktemp("sim"), "sim", per_class=6, seed=11)
         ids = [r[0] for r in c.execute("SELECT id FROM sim ORDER BY id")]
     yield ids
     with psycopg.connect(dbname=database, autocommit=True) as c:
         c.execute("DROP TABLE sim")
-        c.execute("DELETE FROM motion.models WHERE model_id > 1")
-        c.execute("SELECT motion.activate_model(1)")
+        restore_default_model(c)
 
 
 def test_a_default_model_is_installed_and_active(conn):
