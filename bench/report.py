@@ -33,7 +33,8 @@ def main():
     splits = sorted({split_of(f) for f in folds}, reverse=True)
     lines = ["# Retrieval quality and speed", "",
              f"Command: `{r['command']}` ({r['total_seconds']:.0f} s; quality on {r['threads_for_quality']} threads, "
-             f"timing on one thread over {r['timing_queries']} queries).",
+             f"timing on one thread over {r['timing_queries']} queries spread over every class, "
+             f"against gallery clips spread over every class, the fastest of {r.get('timing_rounds', 1)} interleaved rounds).",
              f"Tree parameters: {json.dumps(r['params'])}.", "",
              "Splits: HDM05 leave-one-actor-out (queries from one actor, gallery and training from the other two, each",
              "actor in turn; 120 fps resampled to 30 for every method); Bandai-2 cross-style (queries in style `normal`,",

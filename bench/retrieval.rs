@@ -323,24 +323,37 @@ fn run_fold(
     }
 }
 
-/// Seconds per query of each method over the first `n` gallery clips, one thread, same queries.
+/// `n` items spread evenly over `items` (which are listed class by class, so the first `n` would
+/// be one or two classes only and time an unrepresentative walk of the tree).
+fn spread<'a>(items: &[&'a Clip], n: usize) -> Vec<&'a Clip> {
+    let n = n.min(items.len());
+    (0..n).map(|k| items[k * items.len() / n]).collect()
+}
+
+/// Rounds of timing: every method is timed once a round, in turn, and keeps its fastest round
+/// (the machine is shared, and interleaving keeps a slow spell from landing on one method only).
+const TIMING_ROUNDS: usize = 5;
+
+/// Seconds per query of each method over `n` gallery clips spread over every class, one thread,
+/// the same queries (also spread over every class) for every method.
 fn timing(fold: &Fold, n: usize, queries: usize) -> BTreeMap<String, f64> {
-    let gallery: Vec<&Clip> = fold.gallery.iter().take(n).copied().collect();
-    let qs: Vec<&Clip> = fold.queries.iter().take(queries).copied().collect();
-    let mut out = BTreeMap::new();
-    for &m in &methods() {
-        let start = Instant::now();
-        let mut sink = 0.0;
-        for q in &qs {
-            for g in &gallery {
-                sink += score(m, fold, q, g);
+    let gallery = spread(&fold.gallery, n);
+    let qs = spread(&fold.queries, queries);
+    let mut out: BTreeMap<String, f64> = BTreeMap::new();
+    for _ in 0..TIMING_ROUNDS {
+        for &m in &methods() {
+            let start = Instant::now();
+            let mut sink = 0.0;
+            for q in &qs {
+                for g in &gallery {
+                    sink += score(m, fold, q, g);
+                }
             }
+            std::hint::black_box(sink);
+            let seconds = start.elapsed().as_secs_f64() / qs.len() as f64;
+            let best = out.entry(format!("{m:?}")).or_insert(f64::INFINITY);
+            *best = best.min(seconds);
         }
-        std::hint::black_box(sink);
-        out.insert(
-            format!("{m:?}"),
-            start.elapsed().as_secs_f64() / qs.len() as f64,
-        );
     }
     out
 }
@@ -430,7 +443,7 @@ fn main() {
             min_leaf: opt("--min-leaf", "40").parse().unwrap(),
             max_depth: opt("--max-depth", "8").parse().unwrap(),
             accept_share: opt("--accept-share", "0.2").parse().unwrap(),
-            seed: 1,
+            seed: opt("--seed", "1").parse().unwrap(),
         },
         pairs: opt("--pairs", "4000").parse().unwrap(),
         held_out_share: 0.2,
@@ -503,9 +516,10 @@ fn main() {
     let doc = serde_json::json!({
         "command": format!("cargo run --release --no-default-features --example retrieval -- {}", args[1..].join(" ")),
         "params": { "r": params.grow.r, "min_leaf": params.grow.min_leaf, "max_depth": params.grow.max_depth,
-                    "accept_share": params.grow.accept_share, "pairs": params.pairs },
+                    "accept_share": params.grow.accept_share, "pairs": params.pairs, "seed": params.grow.seed },
         "threads_for_quality": threads,
         "timing_queries": timing_queries,
+        "timing_rounds": TIMING_ROUNDS,
         "folds": folds_out,
         "seconds_per_query": timings,
         "total_seconds": started.elapsed().as_secs_f64(),

@@ -6,8 +6,12 @@
 //! every tree: a pair the tree accepts scores `T / (1 + T)` with `T` the trajectory DTW, a pair it
 //! rejects scores at least 1 (see `cascade`), so `min(f(LB_T), 1)` is a lower bound of the score
 //! for every value inside the box, where `LB_T` bounds `T` from below: along any warping path each
-//! query sample `i` meets some sample `j` of the candidate with `|i - j| <= band`, and its cost is
-//! at least the squared distance from the query sample to the union of the boxes of those `j`.
+//! query sample `i` meets some sample `j` of the candidate with `|i - j| <= band`, at a cost of at
+//! least the squared distance from the query sample to the box of `j`'s pool. And a path that
+//! strays `|i - j|` from the diagonal has taken at least that many horizontal and as many vertical
+//! steps, each paying the warping penalty `P`: with `h` such steps each way, every row strays at
+//! most `h`, so charging each row `2P |i - j| / n` never charges more than the `2hP` paid. Per row
+//! the bound takes the cheapest pool within the band, gap plus charge.
 //!
 //! Time is pooled: each box covers `POOL` consecutive trajectory samples, which keeps a key under
 //! the 512 bytes past which Postgres compresses index tuples (a key decompressed at every visit
@@ -18,7 +22,7 @@
 //! everything (a value in format 1 has no trajectory to bound).
 
 use super::features_view::FeaturesView;
-use super::joint_distance::TRAJECTORY_BAND;
+use super::joint_distance::{trajectory_band, warp_step_penalty};
 use super::trajectory::SAMPLE_WIDTH;
 
 pub const KEY_VERSION: u16 = 1;
@@ -153,41 +157,47 @@ impl IndexKey {
         grown.spread() - self.spread()
     }
 
-    /// A lower bound of the trajectory DTW between `query` and any value inside the key, in body
-    /// scales (0 where nothing can be bounded).
+    /// A lower bound of the (penalised, banded) trajectory DTW between `query` and any value
+    /// inside the key, in body scales (0 where nothing can be bounded).
     pub fn trajectory_lower_bound(&self, query: &FeaturesView) -> f64 {
-        self.gap_bound(query, 0..SAMPLE_WIDTH, TRAJECTORY_BAND)
-    }
-
-    /// `sqrt(sum / n) * quantum` over the squared gaps between each query sample's coordinates in
-    /// `coords` and the boxes of every sample within `band` of it: a lower bound of a banded DTW
-    /// over those coordinates.
-    fn gap_bound(&self, query: &FeaturesView, coords: std::ops::Range<usize>, band: usize) -> f64 {
         let t = query.trajectory();
         let n = t.len() / SAMPLE_WIDTH;
         if self.covers_everything() || n == 0 || n.div_ceil(POOL) != self.samples {
             return 0.0;
         }
+        let (w, penalty) = (
+            trajectory_band(n),
+            warp_step_penalty(query.trajectory_quantum) as u64,
+        );
         let mut total = 0u64;
         for i in 0..n {
-            let lo = i.saturating_sub(band) / POOL;
-            let hi = (i + band).min(n - 1) / POOL;
-            for k in coords.clone() {
-                let (mut mn, mut mx) = (i8::MAX, i8::MIN);
-                for j in lo..=hi {
-                    mn = mn.min(self.min[j * SAMPLE_WIDTH + k]);
-                    mx = mx.max(self.max[j * SAMPLE_WIDTH + k]);
-                }
-                let q = t[i * SAMPLE_WIDTH + k];
-                let gap = if q < mn {
-                    mn as i32 - q as i32
-                } else if q > mx {
-                    q as i32 - mx as i32
+            let sample = &t[i * SAMPLE_WIDTH..(i + 1) * SAMPLE_WIDTH];
+            let (lo, hi) = (i.saturating_sub(w), (i + w).min(n - 1));
+            let mut row_best = u64::MAX;
+            for pool in lo / POOL..=hi / POOL {
+                // The pool's samples within the band, and how far the nearest strays from i.
+                let (first, last) = ((pool * POOL).max(lo), (pool * POOL + POOL - 1).min(hi));
+                let stray = if i < first {
+                    first - i
+                } else if i > last {
+                    i - last
                 } else {
                     0
                 };
-                total += (gap * gap) as u64;
+                // Rounded down, so the charge never exceeds the exact 2P * stray / n.
+                let mut cost = 2 * penalty * stray as u64 / n as u64;
+                let (mn, mx) = (
+                    &self.min[pool * SAMPLE_WIDTH..(pool + 1) * SAMPLE_WIDTH],
+                    &self.max[pool * SAMPLE_WIDTH..(pool + 1) * SAMPLE_WIDTH],
+                );
+                for k in 0..SAMPLE_WIDTH {
+                    let q = sample[k] as i32;
+                    let gap = (mn[k] as i32 - q).max(q - mx[k] as i32).max(0);
+                    cost += (gap * gap) as u64;
+                }
+                row_best = row_best.min(cost);
             }
+            total += row_best;
         }
         (total as f64 / n as f64).sqrt() * query.trajectory_quantum as f64
     }

@@ -37,12 +37,19 @@ pub fn band(n: usize) -> usize {
 }
 
 /// Banded DTW over two sequences of `n` samples (n <= 64): the smallest sum of `cost(i, j)`
-/// along a warping path within `|i - j| <= w`. Two rows padded by one cell on each side and used
-/// in turn, the left neighbour kept in a register: the inner loop has no branches and one serial
-/// dependency (a min and an add). Stops early, returning `u32::MAX`, once every cell of a row
-/// exceeds `cutoff`.
+/// along a warping path within `|i - j| <= w`, each step that holds one side still (a
+/// horizontal or vertical step) adding `step_penalty`. Two rows padded by one cell on each side
+/// and used in turn, the left neighbour kept in a register: the inner loop has no branches and
+/// one serial dependency (a min and an add). Stops early, returning `u32::MAX`, once every cell
+/// of a row exceeds `cutoff`.
 #[inline(always)]
-fn banded_dtw(n: usize, w: usize, cutoff: u32, mut cost: impl FnMut(usize, usize) -> u32) -> u32 {
+fn banded_dtw(
+    n: usize,
+    w: usize,
+    step_penalty: u32,
+    cutoff: u32,
+    mut cost: impl FnMut(usize, usize) -> u32,
+) -> u32 {
     const INF: u32 = u32::MAX / 4;
     debug_assert!((1..=64).contains(&n));
     // rows[i % 2][j + 1] holds D(i, j); index 0 stands for column -1.
@@ -61,7 +68,7 @@ fn banded_dtw(n: usize, w: usize, cutoff: u32, mut cost: impl FnMut(usize, usize
         let mut row_min = INF;
         let mut left = INF;
         for j in lo..=hi {
-            let v = prev[j + 1].min(left).min(prev[j]) + cost(i, j);
+            let v = (prev[j + 1].min(left) + step_penalty).min(prev[j]) + cost(i, j);
             curr[j + 1] = v;
             left = v;
             row_min = row_min.min(v);
@@ -139,7 +146,7 @@ pub fn hamming(a: u8, b: u8) -> u32 {
 /// within the band. Stops early, returning `u32::MAX`, once every cell of a row exceeds `cutoff`.
 pub fn code_dtw(a: &[u8], b: &[u8], w: usize, cutoff: u32) -> u32 {
     debug_assert_eq!(a.len(), b.len());
-    banded_dtw(a.len(), w, cutoff, |i, j| hamming(a[i], b[j]))
+    banded_dtw(a.len(), w, 0, cutoff, |i, j| hamming(a[i], b[j]))
 }
 
 /// A lower bound of `code_dtw(a, b)`: for each sample of `a`, the Hamming cost to the nearest
@@ -249,7 +256,7 @@ pub fn joint_trajectory_distance(a: &[i8], b: &[i8], slot: usize, quantum: f32) 
         let o = i * SAMPLE_WIDTH + 3 * slot;
         (t[o] as i32, t[o + 1] as i32, t[o + 2] as i32)
     };
-    let sum = banded_dtw(n, band(n), u32::MAX, |i, j| {
+    let sum = banded_dtw(n, band(n), 0, u32::MAX, |i, j| {
         let (x, y) = (at(a, i), at(b, j));
         ((x.0 - y.0).pow(2) + (x.1 - y.1).pow(2) + (x.2 - y.2).pow(2)) as u32
     });
@@ -260,19 +267,13 @@ pub fn joint_trajectory_distance(a: &[i8], b: &[i8], slot: usize, quantum: f32) 
 /// four 16-lane integer multiply-adds.
 const LANES: usize = 64;
 
-fn widen(t: &[i8], n: usize) -> Vec<[i16; LANES]> {
-    (0..n)
-        .map(|i| {
-            let mut row = [0i16; LANES];
-            for (k, v) in t[i * SAMPLE_WIDTH..(i + 1) * SAMPLE_WIDTH]
-                .iter()
-                .enumerate()
-            {
-                row[k] = *v as i16;
-            }
-            row
-        })
-        .collect()
+#[inline(always)]
+fn widen(t: &[i8], rows: &mut [[i16; LANES]]) {
+    for (row, sample) in rows.iter_mut().zip(t.chunks_exact(SAMPLE_WIDTH)) {
+        for (lane, v) in row.iter_mut().zip(sample) {
+            *lane = *v as i16;
+        }
+    }
 }
 
 /// Squared Euclidean distance between two widened samples.
@@ -286,23 +287,72 @@ fn sample_cost(a: &[i16; LANES], b: &[i16; LANES]) -> u32 {
     sum as u32
 }
 
-/// Band of the re-ranking trajectory DTW, in samples. Measured on the development data
-/// (bench/retrieval.rs, 16 samples, cascade mAP HDM05 mean of three folds / Bandai-2 cross-style):
-/// band 3 (15%) 0.933 / 0.749, band 2 0.925 / 0.754, band 1 0.924 / 0.768, band 0 (no warping)
-/// 0.912 / 0.779. Bandai's takes are short and start and end alike, so warping helps less there
-/// than it costs; one sample of slack is the compromise kept. Adding velocities lost 0.01 to 0.1.
-pub const TRAJECTORY_BAND: usize = 1;
+/// What each warping step of the re-ranking trajectory DTW costs, in squared body scales (the
+/// unit of a sample's local cost): a step that holds one clip still must buy its way. Measured on the development data
+/// (bench/retrieval.rs, 16 samples, cascade mAP HDM05 mean of three folds / Bandai-2 cross-style,
+/// tree seed 1): band 3 unpenalised 0.933 / 0.749, 0.03 per step 0.933 / 0.755, 0.09 0.933 /
+/// 0.767, 0.16 0.932 / 0.778, 0.25 0.931 / 0.788, 0.375 0.930 / 0.795, 0.625 0.926 / 0.797; band 4
+/// with 0.25 0.931 / 0.788, band 2 with 0.09 0.931 / 0.770; band 1 unpenalised (the previous
+/// choice) 0.924 / 0.768, band 0 (no warping) 0.912 / 0.779. Bandai's takes start and end alike,
+/// so free warping lets a walk match a turning walk; HDM05's actors keep their own timing, so some
+/// warping must stay cheap. 0.25 keeps most of HDM05's gain and all of Bandai's. Over tree seeds
+/// 1-3 it gave 0.935 / 0.783 on average. (Adding velocities to the samples lost 0.01 to 0.1.)
+pub const WARP_STEP_PENALTY: f64 = 0.25;
 
-/// Banded DTW between two trajectories (`samples x 51` i8 each, equal sample counts), local cost
-/// the squared Euclidean distance over every coordinate; returns the root mean squared distance
-/// along the best path, in body scales: `sqrt(sum / samples) * quantum`.
+/// Band of the re-ranking trajectory DTW as a share of its samples: 10%, two samples of 16. With
+/// the penalty, band 2 and band 3 (15%) ranked alike (0.929 / 0.788 against 0.930 / 0.788), and
+/// band 2 compares 74 sample pairs where band 3 compares 94: the cascade went from 2.46 to 2.54
+/// times faster than the all-joint baseline over the whole Bandai gallery (same run).
+pub const TRAJECTORY_BAND_FRACTION: f64 = 0.1;
+
+/// The re-ranking band for trajectories of `n` samples.
+#[inline]
+pub fn trajectory_band(n: usize) -> usize {
+    (TRAJECTORY_BAND_FRACTION * n as f64).ceil() as usize
+}
+
+/// The warping step penalty in the units of a trajectory's local cost (quantum steps squared).
+#[inline]
+pub fn warp_step_penalty(quantum: f32) -> u32 {
+    (WARP_STEP_PENALTY / (quantum as f64 * quantum as f64)).round() as u32
+}
+
+/// Penalised banded DTW between two trajectories (`samples x 51` i8 each, equal sample counts),
+/// local cost the squared Euclidean distance over every coordinate, band 10%, each warping step
+/// costing `WARP_STEP_PENALTY`; returns the root mean squared distance along the best path, in
+/// body scales: `sqrt(sum / samples) * quantum`.
 pub fn trajectory_distance(a: &[i8], b: &[i8], quantum: f32) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above (the check is cached after the first).
+        return unsafe { trajectory_distance_avx2(a, b, quantum) };
+    }
+    trajectory_distance_portable(a, b, quantum)
+}
+
+/// The same code compiled for AVX2: the 64-lane sample cost takes half the instructions of
+/// x86-64's baseline SSE2, and the re-ranking DTW is the cascade's largest cost per accepted
+/// candidate (bench/retrieval.rs --micro, 16 samples: 986 ns a pair with SSE2, 677 ns with AVX2).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn trajectory_distance_avx2(a: &[i8], b: &[i8], quantum: f32) -> f64 {
+    trajectory_distance_portable(a, b, quantum)
+}
+
+#[inline(always)]
+fn trajectory_distance_portable(a: &[i8], b: &[i8], quantum: f32) -> f64 {
     let n = a.len() / SAMPLE_WIDTH;
     debug_assert_eq!(a.len(), b.len());
-    let (wa, wb) = (widen(a, n), widen(b, n));
-    let sum = banded_dtw(n, TRAJECTORY_BAND, u32::MAX, |i, j| {
-        sample_cost(&wa[i], &wb[j])
-    });
+    let (mut wa, mut wb) = (vec![[0i16; LANES]; n], vec![[0i16; LANES]; n]);
+    widen(a, &mut wa);
+    widen(b, &mut wb);
+    let sum = banded_dtw(
+        n,
+        trajectory_band(n),
+        warp_step_penalty(quantum),
+        u32::MAX,
+        |i, j| sample_cost(&wa[i], &wb[j]),
+    );
     (sum as f64 / n as f64).sqrt() * quantum as f64
 }
 
@@ -378,6 +428,37 @@ mod tests {
         assert_eq!(code_dtw(&a, &a, band(32), u32::MAX), 0);
         let t: Vec<i8> = (0..32 * SAMPLE_WIDTH).map(|i| (i % 50) as i8).collect();
         assert_eq!(trajectory_distance(&t, &t, 0.025), 0.0);
+    }
+
+    #[test]
+    fn a_penalised_warp_lies_between_no_cost_and_the_rigid_match() {
+        // A joint that rises at sample 6 in one clip and at sample 8 in the other.
+        let rise = |at: usize| -> Vec<i8> {
+            (0..16 * SAMPLE_WIDTH)
+                .map(|k| if k / SAMPLE_WIDTH >= at { 40 } else { 0 })
+                .collect()
+        };
+        let (a, b) = (rise(6), rise(8));
+        let q = 0.025f32;
+        let rigid: f64 = (0..16 * SAMPLE_WIDTH)
+            .map(|k| ((a[k] as f64 - b[k] as f64) * q as f64).powi(2))
+            .sum::<f64>();
+        let rigid = (rigid / 16.0).sqrt();
+        let warped = trajectory_distance(&a, &b, q);
+        // Two horizontal and two vertical steps at the penalty each, and no other cost.
+        let expected = (4.0 * WARP_STEP_PENALTY / 16.0).sqrt();
+        assert!(
+            (warped - expected).abs() < 1e-3,
+            "{warped} against {expected}"
+        );
+        assert!(
+            warped > 0.0 && warped < rigid,
+            "{warped} against rigid {rigid}"
+        );
+        assert_eq!(
+            trajectory_distance(&a, &b, q),
+            trajectory_distance(&b, &a, q)
+        );
     }
 
     #[test]
