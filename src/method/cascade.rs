@@ -23,7 +23,9 @@ use crate::error::{MotionError, Result};
 /// 0.759. But the index bounds the score by the trajectory alone, and with weight 2 that bound
 /// loosened enough (bench/index.py, 100k rows: 8,500 exact evaluations a query instead of 3,300,
 /// p50 2.9 instead of 8.2 times faster than a sequential scan) to cost more than the 0.01 of mAP
-/// it bought; kept at 0 until the index bounds the path term too.
+/// it bought; kept at 0 until the index bounds the path term too. Measured again with the
+/// penalised re-ranking DTW (`WARP_STEP_PENALTY`, band 15%, seed 1): 0 gave 0.931 / 0.788, 1
+/// 0.936 / 0.785, 2 0.938 / 0.780: still a trade of Bandai for HDM05, so still 0.
 pub const PATH_WEIGHT: f64 = 0.0;
 
 /// One node the walk visited.
