@@ -437,12 +437,20 @@ fn main() {
         .map(str::to_string)
         .collect();
     let timing_queries: usize = opt("--timing-queries", "20").parse().unwrap();
+    let d = GrowParams::default();
     let params = TrainParams {
         grow: GrowParams {
-            r: opt("--r", "2").parse().unwrap(),
-            min_leaf: opt("--min-leaf", "40").parse().unwrap(),
-            max_depth: opt("--max-depth", "8").parse().unwrap(),
-            accept_share: opt("--accept-share", "0.2").parse().unwrap(),
+            r: opt("--r", &d.r.to_string()).parse().unwrap(),
+            min_leaf: opt("--min-leaf", &d.min_leaf.to_string()).parse().unwrap(),
+            max_depth: opt("--max-depth", &d.max_depth.to_string())
+                .parse()
+                .unwrap(),
+            accept_share: opt("--accept-share", &d.accept_share.to_string())
+                .parse()
+                .unwrap(),
+            threshold_slack: opt("--threshold-slack", &d.threshold_slack.to_string())
+                .parse()
+                .unwrap(),
             seed: opt("--seed", "1").parse().unwrap(),
         },
         pairs: opt("--pairs", "4000").parse().unwrap(),
@@ -516,7 +524,8 @@ fn main() {
     let doc = serde_json::json!({
         "command": format!("cargo run --release --no-default-features --example retrieval -- {}", args[1..].join(" ")),
         "params": { "r": params.grow.r, "min_leaf": params.grow.min_leaf, "max_depth": params.grow.max_depth,
-                    "accept_share": params.grow.accept_share, "pairs": params.pairs, "seed": params.grow.seed },
+                    "accept_share": params.grow.accept_share, "threshold_slack": params.grow.threshold_slack,
+                    "pairs": params.pairs, "seed": params.grow.seed },
         "threads_for_quality": threads,
         "timing_queries": timing_queries,
         "timing_rounds": TIMING_ROUNDS,

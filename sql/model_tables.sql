@@ -27,7 +27,7 @@ COMMENT ON TABLE motion.models IS 'Learnt LSID3 decision trees over pairs of mot
 COMMENT ON COLUMN motion.models.model_id IS 'Model number (1 is the default model installed with the extension).';
 COMMENT ON COLUMN motion.models.created_at IS 'When the model was trained.';
 COMMENT ON COLUMN motion.models.source IS 'What it was trained on: table and columns.';
-COMMENT ON COLUMN motion.models.params IS 'Training parameters: r, pairs, min_leaf, max_depth, accept_share, seed.';
+COMMENT ON COLUMN motion.models.params IS 'Training parameters: r, pairs, min_leaf, max_depth, accept_share, threshold_slack, seed.';
 COMMENT ON COLUMN motion.models.motions IS 'Labelled motions it learnt from.';
 COMMENT ON COLUMN motion.models.classes IS 'Distinct labels among them.';
 COMMENT ON COLUMN motion.models.pairs IS 'Training pairs (half same-class, half not).';

@@ -4,10 +4,10 @@
 
 CREATE FUNCTION motion.train_model(
     features motion_features[], labels text[], r integer, pairs integer, min_leaf integer,
-    max_depth integer, accept_share double precision, seed bigint
+    max_depth integer, accept_share double precision, threshold_slack double precision, seed bigint
 ) RETURNS jsonb
     VOLATILE PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_train_model_wrapper';
-COMMENT ON FUNCTION motion.train_model(motion_features[], text[], integer, integer, integer, integer, double precision, bigint) IS
+COMMENT ON FUNCTION motion.train_model(motion_features[], text[], integer, integer, integer, integer, double precision, double precision, bigint) IS
     'Learns a tree from motions and their labels and returns it as jsonb (nodes, joint order, weights, held-out accuracy); motion_retrain stores it.';
 
 CREATE FUNCTION motion.store_model(tree jsonb, source text, params jsonb, activate boolean)
@@ -63,8 +63,9 @@ CREATE PROCEDURE motion_retrain(
     r integer DEFAULT 2,
     pairs integer DEFAULT 4000,
     min_leaf integer DEFAULT 40,
-    max_depth integer DEFAULT 8,
+    max_depth integer DEFAULT 6,
     accept_share double precision DEFAULT 0.2,
+    threshold_slack double precision DEFAULT 1.1,
     seed bigint DEFAULT 1,
     activate boolean DEFAULT true
 ) LANGUAGE plpgsql AS $$
@@ -79,7 +80,8 @@ DECLARE
     tree jsonb;
     new_id integer;
     params jsonb := jsonb_build_object('r', r, 'pairs', pairs, 'min_leaf', min_leaf,
-        'max_depth', max_depth, 'accept_share', accept_share, 'seed', seed);
+        'max_depth', max_depth, 'accept_share', accept_share, 'threshold_slack', threshold_slack,
+        'seed', seed);
 BEGIN
     IF source IS NULL OR features_column IS NULL OR label_column IS NULL THEN
         RAISE EXCEPTION 'motion_retrain: source, features_column and label_column must not be NULL'
@@ -120,7 +122,7 @@ BEGIN
                    features_column, label_column, source)
         INTO feats, labels;
     tree := motion.train_model(coalesce(feats, '{}'), coalesce(labels, '{}'), r, pairs, min_leaf,
-                                  max_depth, accept_share, seed);
+                                  max_depth, accept_share, threshold_slack, seed);
     new_id := motion.store_model(tree, format('%s (%I, %I)', source, features_column, label_column),
                                     params, activate);
     RAISE NOTICE 'motion_retrain: model % from % motions in % classes: held-out accuracy %, % leaves (% nodes), joint order %, % s',
@@ -130,5 +132,5 @@ BEGIN
         round(extract(epoch FROM clock_timestamp() - started)::numeric, 2);
 END
 $$;
-COMMENT ON PROCEDURE motion_retrain(regclass, name, name, integer, integer, integer, integer, double precision, bigint, boolean) IS
+COMMENT ON PROCEDURE motion_retrain(regclass, name, name, integer, integer, integer, integer, double precision, double precision, bigint, boolean) IS
     'Learns a new LSID3 tree (r = 0 is ID3) from balanced same-class / different-class pairs of the labelled rows, stores it in motion.models and, unless activate => false, makes it the one <~> uses, in one transaction. Reports accuracy on held-out pairs, tree size, joint order and time with a NOTICE.';

@@ -7,6 +7,12 @@ CREATE FUNCTION motion_joint_distance(a motion_features, b motion_features, join
 COMMENT ON FUNCTION motion_joint_distance(motion_features, motion_features, text) IS
     'Distance of one joint of two motions, in [0, 1]: banded DTW over the joint''s space codes (Hamming cost) and its space transformation speed, blended with banded DTW over the joint''s body-normalised trajectory.';
 
+CREATE FUNCTION motion_joint_lower_bound(a motion_features, b motion_features, joint text)
+    RETURNS double precision
+    IMMUTABLE STRICT PARALLEL SAFE COST 10 LANGUAGE c AS 'MODULE_PATHNAME', 'motion_joint_lower_bound_wrapper';
+COMMENT ON FUNCTION motion_joint_lower_bound(motion_features, motion_features, text) IS
+    'A cheap exact lower bound of motion_joint_distance (LB_Keogh with OR / AND envelopes of the codes, the exact speed term, no credit for the trajectory part), about a third of its cost: WHERE motion_joint_lower_bound(f, q, j) <= r AND motion_joint_distance(f, q, j) <= r skips most exact comparisons.';
+
 -- COST: a comparison takes 3-5 microseconds, some 150 times a plain operator (cpu_operator_cost);
 -- saying so lets the planner weigh index and parallel plans honestly (1000 overstated it enough
 -- to make every scan of a few thousand rows pay for JIT compilation).

@@ -79,6 +79,17 @@ def test_joint_distance_is_bounded_symmetric_and_zero_on_itself(conn, motions):
     assert state == "22023" and "unknown joint" in message
 
 
+def test_the_joint_lower_bound_never_exceeds_the_distance_and_prunes(conn, motions):
+    rows = conn.execute("SELECT motion_joint_lower_bound(a.features, b.features, j),"
+                        " motion_joint_distance(a.features, b.features, j)"
+                        " FROM sim a, sim b, unnest(ARRAY['rtoe', 'lwrist', 'head']) j WHERE a.id % 3 = 0").fetchall()
+    assert all(0 <= lb <= d + 1e-12 for lb, d in rows)
+    # It is worth having: against a threshold the tree could use, it settles some pairs alone.
+    assert sum(lb > 0.15 for lb, _ in rows) > len(rows) // 10
+    state, _ = sqlstate_of(conn, "SELECT motion_joint_lower_bound(a.features, a.features, 'tail') FROM sim a")
+    assert state == "22023"
+
+
 def test_the_all_joint_baseline_is_bounded_and_symmetric(conn, motions):
     rows = conn.execute("SELECT motion_distance_all(a.features, b.features), motion_distance_all(b.features, a.features)"
                         " FROM sim a, sim b WHERE a.id % 4 = 0").fetchall()
@@ -123,6 +134,21 @@ def test_the_same_seed_gives_the_same_tree_and_r_zero_is_id3(conn, motions):
     assert conn.execute("SELECT params->>'r' FROM motion.models ORDER BY model_id DESC LIMIT 1").fetchone()[0] == "0"
 
 
+def test_threshold_slack_widens_the_similar_branch_of_the_same_tree(conn, motions):
+    trees = []
+    for slack in (1.0, 1.5):
+        retrain(conn, "pairs => 400", "min_leaf => 5", "seed => 5", f"threshold_slack => {slack}", "activate => false")
+        model = conn.execute("SELECT max(model_id) FROM motion.models").fetchone()[0]
+        assert conn.execute("SELECT (params->>'threshold_slack')::float8 FROM motion.models WHERE model_id = %s",
+                            (model,)).fetchone()[0] == slack
+        trees.append(conn.execute("SELECT joint, threshold, similar_child, dissimilar_child FROM motion.model_nodes"
+                                  " WHERE model_id = %s ORDER BY node_id", (model,)).fetchall())
+    (plain, slack) = trees
+    assert [(j, s, d) for j, _, s, d in plain] == [(j, s, d) for j, _, s, d in slack], "the same tree"
+    splits = [(p[1], w[1]) for p, w in zip(plain, slack) if p[0] is not None]
+    assert splits and all(abs(w - 1.5 * p) < 1e-9 for p, w in splits)
+
+
 def test_retrain_refuses_bad_input(conn, motions):
     conn.execute("CREATE TEMP TABLE one_class AS SELECT features, 'walk'::text AS label FROM sim")
     conn.execute("CREATE TEMP TABLE few AS SELECT DISTINCT ON (label) features, label FROM sim ORDER BY label LIMIT 5")
@@ -134,6 +160,7 @@ def test_retrain_refuses_bad_input(conn, motions):
         ("CALL motion_retrain('sim', 'nope', 'label')", "42703", "no column"),
         ("CALL motion_retrain('sim', 'joints', 'label')", "42804", "not motion_features"),
         ("CALL motion_retrain('sim', 'features', 'label', r => 99)", "22023", "r must"),
+        ("CALL motion_retrain('sim', 'features', 'label', threshold_slack => 5)", "22023", "threshold_slack must"),
         ("CALL motion_retrain('no_such_table', 'features', 'label')", "42P01", "no_such_table"),
     ]:
         before = conn.execute("SELECT count(*) FROM motion.models").fetchone()[0]

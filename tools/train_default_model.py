@@ -22,7 +22,8 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tools"))
 import load_motions  # noqa: E402
 
-PARAMS = {"r": 2, "pairs": 4000, "min_leaf": 40, "max_depth": 8, "accept_share": 0.2, "seed": 1}
+PARAMS = {"r": 2, "pairs": 4000, "min_leaf": 40, "max_depth": 6, "accept_share": 0.2, "threshold_slack": 1.1,
+          "seed": 1}
 SCRATCH = "pg_motion_default_model"
 
 
@@ -46,7 +47,8 @@ def main():
             order = "label, md5(motion_features_send(features))"
             tree = conn.execute(
                 f"SELECT motion.train_model(array_agg(features ORDER BY {order}), array_agg(label ORDER BY {order}),"
-                " %(r)s, %(pairs)s, %(min_leaf)s, %(max_depth)s, %(accept_share)s, %(seed)s) FROM dev_motions",
+                " %(r)s, %(pairs)s, %(min_leaf)s, %(max_depth)s, %(accept_share)s, %(threshold_slack)s, %(seed)s)"
+                " FROM dev_motions",
                 PARAMS).fetchone()[0]
     finally:
         with psycopg.connect(dbname="postgres", autocommit=True) as admin:

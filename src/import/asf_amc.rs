@@ -54,7 +54,7 @@ fn amc_err(line: usize, why: impl std::fmt::Display) -> MotionError {
 }
 
 fn asf_number(tok: &str, line: usize, what: &str) -> Result<f64> {
-    super::finite_number(tok, line, what, |l, s| asf_err(l, s))
+    super::finite_number(tok, line, what, asf_err)
 }
 
 fn axis_of(c: char) -> Option<Axis> {
@@ -436,7 +436,7 @@ fn parse_amc(asf: &Asf, text: &str) -> Result<Amc> {
         }
         row[bone] = toks[1..]
             .iter()
-            .map(|t| super::finite_number(t, line, "value", |l, s| amc_err(l, s)))
+            .map(|t| super::finite_number(t, line, "value", amc_err))
             .collect::<Result<Vec<_>>>()?;
         present[bone] = true;
     }

@@ -79,7 +79,7 @@ impl<'a> Tokens<'a> {
 }
 
 fn parse_number(tok: &str, line: usize, what: &str) -> Result<f64> {
-    super::finite_number(tok, line, what, |l, s| err(l, s))
+    super::finite_number(tok, line, what, err)
 }
 
 fn parse_channel(tok: &str, line: usize) -> Result<Channel> {

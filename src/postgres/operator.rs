@@ -11,7 +11,7 @@ use super::model_store::{model_by_id, statement_model};
 use crate::error::MotionError;
 use crate::method::cascade::{all_joint_distance, walk};
 use crate::method::features_view::FeaturesView;
-use crate::method::joint_distance::joint_distance;
+use crate::method::joint_distance::{joint_distance, joint_lower_bound};
 use crate::method::skeleton::{coded_joint, CODED_JOINT_COUNT, JOINT_NAMES};
 
 thread_local! {
@@ -44,6 +44,12 @@ fn motion_similarity(a: &[u8], b: &[u8], fcinfo: pg_sys::FunctionCallInfo) -> f6
 fn motion_joint_distance(a: &[u8], b: &[u8], joint: &str) -> f64 {
     let slot = coded_joint(joint).or_raise();
     joint_distance(&view(a), &view(b), slot)
+}
+
+#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+fn motion_joint_lower_bound(a: &[u8], b: &[u8], joint: &str) -> f64 {
+    let slot = coded_joint(joint).or_raise();
+    joint_lower_bound(&view(a), &view(b), slot)
 }
 
 #[pg_extern(immutable, strict, parallel_safe, sql = false)]

@@ -24,6 +24,7 @@ fn motion_train_model(
     min_leaf: i32,
     max_depth: i32,
     accept_share: f64,
+    threshold_slack: f64,
     seed: i64,
 ) -> JsonB {
     let started = Instant::now();
@@ -64,6 +65,10 @@ fn motion_train_model(
         (0.0..=1.0).contains(&accept_share),
         "accept_share must be between 0 and 1",
     );
+    check(
+        (0.5..=2.0).contains(&threshold_slack),
+        "threshold_slack must be between 0.5 and 2",
+    );
     let views: Vec<FeaturesView> = features
         .iter_deny_null()
         .map(|b| FeaturesView::parse(b).or_raise())
@@ -82,6 +87,7 @@ fn motion_train_model(
             min_leaf: min_leaf as usize,
             max_depth: max_depth as usize,
             accept_share,
+            threshold_slack,
             seed: seed as u64,
         },
         pairs: pairs as usize,
