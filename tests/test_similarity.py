@@ -1,7 +1,10 @@
 """The per-joint distance, the learnt tree in its tables, retraining, and the cascaded <~>
 operator with its explanation, end to end."""
 
+import os
+import pathlib
 import re
+import subprocess
 import threading
 
 import psycopg
@@ -147,6 +150,50 @@ def test_threshold_slack_widens_the_similar_branch_of_the_same_tree(conn, motion
     assert [(j, s, d) for j, _, s, d in plain] == [(j, s, d) for j, _, s, d in slack], "the same tree"
     splits = [(p[1], w[1]) for p, w in zip(plain, slack) if p[0] is not None]
     assert splits and all(abs(w - 1.5 * p) < 1e-9 for p, w in splits)
+
+
+PG_BIN = pathlib.Path(os.environ.get("PGM_PG_BIN", "/usr/lib/postgresql/15/bin"))
+
+
+def test_pg_dump_and_restore_keep_the_trained_models_and_the_active_one(conn, motions, database, tmp_path):
+    retrain(conn, "pairs => 400", "min_leaf => 5", "seed => 13")
+    models_sql = "SELECT model_id, params, joint_order, tree_leaves, is_active FROM motion.models ORDER BY model_id"
+    nodes_sql = "SELECT * FROM motion.model_nodes ORDER BY model_id, node_id"
+    scores_sql = ("SELECT a.id, b.id, a.features <~> b.features FROM sim a, sim b"
+                  " WHERE a.id % 5 = 0 AND b.id % 3 = 0 ORDER BY 1, 2")
+    models, nodes, scores = (conn.execute(q).fetchall() for q in (models_sql, nodes_sql, scores_sql))
+    assert [m[0] for m in models if m[4]] != [1], "a trained model is active"
+    dump = tmp_path / "database.dump"
+    subprocess.run([PG_BIN / "pg_dump", "--format=custom", f"--file={dump}", database], check=True)
+    restored = f"{database}_restored"
+    with psycopg.connect(dbname="postgres", autocommit=True) as admin:
+        admin.execute(f'DROP DATABASE IF EXISTS "{restored}" WITH (FORCE)')
+        admin.execute(f'CREATE DATABASE "{restored}"')
+    try:
+        subprocess.run([PG_BIN / "pg_restore", "--exit-on-error", f"--dbname={restored}", dump], check=True)
+        with psycopg.connect(dbname=restored, autocommit=True) as c:
+            assert c.execute(models_sql).fetchall() == models
+            assert c.execute(nodes_sql).fetchall() == nodes
+            assert c.execute(scores_sql).fetchall() == scores
+            # The counter came back too: the next model gets a new number.
+            c.execute("CALL motion_retrain('sim', 'features', 'label', pairs => 400, min_leaf => 5)")
+            assert c.execute("SELECT max(model_id) FROM motion.models").fetchone()[0] == models[-1][0] + 1
+    finally:
+        with psycopg.connect(dbname="postgres", autocommit=True) as admin:
+            admin.execute(f'DROP DATABASE IF EXISTS "{restored}" WITH (FORCE)')
+
+
+def test_inserting_an_active_model_deactivates_the_others(conn, motions):
+    retrain(conn, "pairs => 400", "min_leaf => 5", "activate => false")
+    latest = conn.execute("SELECT max(model_id) FROM motion.models").fetchone()[0]
+    copy = conn.execute("INSERT INTO motion.models (params, pairs, tree_nodes, tree_leaves, joint_order,"
+                        " joint_weights, is_active) SELECT params, pairs, tree_nodes, tree_leaves, joint_order,"
+                        " joint_weights, true FROM motion.models WHERE model_id = %s RETURNING model_id",
+                        (latest,)).fetchone()[0]
+    conn.execute("INSERT INTO motion.model_nodes SELECT %s, node_id, joint, threshold, similar_child,"
+                 " dissimilar_child, same_class_share, pairs, same_class_pairs, calls_similar, gain"
+                 " FROM motion.model_nodes WHERE model_id = %s", (copy, latest))
+    assert conn.execute("SELECT array_agg(model_id) FROM motion.models WHERE is_active").fetchone()[0] == [copy]
 
 
 def test_retrain_refuses_bad_input(conn, motions):
