@@ -134,13 +134,12 @@ def main():
     lines = ["# The GiST index against sequential scans", "",
              f"Command: `{results['command']}`; `ORDER BY features <~> q LIMIT {K}`, the queries real clips of the library.",
              "Rows: the 3,090 real clips (30 fps) and variations of them (motion_variation: time warp, 1% noise,",
-             "every other one mirrored; label kept). 1M rows were not run: at about 3 KB of table and index a row",
-             "and 0.5 s a sequential-scan query at 100k, a 1M run would take hours on this 2-core machine.", "",
-             "| rows | index build s | index MB | table MB | index p50 / p95 ms | seq p50 / p95 ms | parallel seq p50 / p95 ms | exact evaluations index / seq | evaluations ratio | p50 latency ratio | identical answers |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "every other one mirrored; label kept); `fill s` is the time to compute the variations' features.", "",
+             "| rows | fill s | index build s | index MB | table MB | index p50 / p95 ms | seq p50 / p95 ms | parallel seq p50 / p95 ms | exact evaluations index / seq | evaluations ratio | p50 latency ratio | identical answers |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results["runs"]:
         i, s, p = r["index_scan"], r["sequential_scan"], r["parallel_sequential_scan"]
-        lines.append(f"| {r['rows']} | {r['index_build_seconds']} | {r['index_mb']} | {r['table_mb']} | {i['p50_ms']} / {i['p95_ms']} | "
+        lines.append(f"| {r['rows']} | {r['fill_seconds']} | {r['index_build_seconds']} | {r['index_mb']} | {r['table_mb']} | {i['p50_ms']} / {i['p95_ms']} | "
                      f"{s['p50_ms']} / {s['p95_ms']} | {p['p50_ms']} / {p['p95_ms']} | {i['exact_evaluations_per_query']} / "
                      f"{s['exact_evaluations_per_query']} | {r['evaluation_ratio']} | {r['latency_ratio_p50']} | {r['identical_answers']} of {r['queries']} |")
     (res / "index.md").write_text("\n".join(lines) + "\n")

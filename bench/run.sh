@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Every benchmark in one run, on the shared data, against the private cluster:
 #   ingest throughput, retrieval quality and speed (four methods, honest splits), in-database
-#   speed of <~> against the all-joint baseline; JSON, Markdown and PNG into bench/results/.
+#   speed of <~> against the all-joint baseline, the GiST index against sequential scans at 10k,
+#   100k and 1M rows (12 minutes and 3 GB of disk for that one alone); JSON, Markdown and PNG into
+#   bench/results/.
 set -euo pipefail
 source "$(dirname "$0")/../tools/env.sh"
 cd "$PGM_REPO"
@@ -13,4 +15,5 @@ DATA="${PGM_SHARED_DATA:-$PGM_REPO/../shared/data}"
 "$PGM_VENV/bin/python" tools/load_motions.py "$DATA/bandai2" "$DATA/hdm05" \
   --labels "$DATA/bandai2/clips.tsv" --labels "$DATA/hdm05/clips.tsv" --fps 30
 "$PGM_VENV/bin/python" bench/similarity_sql.py --table motions
+"$PGM_VENV/bin/python" bench/index.py --sizes 10000,100000,1000000 --queries 100
 "$PGM_VENV/bin/python" bench/report.py
