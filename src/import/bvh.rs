@@ -301,11 +301,10 @@ impl Bvh {
     }
 
     pub fn frames(&self) -> usize {
-        if self.channel_count == 0 {
-            0
-        } else {
-            self.values.len() / self.channel_count
-        }
+        self.values
+            .len()
+            .checked_div(self.channel_count)
+            .unwrap_or(0)
     }
 
     pub fn joint_names(&self) -> Vec<String> {

@@ -8,7 +8,7 @@ use crate::method::features::{check_fps, check_frame_count};
 pub fn resample(values: &[f32], width: usize, from_fps: f32, to_fps: f32) -> Result<Vec<f32>> {
     check_fps(from_fps)?;
     check_fps(to_fps)?;
-    if width == 0 || values.len() % width != 0 {
+    if width == 0 || !values.len().is_multiple_of(width) {
         return Err(MotionError::invalid("values do not fill whole frames"));
     }
     let n = values.len() / width;

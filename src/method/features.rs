@@ -202,7 +202,7 @@ pub struct MotionFeatures {
 impl MotionFeatures {
     /// Features of a clip given as flat world positions, `frames x 17 x 3`, Y up.
     pub fn compute(values: &[f32], fps: f32, params: FeatureParams) -> Result<Self> {
-        if values.len() % VALUES_PER_FRAME != 0 {
+        if !values.len().is_multiple_of(VALUES_PER_FRAME) {
             return Err(MotionError::invalid(format!(
                 "joint array has {} values, not a multiple of {VALUES_PER_FRAME} (17 joints x 3)",
                 values.len()
@@ -480,7 +480,8 @@ impl MotionFeatures {
                     self.trajectory_quantum
                 )));
             }
-            if self.trajectory.len() % SAMPLE_WIDTH != 0 || self.trajectory.len() < 2 * SAMPLE_WIDTH
+            if !self.trajectory.len().is_multiple_of(SAMPLE_WIDTH)
+                || self.trajectory.len() < 2 * SAMPLE_WIDTH
             {
                 return Err(bad("the trajectory does not hold whole samples".into()));
             }

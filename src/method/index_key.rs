@@ -177,13 +177,7 @@ impl IndexKey {
             for pool in lo / POOL..=hi / POOL {
                 // The pool's samples within the band, and how far the nearest strays from i.
                 let (first, last) = ((pool * POOL).max(lo), (pool * POOL + POOL - 1).min(hi));
-                let stray = if i < first {
-                    first - i
-                } else if i > last {
-                    i - last
-                } else {
-                    0
-                };
+                let stray = first.saturating_sub(i) + i.saturating_sub(last);
                 // Rounded down, so the charge never exceeds the exact 2P * stray / n.
                 let mut cost = 2 * penalty * stray as u64 / n as u64;
                 let (mn, mx) = (

@@ -18,7 +18,7 @@ unsafe fn key_of(datum: pg_sys::Datum) -> IndexKey {
     }
 }
 
-unsafe fn entry<'a>(internal: &'a Internal) -> &'a pg_sys::GISTENTRY {
+unsafe fn entry(internal: &Internal) -> &pg_sys::GISTENTRY {
     unsafe { internal.get::<pg_sys::GISTENTRY>() }.expect("a GISTENTRY")
 }
 
