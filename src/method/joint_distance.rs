@@ -230,7 +230,7 @@ pub fn joint_distance(a: &FeaturesView, b: &FeaturesView, slot: usize) -> f64 {
         let d = |k: usize| (x[k] - y[k]) as i32;
         let (dx, dy, dz) = (d(0), d(1), d(2));
         (
-            POPCOUNT[((x[3] ^ y[3]) & 31) as usize],
+            hamming(x[3] as u8, y[3] as u8),
             (dx * dx + dy * dy + dz * dz) as u32,
         )
     });
@@ -281,13 +281,18 @@ pub fn joint_trajectory_distance(a: &[i8], b: &[i8], slot: usize, quantum: f32) 
 /// four 16-lane integer multiply-adds.
 const LANES: usize = 64;
 
+/// A trajectory's samples widened to `LANES` i16 lanes each (the padding lanes zero).
 #[inline(always)]
-fn widen(t: &[i8], rows: &mut [[i16; LANES]]) {
-    for (row, sample) in rows.iter_mut().zip(t.chunks_exact(SAMPLE_WIDTH)) {
-        for (lane, v) in row.iter_mut().zip(sample) {
-            *lane = *v as i16;
-        }
-    }
+fn widen(t: &[i8]) -> Vec<[i16; LANES]> {
+    t.chunks_exact(SAMPLE_WIDTH)
+        .map(|sample| {
+            let mut row = [0i16; LANES];
+            for (lane, v) in row.iter_mut().zip(sample) {
+                *lane = *v as i16;
+            }
+            row
+        })
+        .collect()
 }
 
 /// Squared Euclidean distance between two widened samples.
@@ -302,9 +307,9 @@ fn sample_cost(a: &[i16; LANES], b: &[i16; LANES]) -> u32 {
 }
 
 /// What each warping step of the re-ranking trajectory DTW costs, in squared body scales (the
-/// unit of a sample's local cost): a step that holds one clip still must buy its way. Measured on the development data
-/// (bench/retrieval.rs, 16 samples, cascade mAP HDM05 mean of three folds / Bandai-2 cross-style,
-/// tree seed 1): band 3 unpenalised 0.933 / 0.749, 0.03 per step 0.933 / 0.755, 0.09 0.933 /
+/// unit of a sample's local cost): a step that holds one clip still must buy its way. Measured
+/// on the development data (bench/retrieval.rs, 16 samples, cascade mAP HDM05 mean of three folds
+/// / Bandai-2 cross-style, tree seed 1): band 3 unpenalised 0.933 / 0.749, 0.03 per step 0.933 / 0.755, 0.09 0.933 /
 /// 0.767, 0.16 0.932 / 0.778, 0.25 0.931 / 0.788, 0.375 0.930 / 0.795, 0.625 0.926 / 0.797; band 4
 /// with 0.25 0.931 / 0.788, band 2 with 0.09 0.931 / 0.770; band 1 unpenalised (the previous
 /// choice) 0.924 / 0.768, band 0 (no warping) 0.912 / 0.779. Bandai's takes start and end alike,
@@ -346,7 +351,7 @@ pub fn trajectory_distance(a: &[i8], b: &[i8], quantum: f32) -> f64 {
 
 /// The same code compiled for AVX2: the 64-lane sample cost takes half the instructions of
 /// x86-64's baseline SSE2, and the re-ranking DTW is the cascade's largest cost per accepted
-/// candidate (bench/retrieval.rs --micro, 16 samples: 986 ns a pair with SSE2, 677 ns with AVX2).
+/// candidate (bench/retrieval.rs --micro, 16 samples: 789 ns a pair with SSE2, 488 ns with AVX2).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn trajectory_distance_avx2(a: &[i8], b: &[i8], quantum: f32) -> f64 {
@@ -357,9 +362,7 @@ unsafe fn trajectory_distance_avx2(a: &[i8], b: &[i8], quantum: f32) -> f64 {
 fn trajectory_distance_portable(a: &[i8], b: &[i8], quantum: f32) -> f64 {
     let n = a.len() / SAMPLE_WIDTH;
     debug_assert_eq!(a.len(), b.len());
-    let (mut wa, mut wb) = (vec![[0i16; LANES]; n], vec![[0i16; LANES]; n]);
-    widen(a, &mut wa);
-    widen(b, &mut wb);
+    let (wa, wb) = (widen(a), widen(b));
     let sum = banded_dtw(
         n,
         trajectory_band(n),
