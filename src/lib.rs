@@ -6,6 +6,7 @@
 
 pub mod error;
 pub mod import;
+pub mod interrupt;
 pub mod method;
 
 #[cfg(feature = "pg15")]

@@ -7,12 +7,12 @@
 //! where its parent ends. `:units length L` means file lengths are `L` times inches' 1/... in CMU's
 //! words "multiply by (1/L) * 2.54 / 100 for metres": positions come out in metres.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 
 use super::joint_map::{parse_overrides, resolve, ASF_CANDIDATES};
 use super::rotation::{add, apply, fixed_axes, mul, transpose, Axis, Mat3, Vec3, IDENTITY};
-use super::Clip;
-use crate::error::{MotionError, Result};
+use super::{short, Clip, MAX_RIG_JOINTS};
+use crate::error::{ErrorKind, MotionError, Result};
 use crate::method::features::MAX_FRAMES;
 use crate::method::skeleton::JOINT_COUNT;
 
@@ -45,6 +45,10 @@ pub struct Asf {
     degrees: bool,
 }
 
+/// The largest ASF skeleton read, in bytes: real ones take a few kilobytes, and the parser keeps
+/// its tokens in memory.
+pub const MAX_SKELETON_BYTES: usize = 8 << 20;
+
 fn asf_err(line: usize, why: impl std::fmt::Display) -> MotionError {
     MotionError::text(format!("ASF {}: {why}", super::at_line(line)))
 }
@@ -72,7 +76,7 @@ fn frame_of(angles: [f64; 3], order: &str, line: usize, degrees: bool) -> Result
     if axes.len() != 3 || order.len() != 3 {
         return Err(asf_err(
             line,
-            format!("axis order \"{order}\" is not a permutation of XYZ"),
+            format!("axis order \"{}\" is not a permutation of XYZ", short(order)),
         ));
     }
     let to_deg = |v: f64| if degrees { v } else { v.to_degrees() };
@@ -92,13 +96,25 @@ fn parse_dof(tok: &str, line: usize) -> Result<Dof> {
         (Some('t'), Some(a), 2) => Ok(Dof::Translation(a)),
         _ => Err(asf_err(
             line,
-            format!("unsupported dof \"{tok}\" (rx ry rz tx ty tz are read)"),
+            format!(
+                "unsupported dof \"{}\" (rx ry rz tx ty tz are read)",
+                short(tok)
+            ),
         )),
     }
 }
 
 impl Asf {
     pub fn parse(text: &str) -> Result<Asf> {
+        if text.len() > MAX_SKELETON_BYTES {
+            return Err(MotionError::new(
+                ErrorKind::TooLarge,
+                format!(
+                    "an ASF skeleton may have at most {MAX_SKELETON_BYTES} bytes, this one has {}",
+                    text.len()
+                ),
+            ));
+        }
         let lines: Vec<(usize, Vec<&str>)> = text
             .lines()
             .enumerate()
@@ -121,6 +137,7 @@ impl Asf {
         let mut root_axis = ("XYZ".to_string(), 0usize);
         let mut root_orientation = [0.0; 3];
         let mut bones: Vec<Bone> = Vec::new();
+        let mut names: HashSet<String> = HashSet::from(["root".to_string()]);
         let mut hierarchy: Vec<(usize, Vec<String>)> = Vec::new();
         let mut section = String::new();
         let mut k = 0;
@@ -177,11 +194,21 @@ impl Asf {
                     _ => {}
                 },
                 ":bonedata" if toks[0].eq_ignore_ascii_case("begin") => {
+                    crate::interrupt::check();
                     let (bone, next) = Self::parse_bone(&lines, k + 1, degrees)?;
-                    if bones.iter().any(|b| b.name == bone.name) || bone.name == "root" {
+                    if !names.insert(bone.name.clone()) {
                         return Err(asf_err(
                             line,
-                            format!("bone \"{}\" is defined twice", bone.name),
+                            format!("bone \"{}\" is defined twice", short(&bone.name)),
+                        ));
+                    }
+                    if bones.len() + 1 >= MAX_RIG_JOINTS {
+                        return Err(MotionError::new(
+                            ErrorKind::TooLarge,
+                            format!(
+                                "ASF {}: the skeleton has more than {MAX_RIG_JOINTS} bones",
+                                super::at_line(line)
+                            ),
                         ));
                     }
                     bones.push(bone);
@@ -220,32 +247,36 @@ impl Asf {
             let parent = *index.get(&names[0]).ok_or_else(|| {
                 asf_err(
                     *line,
-                    format!("hierarchy names unknown bone \"{}\"", names[0]),
+                    format!("hierarchy names unknown bone \"{}\"", short(&names[0])),
                 )
             })?;
             for child in &names[1..] {
                 let c = *index.get(child).ok_or_else(|| {
-                    asf_err(*line, format!("hierarchy names unknown bone \"{child}\""))
+                    asf_err(
+                        *line,
+                        format!("hierarchy names unknown bone \"{}\"", short(child)),
+                    )
                 })?;
                 if c == 0 || all[c].parent.is_some() {
                     return Err(asf_err(
                         *line,
-                        format!("bone \"{child}\" is given a second parent"),
+                        format!("bone \"{}\" is given a second parent", short(child)),
                     ));
                 }
                 all[c].parent = Some(parent);
             }
         }
         // Parents before children: walk down from the root; bones not reached are left out.
+        let mut children: Vec<Vec<usize>> = vec![Vec::new(); all.len()];
+        for (c, b) in all.iter().enumerate() {
+            if let Some(p) = b.parent {
+                children[p].push(c);
+            }
+        }
         let mut order = vec![0usize];
         let mut i = 0;
         while i < order.len() {
-            let p = order[i];
-            for (c, b) in all.iter().enumerate() {
-                if b.parent == Some(p) {
-                    order.push(c);
-                }
-            }
+            order.extend_from_slice(&children[order[i]]);
             i += 1;
         }
         Ok(Asf {
@@ -273,7 +304,10 @@ impl Asf {
             let key = toks[0].to_ascii_lowercase();
             let need = |n: usize| {
                 if toks.len() < n + 1 {
-                    Err(asf_err(line, format!("\"{}\" needs {n} values", toks[0])))
+                    Err(asf_err(
+                        line,
+                        format!("\"{}\" needs {n} values", short(toks[0])),
+                    ))
                 } else {
                     Ok(())
                 }
@@ -349,119 +383,71 @@ impl Asf {
     }
 }
 
-/// Parsed AMC frames: the dof values of every bone in every frame, `frames x bones`.
-struct Amc {
-    values: Vec<Vec<Vec<f64>>>,
-}
-
-fn parse_amc(asf: &Asf, text: &str) -> Result<Amc> {
-    let index: HashMap<&str, usize> = asf
-        .bones
-        .iter()
-        .enumerate()
-        .map(|(i, b)| (b.name.as_str(), i))
-        .collect();
-    let needed: Vec<usize> = asf
-        .order
-        .iter()
-        .copied()
-        .filter(|&b| !asf.bones[b].dofs.is_empty())
-        .collect();
-    let mut frames: Vec<Vec<Vec<f64>>> = Vec::new();
-    let mut current: Option<(usize, usize)> = None; // frame number, its line
-    let mut row: Vec<Vec<f64>> = vec![Vec::new(); asf.bones.len()];
-    let mut present = vec![false; asf.bones.len()];
-    let close = |frames: &mut Vec<Vec<Vec<f64>>>,
-                 row: &mut Vec<Vec<f64>>,
-                 present: &mut Vec<bool>,
-                 at: (usize, usize)|
-     -> Result<()> {
-        if let Some(&b) = needed.iter().find(|&&b| !present[b]) {
-            return Err(amc_err(
-                at.1,
-                format!("frame {} lacks bone \"{}\"", at.0, asf.bones[b].name),
-            ));
-        }
-        if frames.len() >= MAX_FRAMES {
-            return Err(amc_err(at.1, format!("more than {MAX_FRAMES} frames")));
-        }
-        frames.push(std::mem::replace(row, vec![Vec::new(); asf.bones.len()]));
-        present.iter_mut().for_each(|p| *p = false);
-        Ok(())
-    };
-    let mut last_line = 1;
-    for (i, raw) in text.lines().enumerate() {
-        let line = i + 1;
-        last_line = line;
-        let raw = raw.trim();
-        if raw.is_empty() || raw.starts_with('#') || raw.starts_with(':') {
-            continue;
-        }
-        let toks: Vec<&str> = raw.split_whitespace().collect();
-        if toks.len() == 1 && toks[0].chars().all(|c| c.is_ascii_digit()) {
-            if let Some(at) = current {
-                close(&mut frames, &mut row, &mut present, at)?;
-            }
-            current = Some((toks[0].parse().unwrap_or(0), line));
-            continue;
-        }
-        if current.is_none() {
-            return Err(amc_err(
-                line,
-                format!("\"{}\" comes before the first frame number", toks[0]),
-            ));
-        }
-        let bone = *index.get(toks[0]).ok_or_else(|| {
-            amc_err(
-                line,
-                format!("bone \"{}\" is not in the ASF skeleton", toks[0]),
-            )
-        })?;
-        let expected = asf.bones[bone].dofs.len();
-        if toks.len() - 1 != expected {
-            return Err(amc_err(
-                line,
-                format!(
-                    "bone \"{}\" has {} values, its dof has {expected}",
-                    toks[0],
-                    toks.len() - 1
-                ),
-            ));
-        }
-        if present[bone] {
-            return Err(amc_err(
-                line,
-                format!("bone \"{}\" appears twice in one frame", toks[0]),
-            ));
-        }
-        row[bone] = toks[1..]
-            .iter()
-            .map(|t| super::finite_number(t, line, "value", amc_err))
-            .collect::<Result<Vec<_>>>()?;
-        present[bone] = true;
-    }
-    match current {
-        Some(at) => close(&mut frames, &mut row, &mut present, at)?,
-        None => return Err(amc_err(last_line, "no frames")),
-    }
-    // A last frame cut off mid-way was caught by `close`: it lacks a bone.
-    Ok(Amc { values: frames })
-}
-
 impl Asf {
-    /// World position where every bone starts (index 0: the root), one frame, in metres.
-    fn bone_starts(&self, values: &[Vec<f64>]) -> Vec<Vec3> {
-        let n = self.bones.len();
-        let mut rotation = vec![IDENTITY; n];
-        let mut end = vec![[0.0; 3]; n];
-        let mut start = vec![[0.0; 3]; n];
-        let to_deg = |v: f64| if self.degrees { v } else { v.to_degrees() };
-        for &b in &self.order {
-            let bone = &self.bones[b];
-            let mut turns = Vec::with_capacity(3);
+    /// The bones forward kinematics must visit to place the `chosen` ones: they and their
+    /// ancestors.
+    fn needed(&self, chosen: &[usize]) -> Vec<bool> {
+        let mut needed = vec![false; self.bones.len()];
+        for &c in chosen {
+            let mut at = Some(c);
+            while let Some(b) = at {
+                if needed[b] {
+                    break;
+                }
+                needed[b] = true;
+                at = self.bones[b].parent;
+            }
+        }
+        needed
+    }
+}
+
+/// Forward kinematics of one AMC frame, with buffers kept from frame to frame.
+struct Pose<'a> {
+    asf: &'a Asf,
+    /// Bones to visit, parents first: the needed ones in `asf.order`.
+    visit: Vec<usize>,
+    /// Where each bone's dof values start in a frame's row.
+    first_value: Vec<usize>,
+    rotation: Vec<Mat3>,
+    end: Vec<Vec3>,
+    start: Vec<Vec3>,
+}
+
+impl<'a> Pose<'a> {
+    fn new(asf: &'a Asf, needed: &[bool]) -> Self {
+        let n = asf.bones.len();
+        let mut first_value = Vec::with_capacity(n);
+        let mut total = 0;
+        for bone in &asf.bones {
+            first_value.push(total);
+            total += bone.dofs.len();
+        }
+        Pose {
+            asf,
+            visit: asf.order.iter().copied().filter(|&b| needed[b]).collect(),
+            first_value,
+            rotation: vec![IDENTITY; n],
+            end: vec![[0.0; 3]; n],
+            start: vec![[0.0; 3]; n],
+        }
+    }
+
+    fn values(&self) -> usize {
+        self.asf.bones.iter().map(|b| b.dofs.len()).sum()
+    }
+
+    /// Places the needed bones' starts (file units) for one frame's row of dof values.
+    fn place(&mut self, row: &[f64]) {
+        let asf = self.asf;
+        let to_deg = |v: f64| if asf.degrees { v } else { v.to_degrees() };
+        let mut turns = Vec::with_capacity(6);
+        for &b in &self.visit {
+            let bone = &asf.bones[b];
+            turns.clear();
             let mut translation = [0.0; 3];
             for (k, dof) in bone.dofs.iter().enumerate() {
-                let v = values[b].get(k).copied().unwrap_or(0.0);
+                let v = row[self.first_value[b] + k];
                 match *dof {
                     Dof::Rotation(a) => turns.push((a, to_deg(v))),
                     Dof::Translation(a) => translation[a as usize] = v,
@@ -470,33 +456,137 @@ impl Asf {
             let local = mul(&mul(&bone.frame, &fixed_axes(&turns)), &bone.frame_inverse);
             match bone.parent {
                 None => {
-                    rotation[b] = local;
-                    start[b] = translation;
-                    end[b] = translation;
+                    self.rotation[b] = local;
+                    self.start[b] = translation;
+                    self.end[b] = translation;
                 }
                 Some(p) => {
-                    rotation[b] = mul(&rotation[p], &local);
-                    start[b] = end[p];
+                    self.rotation[b] = mul(&self.rotation[p], &local);
+                    self.start[b] = self.end[p];
                     let d = bone.direction;
                     let r = apply(
-                        &rotation[b],
+                        &self.rotation[b],
                         [d[0] * bone.length, d[1] * bone.length, d[2] * bone.length],
                     );
-                    end[b] = add(start[b], r);
+                    self.end[b] = add(self.start[b], r);
                 }
             }
         }
-        start
-            .iter()
-            .map(|p| {
-                [
-                    p[0] * self.metres_per_unit,
-                    p[1] * self.metres_per_unit,
-                    p[2] * self.metres_per_unit,
-                ]
-            })
-            .collect()
     }
+}
+
+/// Reads AMC frames and places the chosen bones' starts, in metres, frame by frame: memory grows
+/// with the clip (51 values a frame), not with the skeleton's size times the frames.
+fn read_amc(asf: &Asf, chosen: &[usize; JOINT_COUNT], text: &str) -> Result<Vec<f32>> {
+    let index: HashMap<&str, usize> = asf
+        .bones
+        .iter()
+        .enumerate()
+        .map(|(i, b)| (b.name.as_str(), i))
+        .collect();
+    let required: Vec<usize> = asf
+        .order
+        .iter()
+        .copied()
+        .filter(|&b| !asf.bones[b].dofs.is_empty())
+        .collect();
+    let mut pose = Pose::new(asf, &asf.needed(chosen));
+    let mut row = vec![0.0f64; pose.values()];
+    // The frame (counted from 1) in which each bone last appeared.
+    let mut seen_in = vec![0usize; asf.bones.len()];
+    let mut frames = 0usize;
+    let mut current: Option<(usize, usize)> = None; // the frame's number in the file, its line
+    let mut positions = Vec::new();
+    let mut close = |pose: &mut Pose<'_>,
+                     row: &[f64],
+                     seen_in: &[usize],
+                     frames: usize,
+                     at: (usize, usize)| {
+        if let Some(&b) = required.iter().find(|&&b| seen_in[b] != frames) {
+            return Err(amc_err(
+                at.1,
+                format!("frame {} lacks bone \"{}\"", at.0, short(&asf.bones[b].name)),
+            ));
+        }
+        pose.place(row);
+        for &b in chosen.iter() {
+            positions.extend(pose.start[b].iter().map(|&v| (v * asf.metres_per_unit) as f32));
+        }
+        Ok(())
+    };
+    let mut last_line = 1;
+    let mut toks: Vec<&str> = Vec::new();
+    for (i, raw) in text.lines().enumerate() {
+        crate::interrupt::check();
+        let line = i + 1;
+        last_line = line;
+        let raw = raw.trim();
+        if raw.is_empty() || raw.starts_with('#') || raw.starts_with(':') {
+            continue;
+        }
+        toks.clear();
+        toks.extend(raw.split_whitespace());
+        if toks.len() == 1 && toks[0].chars().all(|c| c.is_ascii_digit()) {
+            if let Some(at) = current {
+                close(&mut pose, &row, &seen_in, frames, at)?;
+            }
+            if frames >= MAX_FRAMES {
+                return Err(MotionError::new(
+                    ErrorKind::TooLarge,
+                    format!(
+                        "AMC {}: more than {MAX_FRAMES} frames",
+                        super::at_line(line)
+                    ),
+                ));
+            }
+            frames += 1;
+            current = Some((toks[0].parse().unwrap_or(0), line));
+            continue;
+        }
+        if current.is_none() {
+            return Err(amc_err(
+                line,
+                format!(
+                    "\"{}\" comes before the first frame number",
+                    short(toks[0])
+                ),
+            ));
+        }
+        let bone = *index.get(toks[0]).ok_or_else(|| {
+            amc_err(
+                line,
+                format!("bone \"{}\" is not in the ASF skeleton", short(toks[0])),
+            )
+        })?;
+        let expected = asf.bones[bone].dofs.len();
+        if toks.len() - 1 != expected {
+            return Err(amc_err(
+                line,
+                format!(
+                    "bone \"{}\" has {} values, its dof has {expected}",
+                    short(toks[0]),
+                    toks.len() - 1
+                ),
+            ));
+        }
+        if seen_in[bone] == frames {
+            return Err(amc_err(
+                line,
+                format!("bone \"{}\" appears twice in one frame", short(toks[0])),
+            ));
+        }
+        let first = pose.first_value[bone];
+        for (k, t) in toks[1..].iter().enumerate() {
+            row[first + k] = super::finite_number(t, line, "value", amc_err)?;
+        }
+        seen_in[bone] = frames;
+    }
+    // A last frame cut off mid-way is caught by `close`: it lacks a bone.
+    match current {
+        Some(at) => close(&mut pose, &row, &seen_in, frames, at)?,
+        None => return Err(amc_err(last_line, "no frames")),
+    }
+    Ok(positions)
 }
 
 /// Imports an ASF skeleton and AMC motion: world positions of the 17 canonical joints, in metres.
@@ -516,13 +606,6 @@ pub fn import(
         &overrides,
         "ASF skeleton",
     )?;
-    let amc = parse_amc(&asf, amc_text)?;
-    let mut positions = Vec::with_capacity(amc.values.len() * JOINT_COUNT * 3);
-    for frame in &amc.values {
-        let starts = asf.bone_starts(frame);
-        for &b in &chosen {
-            positions.extend(starts[b].iter().map(|&v| v as f32));
-        }
-    }
+    let positions = read_amc(&asf, &chosen, amc_text)?;
     Ok(Clip { fps, positions })
 }

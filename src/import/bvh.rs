@@ -8,8 +8,10 @@
 
 use super::joint_map::{parse_overrides, resolve, BVH_CANDIDATES};
 use super::rotation::{add, apply, moving_axes, mul, Axis, Mat3, Vec3, IDENTITY};
-use super::Clip;
-use crate::error::{MotionError, Result};
+use std::collections::HashSet;
+
+use super::{Clip, MAX_RIG_JOINTS};
+use crate::error::{ErrorKind, MotionError, Result};
 use crate::method::features::MAX_FRAMES;
 use crate::method::skeleton::JOINT_COUNT;
 
@@ -29,38 +31,71 @@ struct Joint {
     first_channel: usize,
 }
 
-/// A parsed BVH file.
+/// A BVH hierarchy: its joints (every parent before its children) and how many values a frame
+/// line holds.
 #[derive(Clone, Debug)]
-pub struct Bvh {
+struct Hierarchy {
     joints: Vec<Joint>,
     channel_count: usize,
-    pub frame_time: f64,
-    /// `frames x channel_count`, flat.
-    values: Vec<f64>,
 }
 
 fn err(line: usize, why: impl std::fmt::Display) -> MotionError {
     MotionError::text(format!("BVH {}: {why}", super::at_line(line)))
 }
 
-struct Tokens<'a> {
-    items: Vec<(&'a str, usize)>,
-    next: usize,
-    last_line: usize,
+/// A token cut to a length that keeps an error message short.
+fn short(tok: &str) -> std::borrow::Cow<'_, str> {
+    super::short(tok)
 }
 
-impl<'a> Tokens<'a> {
-    fn take(&mut self, expecting: &str) -> Result<(&'a str, usize)> {
-        match self.items.get(self.next) {
-            Some(&(tok, line)) => {
-                self.next += 1;
-                Ok((tok, line))
-            }
-            None => Err(err(
-                self.last_line,
-                format!("file ends where {expecting} was expected (truncated?)"),
-            )),
+/// The lines of a file, numbered from 0, read once from the start.
+type Lines<'a> = std::iter::Enumerate<std::str::Lines<'a>>;
+
+/// The tokens of the hierarchy, read lazily up to the line `MOTION`: memory does not grow with
+/// the file.
+struct Tokens<'a, 'l> {
+    lines: &'l mut Lines<'a>,
+    current: std::str::SplitWhitespace<'a>,
+    line: usize,
+    /// The line number of `MOTION`, once it was reached.
+    motion_at: Option<usize>,
+}
+
+impl<'a, 'l> Tokens<'a, 'l> {
+    fn new(lines: &'l mut Lines<'a>) -> Self {
+        Tokens {
+            lines,
+            current: "".split_whitespace(),
+            line: 1,
+            motion_at: None,
         }
+    }
+
+    fn next_token(&mut self) -> Option<(&'a str, usize)> {
+        loop {
+            if let Some(tok) = self.current.next() {
+                return Some((tok, self.line));
+            }
+            if self.motion_at.is_some() {
+                return None;
+            }
+            let (i, line) = self.lines.next()?;
+            self.line = i + 1;
+            if line.trim().eq_ignore_ascii_case("MOTION") {
+                self.motion_at = Some(i + 1);
+                return None;
+            }
+            self.current = line.split_whitespace();
+        }
+    }
+
+    fn take(&mut self, expecting: &str) -> Result<(&'a str, usize)> {
+        self.next_token().ok_or_else(|| {
+            err(
+                self.line,
+                format!("file ends where {expecting} was expected (truncated?)"),
+            )
+        })
     }
 
     fn expect(&mut self, word: &str) -> Result<usize> {
@@ -68,7 +103,10 @@ impl<'a> Tokens<'a> {
         if tok.eq_ignore_ascii_case(word) {
             Ok(line)
         } else {
-            Err(err(line, format!("expected \"{word}\", found \"{tok}\"")))
+            Err(err(
+                line,
+                format!("expected \"{word}\", found \"{}\"", short(tok)),
+            ))
         }
     }
 
@@ -83,51 +121,43 @@ fn parse_number(tok: &str, line: usize, what: &str) -> Result<f64> {
 }
 
 fn parse_channel(tok: &str, line: usize) -> Result<Channel> {
-    let axis = match tok.chars().next().map(|c| c.to_ascii_uppercase()) {
+    let unknown = || err(line, format!("unknown channel \"{}\"", short(tok)));
+    let mut chars = tok.chars();
+    let axis = match chars.next().map(|c| c.to_ascii_uppercase()) {
         Some('X') => Axis::X,
         Some('Y') => Axis::Y,
         Some('Z') => Axis::Z,
-        _ => return Err(err(line, format!("unknown channel \"{tok}\""))),
+        _ => return Err(unknown()),
     };
-    match tok[1..].to_ascii_lowercase().as_str() {
+    match chars.as_str().to_ascii_lowercase().as_str() {
         "position" => Ok(Channel::Position(axis)),
         "rotation" => Ok(Channel::Rotation(axis)),
-        _ => Err(err(line, format!("unknown channel \"{tok}\""))),
+        _ => Err(unknown()),
     }
 }
 
-impl Bvh {
-    pub fn parse(text: &str) -> Result<Bvh> {
-        let motion_at = text
-            .lines()
-            .position(|l| l.trim().eq_ignore_ascii_case("MOTION"));
-        let lines: Vec<&str> = text.lines().collect();
-        let hierarchy_end = motion_at.unwrap_or(lines.len());
-        let mut items = Vec::new();
-        for (i, line) in lines[..hierarchy_end].iter().enumerate() {
-            for tok in line.split_whitespace() {
-                items.push((tok, i + 1));
-            }
-        }
-        let mut tokens = Tokens {
-            items,
-            next: 0,
-            last_line: hierarchy_end.max(1),
-        };
+impl Hierarchy {
+    /// Reads `HIERARCHY` up to `MOTION`; returns the hierarchy and the line number of `MOTION`.
+    fn parse(lines: &mut Lines<'_>) -> Result<(Hierarchy, usize)> {
+        let mut tokens = Tokens::new(lines);
         tokens.expect("HIERARCHY")?;
         let mut joints: Vec<Joint> = Vec::new();
+        let mut names: HashSet<String> = HashSet::new();
         let mut channel_count = 0usize;
         // Stack of open braces: Some(joint) for a joint, None for an End Site.
         let mut stack: Vec<Option<usize>> = Vec::new();
         let (first, line) = tokens.take("ROOT")?;
         if !first.eq_ignore_ascii_case("ROOT") {
-            return Err(err(line, format!("expected ROOT, found \"{first}\"")));
+            return Err(err(
+                line,
+                format!("expected ROOT, found \"{}\"", short(first)),
+            ));
         }
         let (name, _) = tokens.take("the root's name")?;
         // The block about to open: name, parent, and whether it is an End Site.
-        let mut pending: Option<(String, Option<usize>, bool)> =
-            Some((name.to_string(), None, false));
+        let mut pending: Option<(&str, Option<usize>, bool)> = Some((name, None, false));
         loop {
+            crate::interrupt::check();
             if let Some((name, parent, end_site)) = pending.take() {
                 tokens.expect("{")?;
                 tokens.expect("OFFSET")?;
@@ -143,23 +173,42 @@ impl Bvh {
                     if !tok.eq_ignore_ascii_case("CHANNELS") {
                         return Err(err(
                             line,
-                            format!("expected CHANNELS for joint \"{name}\", found \"{tok}\""),
+                            format!(
+                                "expected CHANNELS for joint \"{}\", found \"{}\"",
+                                short(name),
+                                short(tok)
+                            ),
                         ));
                     }
                     let (count, line) = tokens.take("the channel count")?;
                     let count: usize = count.parse().ok().filter(|&c| c <= 6).ok_or_else(|| {
-                        err(line, format!("channel count \"{count}\" is not 0..6"))
+                        err(
+                            line,
+                            format!("channel count \"{}\" is not 0..6", short(count)),
+                        )
                     })?;
                     let mut channels = Vec::with_capacity(count);
                     for _ in 0..count {
                         let (tok, line) = tokens.take("a channel name")?;
                         channels.push(parse_channel(tok, line)?);
                     }
-                    if joints.iter().any(|j| j.name.eq_ignore_ascii_case(&name)) {
-                        return Err(err(line, format!("joint \"{name}\" is defined twice")));
+                    if !names.insert(name.to_ascii_lowercase()) {
+                        return Err(err(
+                            line,
+                            format!("joint \"{}\" is defined twice", short(name)),
+                        ));
+                    }
+                    if joints.len() >= MAX_RIG_JOINTS {
+                        return Err(MotionError::new(
+                            ErrorKind::TooLarge,
+                            format!(
+                                "BVH {}: the rig has more than {MAX_RIG_JOINTS} joints",
+                                super::at_line(line)
+                            ),
+                        ));
                     }
                     joints.push(Joint {
-                        name,
+                        name: name.to_string(),
                         parent,
                         offset,
                         channels,
@@ -173,7 +222,7 @@ impl Bvh {
                 break;
             }
             let (tok, line) = tokens.take("JOINT, End Site or }")?;
-            let parent = *stack.last().unwrap();
+            let parent = *stack.last().expect("a block is open");
             match tok.to_ascii_uppercase().as_str() {
                 "}" => {
                     stack.pop();
@@ -186,138 +235,66 @@ impl Bvh {
                         return Err(err(line, "an End Site cannot have joints"));
                     };
                     let (name, _) = tokens.take("a joint name")?;
-                    pending = Some((name.to_string(), Some(parent), false));
+                    pending = Some((name, Some(parent), false));
                 }
                 "END" => {
                     tokens.expect("Site")?;
-                    pending = Some((String::new(), parent, true));
+                    pending = Some(("", parent, true));
                 }
                 _ => {
                     return Err(err(
                         line,
-                        format!("expected JOINT, End Site or }}, found \"{tok}\""),
+                        format!("expected JOINT, End Site or }}, found \"{}\"", short(tok)),
                     ))
                 }
             }
         }
-        if let Some(&(tok, line)) = tokens.items.get(tokens.next) {
+        if let Some((tok, line)) = tokens.next_token() {
             return Err(err(
                 line,
-                format!("unexpected \"{tok}\" after the hierarchy"),
+                format!("unexpected \"{}\" after the hierarchy", short(tok)),
             ));
         }
-        let Some(motion_at) = motion_at else {
-            return Err(err(lines.len(), "no MOTION section (truncated?)"));
+        let Some(motion_at) = tokens.motion_at else {
+            return Err(err(tokens.line, "no MOTION section (truncated?)"));
         };
-
-        // MOTION: "Frames: N", "Frame Time: T", then N lines of channel_count values.
-        let mut rest = lines
-            .iter()
-            .enumerate()
-            .skip(motion_at + 1)
-            .filter(|(_, l)| !l.trim().is_empty());
-        let (i, frames_line) = rest
-            .next()
-            .ok_or_else(|| err(motion_at + 1, "MOTION has no \"Frames:\" line (truncated?)"))?;
-        let frames = frames_line
-            .trim()
-            .strip_prefix("Frames:")
-            .and_then(|v| v.trim().parse::<usize>().ok())
-            .ok_or_else(|| {
-                err(
-                    i + 1,
-                    format!("expected \"Frames: N\", found \"{}\"", frames_line.trim()),
-                )
-            })?;
-        if frames > MAX_FRAMES {
-            return Err(err(
-                i + 1,
-                format!("{frames} frames is over the limit of {MAX_FRAMES}"),
-            ));
-        }
-        let (i, time_line) = rest
-            .next()
-            .ok_or_else(|| err(i + 1, "no \"Frame Time:\" line (truncated?)"))?;
-        let frame_time = time_line
-            .trim()
-            .strip_prefix("Frame Time:")
-            .ok_or_else(|| {
-                err(
-                    i + 1,
-                    format!("expected \"Frame Time: T\", found \"{}\"", time_line.trim()),
-                )
-            })
-            .and_then(|v| parse_number(v.trim(), i + 1, "Frame Time"))?;
-        if frame_time <= 0.0 {
-            return Err(err(i + 1, "Frame Time must be above 0"));
-        }
-        let mut values = Vec::with_capacity(frames * channel_count);
-        let mut seen = 0usize;
-        let mut last_line = i + 1;
-        let mut rest = rest.peekable();
-        while let Some((i, line)) = rest.next() {
-            seen += 1;
-            last_line = i + 1;
-            if seen > frames {
-                return Err(err(
-                    i + 1,
-                    format!("more frame lines than \"Frames: {frames}\" says"),
-                ));
-            }
-            let before = values.len();
-            for tok in line.split_whitespace() {
-                values.push(parse_number(tok, i + 1, "channel value")?);
-            }
-            let got = values.len() - before;
-            if got < channel_count && rest.peek().is_none() {
-                return Err(err(
-                    i + 1,
-                    format!(
-                        "truncated: frame {seen} has {got} of {channel_count} values and the file ends there"
-                    ),
-                ));
-            }
-            if got != channel_count {
-                return Err(err(
-                    i + 1,
-                    format!(
-                        "frame {seen} has {got} values, the hierarchy has {channel_count} channels"
-                    ),
-                ));
-            }
-        }
-        if seen < frames {
-            return Err(err(
-                last_line,
-                format!("truncated: \"Frames: {frames}\" but the file ends after {seen} frames"),
-            ));
-        }
-        Ok(Bvh {
-            joints,
-            channel_count,
-            frame_time,
-            values,
-        })
+        Ok((
+            Hierarchy {
+                joints,
+                channel_count,
+            },
+            motion_at,
+        ))
     }
 
-    pub fn frames(&self) -> usize {
-        self.values
-            .len()
-            .checked_div(self.channel_count)
-            .unwrap_or(0)
-    }
-
-    pub fn joint_names(&self) -> Vec<String> {
+    fn joint_names(&self) -> Vec<String> {
         self.joints.iter().map(|j| j.name.clone()).collect()
     }
 
-    /// World positions of every joint in one frame.
-    fn world_positions(&self, frame: usize) -> Vec<Vec3> {
-        let line = &self.values[frame * self.channel_count..(frame + 1) * self.channel_count];
-        let mut rotations: Vec<Mat3> = Vec::with_capacity(self.joints.len());
-        let mut positions: Vec<Vec3> = Vec::with_capacity(self.joints.len());
-        let mut turns = Vec::with_capacity(3);
-        for joint in &self.joints {
+    /// The joints forward kinematics must visit to place the `chosen` ones: they and their
+    /// ancestors.
+    fn needed(&self, chosen: &[usize]) -> Vec<bool> {
+        let mut needed = vec![false; self.joints.len()];
+        for &c in chosen {
+            let mut at = Some(c);
+            while let Some(j) = at {
+                if needed[j] {
+                    break;
+                }
+                needed[j] = true;
+                at = self.joints[j].parent;
+            }
+        }
+        needed
+    }
+
+    /// World rotations and positions of the needed joints in one frame line.
+    fn pose(&self, line: &[f64], needed: &[bool], rotations: &mut [Mat3], positions: &mut [Vec3]) {
+        let mut turns = Vec::with_capacity(6);
+        for (j, joint) in self.joints.iter().enumerate() {
+            if !needed[j] {
+                continue;
+            }
             let mut translation = joint.offset;
             turns.clear();
             for (k, channel) in joint.channels.iter().enumerate() {
@@ -332,10 +309,9 @@ impl Bvh {
                 Some(p) => (rotations[p], positions[p]),
                 None => (IDENTITY, [0.0; 3]),
             };
-            positions.push(add(parent_position, apply(&parent_rotation, translation)));
-            rotations.push(mul(&parent_rotation, &local));
+            positions[j] = add(parent_position, apply(&parent_rotation, translation));
+            rotations[j] = mul(&parent_rotation, &local);
         }
-        positions
     }
 }
 
@@ -352,23 +328,125 @@ pub fn fps_of_frame_time(frame_time: f64) -> f32 {
 }
 
 /// Imports a BVH file: world positions of the 17 canonical joints, in the file's units.
+///
+/// Memory grows with the clip (51 values a frame, at most `MAX_FRAMES` frames), never with what
+/// the file declares: each frame line becomes positions as it is read.
 pub fn import(text: &str, joint_map: Option<&serde_json::Value>) -> Result<Clip> {
     let overrides = parse_overrides(joint_map)?;
-    let bvh = Bvh::parse(text)?;
-    let chosen = resolve(&bvh.joint_names(), &BVH_CANDIDATES, &overrides, "BVH rig")?;
-    let frames = bvh.frames();
-    if frames == 0 {
-        return Err(MotionError::text("BVH has no frames"));
+    let mut lines = text.lines().enumerate();
+    let (hierarchy, motion_at) = Hierarchy::parse(&mut lines)?;
+    let chosen = resolve(
+        &hierarchy.joint_names(),
+        &BVH_CANDIDATES,
+        &overrides,
+        "BVH rig",
+    )?;
+    let needed = hierarchy.needed(&chosen);
+
+    // MOTION: "Frames: N", "Frame Time: T", then N lines of channel_count values.
+    let mut rest = lines.filter(|(_, l)| !l.trim().is_empty()).peekable();
+    let (i, frames_line) = rest
+        .next()
+        .ok_or_else(|| err(motion_at, "MOTION has no \"Frames:\" line (truncated?)"))?;
+    let frames = frames_line
+        .trim()
+        .strip_prefix("Frames:")
+        .and_then(|v| v.trim().parse::<usize>().ok())
+        .ok_or_else(|| {
+            err(
+                i + 1,
+                format!(
+                    "expected \"Frames: N\", found \"{}\"",
+                    short(frames_line.trim())
+                ),
+            )
+        })?;
+    if frames > MAX_FRAMES {
+        return Err(MotionError::new(
+            ErrorKind::TooLarge,
+            format!(
+                "BVH {}: {frames} frames is over the limit of {MAX_FRAMES}",
+                super::at_line(i + 1)
+            ),
+        ));
     }
-    let mut positions = Vec::with_capacity(frames * JOINT_COUNT * 3);
-    for t in 0..frames {
-        let world = bvh.world_positions(t);
-        for &i in &chosen {
-            positions.extend(world[i].iter().map(|&v| v as f32));
+    let (i, time_line) = rest
+        .next()
+        .ok_or_else(|| err(i + 1, "no \"Frame Time:\" line (truncated?)"))?;
+    let frame_time = time_line
+        .trim()
+        .strip_prefix("Frame Time:")
+        .ok_or_else(|| {
+            err(
+                i + 1,
+                format!(
+                    "expected \"Frame Time: T\", found \"{}\"",
+                    short(time_line.trim())
+                ),
+            )
+        })
+        .and_then(|v| parse_number(v.trim(), i + 1, "Frame Time"))?;
+    if frame_time <= 0.0 {
+        return Err(err(i + 1, "Frame Time must be above 0"));
+    }
+    let channel_count = hierarchy.channel_count;
+    // Room for what the file can hold: a frame line takes at least two bytes.
+    let mut positions = Vec::with_capacity(frames.min(text.len() / 2 + 1) * JOINT_COUNT * 3);
+    let mut values = Vec::with_capacity(channel_count);
+    let mut rotations = vec![IDENTITY; hierarchy.joints.len()];
+    let mut world = vec![[0.0; 3]; hierarchy.joints.len()];
+    let mut seen = 0usize;
+    let mut last_line = i + 1;
+    while let Some((i, line)) = rest.next() {
+        crate::interrupt::check();
+        seen += 1;
+        last_line = i + 1;
+        if seen > frames {
+            return Err(err(
+                i + 1,
+                format!("more frame lines than \"Frames: {frames}\" says"),
+            ));
+        }
+        values.clear();
+        let mut got = 0usize;
+        for tok in line.split_whitespace() {
+            got += 1;
+            if got <= channel_count {
+                values.push(parse_number(tok, i + 1, "channel value")?);
+            }
+        }
+        if got < channel_count && rest.peek().is_none() {
+            return Err(err(
+                i + 1,
+                format!(
+                    "truncated: frame {seen} has {got} of {channel_count} values and the file ends there"
+                ),
+            ));
+        }
+        if got != channel_count {
+            return Err(err(
+                i + 1,
+                format!(
+                    "frame {seen} has {got} values, the hierarchy has {channel_count} channels"
+                ),
+            ));
+        }
+        hierarchy.pose(&values, &needed, &mut rotations, &mut world);
+        for &j in &chosen {
+            positions.extend(world[j].iter().map(|&v| v as f32));
         }
     }
+    if seen < frames {
+        return Err(err(
+            last_line,
+            format!("truncated: \"Frames: {frames}\" but the file ends after {seen} frames"),
+        ));
+    }
+    if seen == 0 {
+        return Err(MotionError::text("BVH has no frames"));
+    }
     Ok(Clip {
-        fps: fps_of_frame_time(bvh.frame_time),
+        fps: fps_of_frame_time(frame_time),
         positions,
     })
 }

@@ -4,6 +4,7 @@
 
 use serde_json::Value;
 
+use super::{short, some_names};
 use crate::error::{unknown_joint, ErrorKind, MotionError, Result};
 use crate::method::skeleton::{joint_index, JOINT_COUNT, JOINT_NAMES};
 
@@ -120,9 +121,12 @@ pub fn parse_overrides(map: Option<&Value>) -> Result<Vec<(usize, String)>> {
     })?;
     let mut out = Vec::new();
     for (key, value) in obj {
-        let joint = joint_index(key).ok_or_else(|| unknown_joint(key))?;
+        let joint = joint_index(key).ok_or_else(|| unknown_joint(&short(key)))?;
         let name = value.as_str().ok_or_else(|| {
-            MotionError::invalid(format!("joint_map value for \"{key}\" must be a string"))
+            MotionError::invalid(format!(
+                "joint_map value for \"{}\" must be a string",
+                short(key)
+            ))
         })?;
         out.push((joint, name.to_string()));
     }
@@ -143,11 +147,12 @@ pub fn resolve(
             MotionError::new(
                 ErrorKind::UndefinedObject,
                 format!(
-                    "joint_map maps {} to \"{name}\", which the {what} does not have",
-                    JOINT_NAMES[*joint]
+                    "joint_map maps {} to \"{}\", which the {what} does not have",
+                    JOINT_NAMES[*joint],
+                    short(name)
                 ),
             )
-            .with_hint(format!("The {what} has: {}.", rig.join(", ")))
+            .with_hint(format!("The {what} has: {}.", some_names(rig)))
         })?;
     }
     let mut missing = Vec::new();
@@ -168,7 +173,7 @@ pub fn resolve(
         .with_hint(format!(
             "Map them with joint_map => '{{\"{}\": \"...\"}}'. The {what} has: {}.",
             missing[0],
-            rig.join(", ")
+            some_names(rig)
         )));
     }
     Ok(chosen)

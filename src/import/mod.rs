@@ -37,9 +37,12 @@ pub(crate) fn finite_number(
 ) -> crate::error::Result<f64> {
     let v: f64 = tok
         .parse()
-        .map_err(|_| err(line, format!("{what} \"{tok}\" is not a number")))?;
+        .map_err(|_| err(line, format!("{what} \"{}\" is not a number", short(tok))))?;
     if !v.is_finite() {
-        return Err(err(line, format!("{what} is {tok}: values must be finite")));
+        return Err(err(
+            line,
+            format!("{what} is {}: values must be finite", short(tok)),
+        ));
     }
     Ok(v)
 }
@@ -47,4 +50,33 @@ pub(crate) fn finite_number(
 /// Where in a file a parse error is, for messages: `line N`.
 pub(crate) fn at_line(line: usize) -> String {
     format!("line {line}")
+}
+
+/// The most joints (BVH) or bones (ASF) a rig may have: production rigs with fingers and faces
+/// run to a few hundred, and forward kinematics visits up to this many a frame.
+pub const MAX_RIG_JOINTS: usize = 1_000;
+
+/// Longest token quoted in an error message, in characters.
+const QUOTED_CHARS: usize = 40;
+
+/// A token from a file cut to `QUOTED_CHARS` characters, so that an error message stays short.
+pub(crate) fn short(tok: &str) -> std::borrow::Cow<'_, str> {
+    match tok.char_indices().nth(QUOTED_CHARS) {
+        Some((cut, _)) => format!("{}...", &tok[..cut]).into(),
+        None => tok.into(),
+    }
+}
+
+/// At most a dozen names, then how many more there are: rig joint lists in hints stay short.
+pub(crate) fn some_names(names: &[String]) -> String {
+    const SHOWN: usize = 12;
+    let mut out: Vec<String> = names
+        .iter()
+        .take(SHOWN)
+        .map(|n| short(n).into_owned())
+        .collect();
+    if names.len() > SHOWN {
+        out.push(format!("and {} more", names.len() - SHOWN));
+    }
+    out.join(", ")
 }

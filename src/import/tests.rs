@@ -365,3 +365,137 @@ fn every_hdm05_clip_imports_with_rigid_bones() {
     }
     assert!(worst < 1e-3, "bone lengths drift by {worst}");
 }
+
+/// Hostile files: every count a file declares is checked before anything is allocated for it,
+/// memory follows the input, and no step is quadratic in the rig's size.
+mod hostile {
+    use super::*;
+    use crate::import::MAX_RIG_JOINTS;
+    use crate::method::features::MAX_FRAMES;
+
+    /// A BVH rig: the walking rig with `extra` more joints (six channels each) in a chain under
+    /// the head, declaring `frames` frames and holding `lines` frame lines.
+    fn big_bvh(extra: usize, frames: usize, lines: usize) -> String {
+        let (text, _) = synthetic::walking_bvh(1);
+        let (hierarchy, _) = text.split_once("MOTION").unwrap();
+        let mut chain = String::new();
+        for k in 0..extra {
+            chain += &format!("JOINT Extra{k}\n{{\nOFFSET 0 1 0\nCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n");
+        }
+        chain += &"}\n".repeat(extra);
+        let hierarchy = hierarchy.replacen("      End Site\n      {\n        OFFSET 0 20 0\n      }\n", &chain, 1);
+        let channels = 6 + 16 * 3 + 6 * extra;
+        let line = vec!["0"; channels].join(" ");
+        let mut out = format!("{hierarchy}MOTION\nFrames: {frames}\nFrame Time: 0.0333333\n");
+        for _ in 0..lines {
+            out += &line;
+            out.push('\n');
+        }
+        out
+    }
+
+    #[test]
+    fn a_bvh_that_declares_far_more_than_it_holds_is_refused_without_reserving_it() {
+        // 900 joints x 6 channels x 100,000 frames would be 4 GB of values: the file holds none.
+        let text = big_bvh(900, MAX_FRAMES, 0);
+        let e = bvh::import(&text, None).unwrap_err();
+        assert_eq!(e.kind, ErrorKind::InvalidText, "{}", e.message);
+        assert!(e.message.contains("truncated"), "{}", e.message);
+        assert!(e.message.len() < 200, "{}", e.message);
+        // The same rig with its frames imports, and only the canonical joints are kept.
+        let clip = bvh::import(&big_bvh(900, 3, 3), None).unwrap();
+        assert_eq!(clip.frames(), 3);
+    }
+
+    #[test]
+    fn frame_counts_and_rig_sizes_over_the_limits_are_program_limits() {
+        let e = bvh::import(&big_bvh(0, MAX_FRAMES + 1, 0), None).unwrap_err();
+        assert_eq!(e.kind, ErrorKind::TooLarge, "{}", e.message);
+        let e = bvh::import(&big_bvh(MAX_RIG_JOINTS, 1, 1), None).unwrap_err();
+        assert_eq!(e.kind, ErrorKind::TooLarge, "{}", e.message);
+        assert!(e.message.contains("joints"), "{}", e.message);
+    }
+
+    #[test]
+    fn duplicate_joint_names_are_found_in_linear_time() {
+        // 80,000 sibling joints took 12 s with a pairwise check; now the rig limit stops the file
+        // at joint 1,000, and the duplicate below it is found by hashing.
+        let mut text = String::from("HIERARCHY\nROOT Hips\n{\nOFFSET 0 0 0\nCHANNELS 0\n");
+        for k in 0..80_000 {
+            text += &format!("JOINT J{}\n{{\nOFFSET 0 0 0\nCHANNELS 0\n}}\n", k % 990);
+        }
+        text += "}\nMOTION\nFrames: 1\nFrame Time: 0.01\n\n";
+        let e = bvh::import(&text, None).unwrap_err();
+        assert!(e.message.contains("defined twice"), "{}", e.message);
+    }
+
+    #[test]
+    fn error_messages_stay_short_whatever_the_file_holds() {
+        let long = "x".repeat(100_000);
+        let (text, _) = synthetic::walking_bvh(3);
+        for broken in [
+            text.replacen("Zrotation", &long, 1),
+            text.replacen("OFFSET 0 -42 0", &format!("OFFSET 0 {long} 0"), 1),
+            text.replacen("HIERARCHY", &long, 1),
+            text.replace("Head", &long),
+        ] {
+            let e = bvh::import(&broken, None).unwrap_err();
+            let hint = e.hint.clone().unwrap_or_default();
+            assert!(
+                e.message.len() < 300 && hint.len() < 1000,
+                "{} / {}",
+                e.message.len(),
+                hint.len()
+            );
+        }
+        let map = serde_json::json!({ "head": long });
+        let e = bvh::import(&text, Some(&map)).unwrap_err();
+        assert!(e.message.len() < 300, "{}", e.message.len());
+    }
+
+    /// The tiny skeleton with `extra` dof-less bones chained under the head.
+    fn big_asf(extra: usize) -> String {
+        let mut bones = String::new();
+        let mut hierarchy = String::from("    head Extra0\n");
+        for k in 0..extra {
+            bones += &format!("  begin\n     id {}\n     name Extra{k}\n     direction 0 1 0\n     length 1\n     axis 0 0 0 XYZ\n  end\n", 100 + k);
+            if k + 1 < extra {
+                hierarchy += &format!("    Extra{k} Extra{}\n", k + 1);
+            }
+        }
+        acclaim::ASF
+            .replacen(":hierarchy", &format!("{bones}:hierarchy"), 1)
+            .replacen(
+                "    rradius rwrist\n  end",
+                &format!("    rradius rwrist\n{hierarchy}  end"),
+                1,
+            )
+    }
+
+    #[test]
+    fn amc_memory_follows_the_motion_not_the_skeleton_times_the_frames() {
+        // 900 bones without dofs and 100,000 frames: the old reader kept a row per bone and frame
+        // (2 GB); the new one keeps 51 values a frame and visits only the canonical bones' chains.
+        let asf = big_asf(900);
+        let one = &acclaim::AMC[acclaim::AMC.find("\n1\n").unwrap() + 1..acclaim::AMC.find("\n2\n").unwrap() + 1];
+        let body = &one[2..];
+        let mut amc = String::new();
+        for k in 1..=MAX_FRAMES {
+            amc += &format!("{k}\n{body}");
+        }
+        let clip = asf_amc::import(&asf, &amc, 120.0, None).unwrap();
+        assert_eq!(clip.frames(), MAX_FRAMES);
+        amc += &format!("{}\n{body}", MAX_FRAMES + 1);
+        let e = asf_amc::import(&asf, &amc, 120.0, None).unwrap_err();
+        assert_eq!(e.kind, ErrorKind::TooLarge, "{}", e.message);
+    }
+
+    #[test]
+    fn skeletons_over_the_limits_are_program_limits() {
+        let e = asf_amc::import(&big_asf(MAX_RIG_JOINTS), acclaim::AMC, 120.0, None).unwrap_err();
+        assert_eq!(e.kind, ErrorKind::TooLarge, "{}", e.message);
+        let huge = format!("{}\n# {}", acclaim::ASF, "x".repeat(asf_amc::MAX_SKELETON_BYTES));
+        let e = asf_amc::import(&huge, acclaim::AMC, 120.0, None).unwrap_err();
+        assert_eq!(e.kind, ErrorKind::TooLarge, "{}", e.message);
+    }
+}
