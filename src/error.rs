@@ -22,6 +22,12 @@ pub enum ErrorKind {
     Corrupted,
     /// A name in a mapping or file that is not known (42704).
     UndefinedObject,
+    /// A column named by the caller that the table does not have (42703).
+    UndefinedColumn,
+    /// A column or value of the wrong type (42804).
+    DatatypeMismatch,
+    /// Something the call needs is not there yet, such as an active model (55000).
+    NotReady,
 }
 
 #[derive(Clone, Debug, PartialEq, Eq)]

@@ -21,3 +21,15 @@ pub fn check() {
         checker();
     }
 }
+
+/// Loop iterations between two checks in loops whose single step is tiny (a frame, a sample):
+/// at 1,024 a check comes every 0.1-1 ms, far below the 100 ms a cancel may take.
+pub const STRIDE: usize = 1024;
+
+/// [`check`] on every `STRIDE`-th iteration `i`.
+#[inline]
+pub fn check_every(i: usize) {
+    if i % STRIDE == 0 {
+        check();
+    }
+}

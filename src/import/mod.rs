@@ -60,7 +60,7 @@ pub const MAX_RIG_JOINTS: usize = 1_000;
 const QUOTED_CHARS: usize = 40;
 
 /// A token from a file cut to `QUOTED_CHARS` characters, so that an error message stays short.
-pub(crate) fn short(tok: &str) -> std::borrow::Cow<'_, str> {
+pub fn short(tok: &str) -> std::borrow::Cow<'_, str> {
     match tok.char_indices().nth(QUOTED_CHARS) {
         Some((cut, _)) => format!("{}...", &tok[..cut]).into(),
         None => tok.into(),

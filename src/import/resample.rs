@@ -19,6 +19,7 @@ pub fn resample(values: &[f32], width: usize, from_fps: f32, to_fps: f32) -> Res
     check_frame_count(out_frames)?;
     let mut out = Vec::with_capacity(out_frames * width);
     for k in 0..out_frames {
+        crate::interrupt::check_every(k);
         let t = k as f64 / to_fps as f64 * from_fps as f64;
         let i = (t.floor() as usize).min(n - 1);
         let frac = t - i as f64;

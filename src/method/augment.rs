@@ -23,6 +23,7 @@ pub fn variation(values: &[f32], seed: u64, mirror: bool) -> Vec<f32> {
     let scale = body_scale(&Positions::new(values));
     let mut out = Vec::with_capacity(values.len());
     for k in 0..n {
+        crate::interrupt::check_every(k);
         let t = if n > 1 {
             k as f64 / (n - 1) as f64
         } else {

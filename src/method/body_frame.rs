@@ -100,6 +100,7 @@ pub fn body_frames(positions: &Positions, scale: f64) -> Vec<BodyFrame> {
     let mut frames = Vec::with_capacity(positions.frames());
     let mut last_left: Vec3 = [1.0, 0.0, 0.0];
     for t in 0..positions.frames() {
+        crate::interrupt::check_every(t);
         let left = horizontal_direction(positions.at(t, LHIP), positions.at(t, RHIP), scale)
             .or_else(|| {
                 horizontal_direction(
@@ -133,6 +134,7 @@ pub fn body_scale(positions: &Positions) -> f64 {
     }
     let mut total = 0.0;
     for t in 0..n {
+        crate::interrupt::check_every(t);
         let leg = |hip, knee, ankle| {
             norm(sub(positions.at(t, hip), positions.at(t, knee)))
                 + norm(sub(positions.at(t, knee), positions.at(t, ankle)))

@@ -473,18 +473,19 @@ impl MotionFeatures {
                 self.noise_min_frames, self.params.noise_epsilon
             )));
         }
-        if self.has_trajectory() {
-            if !(self.trajectory_quantum.is_finite() && self.trajectory_quantum > 0.0) {
-                return Err(bad(format!(
-                    "trajectory quantum {} is not a positive number",
-                    self.trajectory_quantum
-                )));
-            }
-            if !self.trajectory.len().is_multiple_of(SAMPLE_WIDTH)
-                || self.trajectory.len() < 2 * SAMPLE_WIDTH
-            {
-                return Err(bad("the trajectory does not hold whole samples".into()));
-            }
+        // Every accepted value compares with every other alike: the trajectory has this build's
+        // samples and quantum, so distances are symmetric and the index's boxes bound them.
+        if self.trajectory.len() != TRAJECTORY_SAMPLES * SAMPLE_WIDTH {
+            return Err(bad(format!(
+                "the trajectory holds {} bytes, a value holds {TRAJECTORY_SAMPLES} samples of {SAMPLE_WIDTH}",
+                self.trajectory.len()
+            )));
+        }
+        if self.trajectory_quantum.to_bits() != QUANTUM.to_bits() {
+            return Err(bad(format!(
+                "trajectory quantum {} is not {QUANTUM}",
+                self.trajectory_quantum
+            )));
         }
         let (speed, noise, samples) = self.derived();
         if samples != self.code_samples {

@@ -15,6 +15,7 @@
 use serde_json::{json, Map, Value};
 
 use super::features::{FeatureParams, MotionFeatures, FORMAT_VERSION};
+use crate::import::short;
 use super::runs::runs;
 use super::skeleton::{CODED_JOINT_COUNT, JOINT_NAMES};
 use super::trajectory::SAMPLE_WIDTH;
@@ -110,23 +111,37 @@ fn parse_runs(text: &str, name: &str) -> Result<Vec<u8>> {
     for token in text.split_whitespace() {
         let (space, frames) = token
             .split_once('x')
-            .ok_or_else(|| bad(format!("run \"{token}\" of {name} is not SPACExFRAMES")))?;
+            .ok_or_else(|| {
+                bad(format!(
+                    "run \"{}\" of {} is not SPACExFRAMES",
+                    short(token),
+                    short(name)
+                ))
+            })?;
         let space: u8 = space
             .parse()
             .ok()
             .filter(|&s: &u8| s < 32)
-            .ok_or_else(|| bad(format!("space \"{space}\" of {name} is not a code 0..31")))?;
+            .ok_or_else(|| {
+                bad(format!(
+                    "space \"{}\" of {} is not a code 0..31",
+                    short(space),
+                    short(name)
+                ))
+            })?;
         let frames: usize = frames
             .parse()
             .ok()
             .filter(|&f: &usize| f > 0 && f <= super::features::MAX_FRAMES)
             .ok_or_else(|| {
                 bad(format!(
-                    "run length \"{frames}\" of {name} is not a frame count"
+                    "run length \"{}\" of {} is not a frame count",
+                    short(frames),
+                    short(name)
                 ))
             })?;
         if codes.len() + frames > super::features::MAX_FRAMES {
-            return Err(bad(format!("runs of {name} exceed the frame limit")));
+            return Err(bad(format!("runs of {} exceed the frame limit", short(name))));
         }
         codes.extend(std::iter::repeat_n(space, frames));
     }
@@ -152,7 +167,7 @@ pub fn from_text(text: &str) -> Result<MotionFeatures> {
         .as_object()
         .ok_or_else(|| bad("expected a JSON object"))?;
     if let Some(key) = obj.keys().find(|k| !TOP_KEYS.contains(&k.as_str())) {
-        return Err(bad(format!("unknown key \"{key}\"")));
+        return Err(bad(format!("unknown key \"{}\"", short(key))));
     }
     let format = u32_field(obj, "format")?;
     if format != FORMAT_VERSION as u32 {
@@ -161,6 +176,15 @@ pub fn from_text(text: &str) -> Result<MotionFeatures> {
         )));
     }
     let frames = u32_field(obj, "frames")?;
+    if frames as usize > super::features::MAX_FRAMES {
+        return Err(MotionError::new(
+            crate::error::ErrorKind::TooLarge,
+            format!(
+                "a value may have at most {} frames, this one says {frames}",
+                super::features::MAX_FRAMES
+            ),
+        ));
+    }
     let joints = field(obj, "joints")?
         .as_object()
         .ok_or_else(|| bad("\"joints\" must be an object"))?;
@@ -168,7 +192,7 @@ pub fn from_text(text: &str) -> Result<MotionFeatures> {
         .keys()
         .find(|k| JOINT_NAMES[1..].iter().all(|j| j != k))
     {
-        return Err(bad(format!("\"{key}\" is not a coded joint")));
+        return Err(bad(format!("\"{}\" is not a coded joint", short(key))));
     }
     let mut codes = Vec::with_capacity(frames as usize * CODED_JOINT_COUNT);
     let mut given: Vec<(usize, Option<f32>, Option<f32>)> = Vec::new();
@@ -182,7 +206,7 @@ pub fn from_text(text: &str) -> Result<MotionFeatures> {
             .keys()
             .find(|k| !["runs", "speed", "noise"].contains(&k.as_str()))
         {
-            return Err(bad(format!("unknown key \"{key}\" in joint \"{name}\"")));
+            return Err(bad(format!("unknown key \"{}\" in joint \"{name}\"", short(key))));
         }
         let runs_text = field(joint, "runs")?
             .as_str()

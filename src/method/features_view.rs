@@ -4,9 +4,11 @@
 
 use std::borrow::Cow;
 
-use super::features::{MotionFeatures, CODE_SAMPLES, FORMAT_VERSION, HEADER_BYTES, SAMPLES_OFFSET};
+use super::features::{
+    MotionFeatures, CODE_SAMPLES, FORMAT_VERSION, HEADER_BYTES, SAMPLES_OFFSET, TRAJECTORY_SAMPLES,
+};
 use super::skeleton::CODED_JOINT_COUNT;
-use super::trajectory::SAMPLE_WIDTH;
+use super::trajectory::{QUANTUM, SAMPLE_WIDTH};
 use crate::error::{ErrorKind, MotionError, Result};
 
 #[derive(Clone, Debug)]
@@ -41,10 +43,13 @@ impl<'a> FeaturesView<'a> {
         let f32_at = |o: usize| f32::from_le_bytes(bytes[o..o + 4].try_into().unwrap());
         let code_samples = u16_at(32) as usize;
         let trajectory_samples = u16_at(34) as usize;
-        if code_samples != CODE_SAMPLES {
+        if code_samples != CODE_SAMPLES
+            || trajectory_samples != TRAJECTORY_SAMPLES
+            || f32_at(36).to_bits() != QUANTUM.to_bits()
+        {
             return Err(MotionError::new(
                 ErrorKind::Corrupted,
-                "invalid motion_features value: code sample count",
+                "invalid motion_features value: sample counts or quantum are not this build's",
             ));
         }
         let samples_end = SAMPLES_OFFSET + CODED_JOINT_COUNT * code_samples;

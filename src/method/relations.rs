@@ -55,6 +55,7 @@ pub fn joint_speeds(positions: &Positions, fps: f64, scale: f64) -> Vec<f64> {
         return speeds;
     }
     for t in 0..n {
+        crate::interrupt::check_every(t);
         let before = t.saturating_sub(2);
         let after = (t + 2).min(n - 1);
         let seconds = (after - before) as f64 / fps;

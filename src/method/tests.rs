@@ -186,7 +186,7 @@ fn binary_format_round_trips_and_rejects_damage() {
 }
 
 #[test]
-fn format_1_values_still_decode_without_a_trajectory() {
+fn format_1_values_without_a_trajectory_are_refused_as_input() {
     use crate::error::ErrorKind::InvalidBinary;
     let f = features(&walk_clip(45, 30.0, 5));
     let v2 = f.encode();
@@ -196,10 +196,11 @@ fn format_1_values_still_decode_without_a_trajectory() {
     v1.extend_from_slice(&[0, 0, 0, 0]);
     v1.extend_from_slice(&v2[super::features::HEADER_BYTES..super::features::SAMPLES_OFFSET]);
     v1.extend_from_slice(&f.codes);
-    let old = MotionFeatures::decode_checked(&v1, InvalidBinary).unwrap();
+    // It decodes, but nothing could compare it: input refuses it.
+    let old = MotionFeatures::decode(&v1, InvalidBinary).unwrap();
     assert!(!old.has_trajectory());
-    assert_eq!(old.code_samples, f.code_samples);
-    assert_eq!(old.codes, f.codes);
+    let e = MotionFeatures::decode_checked(&v1, InvalidBinary).unwrap_err();
+    assert!(e.message.contains("trajectory"), "{}", e.message);
 }
 
 #[test]
@@ -339,4 +340,110 @@ fn the_joint_lower_bound_never_exceeds_the_joint_distance() {
             }
         }
     }
+}
+
+/// Whatever text or binary input accepts can be compared, indexed and read back: generated values
+/// and every mutation of them that input accepts keep `a <~> b = b <~> a`, stay above the index's
+/// bound, and round-trip through both forms byte for byte.
+#[test]
+fn every_value_input_accepts_compares_symmetrically_and_round_trips() {
+    use super::cascade::score;
+    use super::features_text::{from_text, to_text};
+    use super::features_view::FeaturesView;
+    use super::index_key::IndexKey;
+    use super::tree::{Model, Node};
+    use crate::error::ErrorKind::InvalidBinary;
+
+    let leaf = |accepted| Node {
+        joint: None,
+        threshold: 0.0,
+        similar: 0,
+        dissimilar: 0,
+        pairs: 10,
+        same_pairs: 5,
+        accepted,
+        gain: 0.0,
+    };
+    // A root on the left knee that accepts similar pairs and rejects the rest.
+    let model = Model::new(vec![
+        Node {
+            joint: Some(coded_slot(LKNEE)),
+            threshold: 0.3,
+            similar: 1,
+            dissimilar: 2,
+            ..leaf(false)
+        },
+        leaf(true),
+        leaf(false),
+    ]);
+    assert!(model.check().is_ok());
+
+    let mut rng = Jitter::new(11);
+    let mut accepted: Vec<Vec<u8>> = Vec::new();
+    let (mut tried, mut refused) = (0, 0);
+    for seed in 0..6 {
+        let bytes = features(&walk_clip(30 + 7 * seed as usize, 30.0, seed)).encode();
+        accepted.push(bytes.clone());
+        for _ in 0..400 {
+            let mut m = bytes.clone();
+            // One to three bytes changed anywhere, half the time in the header.
+            for _ in 0..1 + (rng.next().abs() * 3.0) as usize % 3 {
+                let span = if rng.next() > 0.0 { 48 } else { m.len() };
+                let at = (rng.next().abs() * 1e4) as usize % span;
+                m[at] = m[at].wrapping_add(1 + (rng.next().abs() * 254.0) as u8);
+            }
+            tried += 1;
+            match MotionFeatures::decode_checked(&m, InvalidBinary) {
+                Ok(v) => {
+                    assert_eq!(v.encode(), m, "receive keeps the bytes it accepts");
+                    accepted.push(m);
+                }
+                Err(e) => {
+                    refused += 1;
+                    assert_eq!(e.kind, InvalidBinary);
+                }
+            }
+        }
+    }
+    assert!(refused > 0 && accepted.len() > 6, "{tried} {refused}");
+    for bytes in &accepted {
+        let value = MotionFeatures::decode_checked(bytes, InvalidBinary).unwrap();
+        let text = to_text(&value);
+        assert_eq!(from_text(&text).unwrap().encode(), *bytes, "{text}");
+    }
+    let views: Vec<FeaturesView> = accepted
+        .iter()
+        .map(|b| FeaturesView::parse(b).unwrap())
+        .collect();
+    for (i, a) in views.iter().enumerate().step_by(7) {
+        let key = IndexKey::of(a);
+        for b in views.iter().step_by(5) {
+            let ab = score(&model, a, b).unwrap();
+            let ba = score(&model, b, a).unwrap();
+            assert_eq!(ab.to_bits(), ba.to_bits(), "value {i}: {ab} against {ba}");
+            assert!(key.score_lower_bound(b) <= ab + 1e-12, "value {i}");
+        }
+    }
+}
+
+#[test]
+fn trajectories_of_another_length_or_quantum_are_refused() {
+    use super::features_text::{from_text, to_text};
+    let f = features(&walk_clip(40, 30.0, 3));
+    let text = to_text(&f);
+    for samples in [0usize, 15, 17, 65, 65536] {
+        let hex = "00".repeat(samples * super::trajectory::SAMPLE_WIDTH);
+        let start = text.find("\"trajectory\"").unwrap();
+        let broken = format!(
+            "{}\"trajectory\":{{\"samples\":{samples},\"quantum\":0.025,\"hex\":\"{hex}\"}}}}",
+            &text[..start]
+        );
+        assert!(from_text(&broken).is_err(), "{samples} samples accepted");
+    }
+    let quantum = text.replace("\"quantum\":0.025", "\"quantum\":0.05");
+    assert_ne!(quantum, text);
+    assert!(from_text(&quantum).is_err());
+    let mut bytes = f.encode();
+    bytes[36..40].copy_from_slice(&0.05f32.to_le_bytes());
+    assert!(MotionFeatures::decode_checked(&bytes, crate::error::ErrorKind::InvalidBinary).is_err());
 }

@@ -60,6 +60,7 @@ pub fn normalised_positions(positions: &Positions, scale: f64) -> Vec<f32> {
         ]
     };
     for t in 0..frames.len() {
+        crate::interrupt::check_every(t);
         let root = positions.at(t, ROOT);
         for joint in 1..JOINT_COUNT {
             out.extend(

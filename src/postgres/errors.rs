@@ -16,6 +16,9 @@ fn sqlstate(kind: ErrorKind) -> PgSqlErrorCode {
         ErrorKind::InvalidBinary => ERRCODE_INVALID_BINARY_REPRESENTATION,
         ErrorKind::Corrupted => ERRCODE_DATA_CORRUPTED,
         ErrorKind::UndefinedObject => ERRCODE_UNDEFINED_OBJECT,
+        ErrorKind::UndefinedColumn => ERRCODE_UNDEFINED_COLUMN,
+        ErrorKind::DatatypeMismatch => ERRCODE_DATATYPE_MISMATCH,
+        ErrorKind::NotReady => ERRCODE_OBJECT_NOT_IN_PREREQUISITE_STATE,
     }
 }
 

@@ -13,3 +13,10 @@ mod operator;
 mod schema;
 mod training;
 mod trigger;
+
+/// Runs when Postgres loads the library: long loops of the method and the importers check for
+/// cancel requests and timeouts through `CHECK_FOR_INTERRUPTS`.
+#[pgrx::pg_guard]
+pub extern "C-unwind" fn _PG_init() {
+    crate::interrupt::install(|| pgrx::check_for_interrupts!());
+}

@@ -1,24 +1,29 @@
 //! Reading models from their tables, and the per-backend cache.
 //!
-//! A backend keeps the models it has read, keyed by model id. A statement asks once which model
-//! is active (one SPI query, so a retrain that has not committed is never seen and one that has
-//! is seen whole), keyed by the statement's start, and each call site pins the answer in its
-//! `fn_extra`: every row of one statement uses the same model, even while a retrain commits
-//! beside it, and the index's bounds and the `<~>` that rechecks them use the same tree.
+//! A backend keeps the models it has read, keyed by what changes with every model written: its
+//! id, when it was trained and the table it lives in (so a model of a dropped and recreated
+//! extension, or of a restored database, is never mistaken for another with the same id).
+//! A statement asks once which model is active (one SPI query under its snapshot, so a retrain
+//! that has not committed is never seen and one that has is seen whole), and each call site keeps
+//! the answer in its `fn_extra` for as long as the snapshot it runs under stays the same: every
+//! row of one statement uses the same model, the index's bounds and the `<~>` that rechecks them
+//! agree, a cursor keeps its model from fetch to fetch, and inside a procedure or DO block the
+//! next statement after a retrain (a new snapshot, or a new command id) sees the new model.
 
 use std::cell::RefCell;
 use std::rc::Rc;
 
 use pgrx::prelude::*;
-use pgrx::PgSqlErrorCode;
 
-use super::errors::OrRaise;
+use super::errors::{raise, OrRaise};
+use crate::error::{ErrorKind, MotionError};
 use crate::method::skeleton::{coded_joint, CODED_JOINT_COUNT};
 use crate::method::tree::{Model, Node};
 
 /// A model as the operator uses it.
 pub struct LoadedModel {
     pub id: i32,
+    pub key: ModelKey,
     pub model: Model,
     pub weights: [f64; CODED_JOINT_COUNT],
 }
@@ -27,60 +32,86 @@ thread_local! {
     static CACHE: RefCell<Vec<Rc<LoadedModel>>> = const { RefCell::new(Vec::new()) };
 }
 
+/// What identifies a stored model: its id, its training time (microseconds since 2000) and the
+/// OID of the table that holds it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct ModelKey {
+    pub id: i32,
+    pub trained: i64,
+    pub table: u32,
+}
+
 /// Models kept per backend (the active one and a few recent ones).
 const CACHE_SIZE: usize = 4;
 
-fn error(code: PgSqlErrorCode, message: String, hint: &str) -> ! {
-    pgrx::pg_sys::panic::ErrorReport::new(code, message, "pg_motion")
-        .set_hint(hint)
-        .report(PgLogLevel::ERROR);
-    unreachable!()
+fn error(kind: ErrorKind, message: String, hint: &str) -> ! {
+    let error = MotionError::new(kind, message);
+    raise(if hint.is_empty() {
+        error
+    } else {
+        error.with_hint(hint)
+    })
 }
 
 fn spi_error(e: pgrx::spi::SpiError) -> ! {
     error(
-        PgSqlErrorCode::ERRCODE_INTERNAL_ERROR,
-        format!("reading the model tables failed: {e}"),
-        "",
+        ErrorKind::Corrupted,
+        format!("the model tables cannot be read: {e}"),
+        "motion.models and motion.model_nodes must keep the columns pg_motion made.",
     )
 }
 
-/// The id of the active model, under the current snapshot.
-fn active_model_id() -> i32 {
-    let id: Option<i32> = Spi::connect(|client| {
+const KEY_COLUMNS: &str = "model_id, created_at, tableoid";
+
+fn key_of(row: &pgrx::spi::SpiHeapTupleData<'_>) -> Result<Option<ModelKey>, pgrx::spi::SpiError> {
+    let trained = row.get::<pgrx::datum::TimestampWithTimeZone>(2)?;
+    Ok(match (row.get::<i32>(1)?, trained, row.get::<pg_sys::Oid>(3)?) {
+        (Some(id), Some(trained), Some(table)) => Some(ModelKey {
+            id,
+            trained: pg_sys::TimestampTz::from(trained),
+            table: table.to_u32(),
+        }),
+        _ => None,
+    })
+}
+
+/// The key of the active model, under the current snapshot.
+fn active_model_key() -> ModelKey {
+    let key = Spi::connect(|client| {
         let rows = client.select(
-            "SELECT model_id FROM motion.models WHERE is_active",
+            &format!("SELECT {KEY_COLUMNS} FROM motion.models WHERE is_active"),
             Some(1),
             &[],
         )?;
-        let mut id = None;
+        let mut key = None;
         for row in rows {
-            id = row.get::<i32>(1)?;
+            key = key_of(&row)?;
         }
-        Ok::<_, pgrx::spi::SpiError>(id)
+        Ok::<_, pgrx::spi::SpiError>(key)
     })
     .unwrap_or_else(|e| spi_error(e));
-    id.unwrap_or_else(|| {
+    key.unwrap_or_else(|| {
         error(
-            PgSqlErrorCode::ERRCODE_OBJECT_NOT_IN_PREREQUISITE_STATE,
+            ErrorKind::NotReady,
             "pg_motion has no active model".into(),
-            "Train one with CALL motion_retrain('table', 'features', 'label'), or activate one: UPDATE motion.models SET is_active = (model_id = N).",
+            "Train one with CALL motion_retrain('table', 'features', 'label'), or activate one: SELECT motion.activate_model(N).",
         )
     })
 }
 
-fn read_model(id: i32) -> LoadedModel {
+fn read_model(key: ModelKey) -> LoadedModel {
+    let id = key.id;
     let (nodes, weights) = Spi::connect(|client| {
         let args = [id.into()];
         let mut weights = None;
-        for row in client.select("SELECT joint_weights FROM motion.models WHERE model_id = $1", Some(1), &args)? {
+        for row in client.select("SELECT joint_weights FROM motion.models WHERE model_id OPERATOR(pg_catalog.=) $1", Some(1), &args)? {
             weights = row.get::<Vec<f64>>(1)?;
         }
         let mut nodes = Vec::new();
         let rows = client.select(
             "SELECT node_id, joint, threshold, similar_child, dissimilar_child, pairs, same_class_pairs, \
              coalesce(calls_similar, false), coalesce(gain, 0) \
-             FROM motion.model_nodes WHERE model_id = $1 ORDER BY node_id",
+             FROM motion.model_nodes WHERE model_id OPERATOR(pg_catalog.=) $1 ORDER BY node_id",
             None,
             &args,
         )?;
@@ -90,7 +121,7 @@ fn read_model(id: i32) -> LoadedModel {
             let joint = joint.map(|name| coded_joint(&name).or_raise());
             if node_id != nodes.len() as i32 {
                 error(
-                    PgSqlErrorCode::ERRCODE_DATA_CORRUPTED,
+                    ErrorKind::Corrupted,
                     format!("model {id} has node {node_id} where node {} was expected", nodes.len()),
                     "Node ids must run 0, 1, 2, ... with the root at 0.",
                 );
@@ -112,7 +143,7 @@ fn read_model(id: i32) -> LoadedModel {
     let model = Model::new(nodes);
     if let Err(why) = model.check() {
         error(
-            PgSqlErrorCode::ERRCODE_DATA_CORRUPTED,
+            ErrorKind::Corrupted,
             format!("model {id} is not a valid tree: {why}"),
             "",
         );
@@ -125,31 +156,20 @@ fn read_model(id: i32) -> LoadedModel {
         }
         _ => model.joint_weights(),
     };
-    LoadedModel { id, model, weights }
+    LoadedModel {
+        id,
+        key,
+        model,
+        weights,
+    }
 }
 
-/// A model by id, from the cache or the tables.
-pub fn model_by_id(id: i32) -> Rc<LoadedModel> {
-    if let Some(m) = CACHE.with(|c| c.borrow().iter().find(|m| m.id == id).cloned()) {
+/// A model from the cache, or read from the tables and cached.
+fn model_by_key(key: ModelKey) -> Rc<LoadedModel> {
+    if let Some(m) = CACHE.with(|c| c.borrow().iter().find(|m| m.key == key).cloned()) {
         return m;
     }
-    let exists = Spi::connect(|client| {
-        let rows = client.select(
-            "SELECT 1 FROM motion.models WHERE model_id = $1",
-            Some(1),
-            &[id.into()],
-        )?;
-        Ok::<_, pgrx::spi::SpiError>(!rows.is_empty())
-    })
-    .unwrap_or_else(|e| spi_error(e));
-    if !exists {
-        error(
-            PgSqlErrorCode::ERRCODE_UNDEFINED_OBJECT,
-            format!("pg_motion has no model {id}"),
-            "The models are in motion.models.",
-        );
-    }
-    let loaded = Rc::new(read_model(id));
+    let loaded = Rc::new(read_model(key));
     CACHE.with(|c| {
         let mut c = c.borrow_mut();
         c.insert(0, loaded.clone());
@@ -158,48 +178,119 @@ pub fn model_by_id(id: i32) -> Rc<LoadedModel> {
     loaded
 }
 
-thread_local! {
-    /// The model the current statement chose: (statement start, transaction start, model id).
-    static STATEMENT_CHOICE: std::cell::Cell<(i64, i64, i32)> = const { std::cell::Cell::new((0, 0, 0)) };
-}
-
-/// The model of the statement now running: asked once per statement (keyed by the statement's
-/// and the transaction's start), so every call site of one statement agrees, the GiST distance
-/// function and the `<~>` it rechecks with included.
-fn statement_choice() -> i32 {
-    // SAFETY: plain reads of the backend's transaction state.
-    let now = unsafe {
-        (
-            pg_sys::GetCurrentStatementStartTimestamp(),
-            pg_sys::GetCurrentTransactionStartTimestamp(),
-        )
-    };
-    let (statement, transaction, id) = STATEMENT_CHOICE.with(|c| c.get());
-    if id != 0 && (statement, transaction) == now {
-        return id;
+/// A model by id, as stored now.
+pub fn model_by_id(id: i32) -> Rc<LoadedModel> {
+    let key = Spi::connect(|client| {
+        let rows = client.select(
+            &format!("SELECT {KEY_COLUMNS} FROM motion.models WHERE model_id OPERATOR(pg_catalog.=) $1"),
+            Some(1),
+            &[id.into()],
+        )?;
+        let mut key = None;
+        for row in rows {
+            key = key_of(&row)?;
+        }
+        Ok::<_, pgrx::spi::SpiError>(key)
+    })
+    .unwrap_or_else(|e| spi_error(e));
+    match key {
+        Some(key) => model_by_key(key),
+        None => error(
+            ErrorKind::UndefinedObject,
+            format!("pg_motion has no model {id}"),
+            "The models are in motion.models.",
+        ),
     }
-    let id = active_model_id();
-    STATEMENT_CHOICE.with(|c| c.set((now.0, now.1, id)));
-    id
 }
 
-/// The model this call site uses: the statement's choice, pinned in the call site's `fn_extra`
-/// for as long as the expression lives (a cursor fetched in several steps keeps its model).
+/// What identifies the statement now running: the snapshot it reads under (its horizon and
+/// command id) and the transaction. Every row of one statement shares it, parallel workers
+/// included; a procedure's next statement after a write has another.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct StatementKey {
+    xmin: u32,
+    xmax: u32,
+    curcid: u32,
+    transaction_start: i64,
+}
+
+fn statement_key() -> Option<StatementKey> {
+    // SAFETY: GetActiveSnapshot is only called when a snapshot is active, and returns a pointer
+    // to it that stays valid while we read three fields.
+    unsafe {
+        if !pg_sys::ActiveSnapshotSet() {
+            return None;
+        }
+        let snapshot = pg_sys::GetActiveSnapshot();
+        Some(StatementKey {
+            xmin: (*snapshot).xmin.into_inner(),
+            xmax: (*snapshot).xmax.into_inner(),
+            curcid: (*snapshot).curcid,
+            transaction_start: pg_sys::GetCurrentTransactionStartTimestamp(),
+        })
+    }
+}
+
+thread_local! {
+    /// The model the last statement chose, so that every call site of one statement asks once.
+    static STATEMENT_CHOICE: std::cell::Cell<Option<(StatementKey, ModelKey)>> = const { std::cell::Cell::new(None) };
+}
+
+/// The active model's key as the statement with `key` sees it, asked once per statement.
+fn statement_choice(key: Option<StatementKey>) -> ModelKey {
+    if let (Some(key), Some((k, model))) = (key, STATEMENT_CHOICE.with(|c| c.get())) {
+        if k == key {
+            return model;
+        }
+    }
+    let model = active_model_key();
+    if let Some(key) = key {
+        STATEMENT_CHOICE.with(|c| c.set(Some((key, model))));
+    }
+    model
+}
+
+/// What a call site keeps in its `fn_extra`.
+#[derive(Clone, Copy)]
+struct CallSiteChoice {
+    statement: StatementKey,
+    model: ModelKey,
+}
+
+/// The model this call site uses: the statement's choice, kept in the call site's `fn_extra`
+/// while the statement key stays the same.
 pub fn statement_model(fcinfo: pg_sys::FunctionCallInfo) -> Rc<LoadedModel> {
-    // SAFETY: Postgres passes a valid fcinfo whose flinfo lives for the statement; fn_extra is
-    // ours to use, allocated in fn_mcxt so it goes with the statement.
+    let key = statement_key();
+    // SAFETY: Postgres passes a valid fcinfo whose flinfo (when set) lives as long as the
+    // expression; fn_extra is ours, and we only ever store a CallSiteChoice there, allocated in
+    // fn_mcxt so that it goes with the expression.
     unsafe {
         let flinfo = (*fcinfo).flinfo;
-        if !flinfo.is_null() && !(*flinfo).fn_extra.is_null() {
-            let id = *((*flinfo).fn_extra as *const i32);
-            return model_by_id(id);
+        if flinfo.is_null() {
+            return model_by_key(statement_choice(key));
         }
-        let model = model_by_id(statement_choice());
-        if !flinfo.is_null() {
-            let slot = pg_sys::MemoryContextAlloc((*flinfo).fn_mcxt, std::mem::size_of::<i32>())
-                as *mut i32;
-            *slot = model.id;
-            (*flinfo).fn_extra = slot as *mut std::ffi::c_void;
+        let slot = (*flinfo).fn_extra as *mut CallSiteChoice;
+        if let (false, Some(key)) = (slot.is_null(), key) {
+            if (*slot).statement == key {
+                return model_by_key((*slot).model);
+            }
+        }
+        let model = model_by_key(statement_choice(key));
+        if let Some(key) = key {
+            let slot = if slot.is_null() {
+                let fresh = pg_sys::MemoryContextAlloc(
+                    (*flinfo).fn_mcxt,
+                    std::mem::size_of::<CallSiteChoice>(),
+                ) as *mut CallSiteChoice;
+                (*flinfo).fn_extra = fresh as *mut std::ffi::c_void;
+                fresh
+            } else {
+                slot
+            };
+            slot.write(CallSiteChoice {
+                statement: key,
+                model: model.key,
+            });
         }
         model
     }

@@ -65,3 +65,45 @@ fn motion_features_eq(a: &[u8], b: &[u8]) -> bool {
 fn motion_features_ne(a: &[u8], b: &[u8]) -> bool {
     a != b
 }
+
+thread_local! {
+    /// (pg_motion's extension OID, the OID of its motion_features type), read once per
+    /// installation of the extension.
+    static TYPE_OID: std::cell::Cell<(pg_sys::Oid, pg_sys::Oid)> =
+        const { std::cell::Cell::new((pg_sys::InvalidOid, pg_sys::InvalidOid)) };
+}
+
+/// The OID of this installation's `motion_features` type: found through the extension's own
+/// schema, never by a name on the search path, so a user's type of the same name is not it.
+pub fn motion_features_oid() -> pg_sys::Oid {
+    // SAFETY: a catalog lookup by a NUL-terminated name; with missing_ok false a missing
+    // extension is an ERROR, not a return.
+    let extension = unsafe { pg_sys::get_extension_oid(c"pg_motion".as_ptr(), false) };
+    let (cached_for, oid) = TYPE_OID.with(|c| c.get());
+    if cached_for == extension && oid != pg_sys::InvalidOid {
+        return oid;
+    }
+    let oid = Spi::get_one_with_args::<pg_sys::Oid>(
+        "SELECT t.oid FROM pg_catalog.pg_type t JOIN pg_catalog.pg_extension e \
+         ON t.typnamespace OPERATOR(pg_catalog.=) e.extnamespace \
+         WHERE e.oid OPERATOR(pg_catalog.=) $1 AND t.typname OPERATOR(pg_catalog.=) 'motion_features'",
+        &[extension.into()],
+    )
+    .ok()
+    .flatten()
+    .unwrap_or_else(|| {
+        super::errors::raise(MotionError::new(
+            ErrorKind::UndefinedObject,
+            "pg_motion's type motion_features is missing",
+        ))
+    });
+    TYPE_OID.with(|c| c.set((extension, oid)));
+    oid
+}
+
+/// Whether a column or value of type `oid` holds `motion_features` values: the type itself or
+/// a domain over it.
+pub fn is_motion_features(oid: pg_sys::Oid) -> bool {
+    // SAFETY: getBaseType looks the type up in the syscache; an unknown oid is an ERROR.
+    unsafe { pg_sys::getBaseType(oid) == motion_features_oid() }
+}

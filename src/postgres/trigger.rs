@@ -7,11 +7,13 @@ use std::num::NonZeroUsize;
 
 use pgrx::heap_tuple::PgHeapTuple;
 use pgrx::prelude::*;
-use pgrx::{AllocatedByPostgres, IntoDatum, PgSqlErrorCode};
+use pgrx::{AllocatedByPostgres, IntoDatum};
 
 use super::errors::{raise, OrRaise};
+use super::motion_features_type::is_motion_features;
 use super::functions::joint_values;
-use crate::error::MotionError;
+use crate::error::{ErrorKind, MotionError};
+use crate::import::short;
 use crate::method::features::{FeatureParams, MotionFeatures};
 
 fn column(
@@ -21,15 +23,13 @@ fn column(
 ) -> (NonZeroUsize, pg_sys::Oid) {
     match tuple.get_attribute_by_name(name) {
         Some((attno, att)) if !att.attisdropped => (attno, att.atttypid),
-        _ => {
-            pgrx::pg_sys::panic::ErrorReport::new(
-                PgSqlErrorCode::ERRCODE_UNDEFINED_COLUMN,
-                format!("motion_features_trigger: the {role} column \"{name}\" does not exist"),
-                "pg_motion",
-            )
-            .report(PgLogLevel::ERROR);
-            unreachable!()
-        }
+        _ => raise(MotionError::new(
+            ErrorKind::UndefinedColumn,
+            format!(
+                "motion_features_trigger: the {role} column \"{}\" does not exist",
+                short(name)
+            ),
+        )),
     }
 }
 
@@ -41,16 +41,14 @@ fn type_name(oid: pg_sys::Oid) -> String {
 }
 
 fn mismatch(role: &str, name: &str, oid: pg_sys::Oid, wanted: &str) -> ! {
-    pgrx::pg_sys::panic::ErrorReport::new(
-        PgSqlErrorCode::ERRCODE_DATATYPE_MISMATCH,
+    raise(MotionError::new(
+        ErrorKind::DatatypeMismatch,
         format!(
-            "motion_features_trigger: the {role} column \"{name}\" is {}, not {wanted}",
+            "motion_features_trigger: the {role} column \"{}\" is {}, not {wanted}",
+            short(name),
             type_name(oid)
         ),
-        "pg_motion",
-    )
-    .report(PgLogLevel::ERROR);
-    unreachable!()
+    ))
 }
 
 fn fps_of(
@@ -59,7 +57,8 @@ fn fps_of(
     oid: pg_sys::Oid,
     name: &str,
 ) -> Option<f32> {
-    let got = match oid {
+    // SAFETY: as above.
+    let got = match unsafe { pg_sys::getBaseType(oid) } {
         pg_sys::FLOAT4OID => tuple.get_by_index::<f32>(attno),
         pg_sys::FLOAT8OID => tuple
             .get_by_index::<f64>(attno)
@@ -117,12 +116,12 @@ fn motion_features_trigger<'a>(
     let (joints_at, joints_type) = column(&new, joints_name, "joints");
     let (fps_at, fps_type) = column(&new, fps_name, "fps");
     let (features_at, features_type) = column(&new, features_name, "features");
-    if joints_type != pg_sys::FLOAT4ARRAYOID {
+    // Types by identity (a domain counts as its base type), never by name.
+    // SAFETY: getBaseType reads the syscache for a type the row has.
+    if unsafe { pg_sys::getBaseType(joints_type) } != pg_sys::FLOAT4ARRAYOID {
         mismatch("joints", joints_name, joints_type, "real[]");
     }
-    let features_type_name = type_name(features_type);
-    if features_type_name != "motion_features" && !features_type_name.ends_with(".motion_features")
-    {
+    if !is_motion_features(features_type) {
         mismatch("features", features_name, features_type, "motion_features");
     }
 
@@ -149,9 +148,23 @@ fn motion_features_trigger<'a>(
         // NULL joints or fps: no features (as the STRICT function would give).
         _ => None,
     };
+    // SAFETY: getBaseType as above; domain_check reads the datum `encode` just made (or none)
+    // and raises the domain's own error when a constraint fails.
+    unsafe {
+        if pg_sys::getBaseType(features_type) != features_type {
+            pg_sys::domain_check(
+                datum.unwrap_or(pg_sys::Datum::from(0usize)),
+                datum.is_none(),
+                features_type,
+                std::ptr::null_mut(),
+                std::ptr::null_mut(),
+            );
+        }
+    }
     let mut row = new.into_owned();
-    // SAFETY: the column was checked to be of type motion_features, whose values are exactly the
-    // varlena bytes `encode` writes.
+    // SAFETY: the column was checked to be of type motion_features (or a domain over it, whose
+    // constraints domain_check applied above), whose values are exactly the varlena bytes
+    // `encode` writes.
     unsafe { row.set_by_index_unchecked(features_at, datum) };
     Ok(Some(row))
 }

@@ -70,6 +70,7 @@ struct Split {
 }
 
 fn best_split(examples: &[Example], idx: &[u32], joint: usize, min_leaf: usize) -> Option<Split> {
+    crate::interrupt::check();
     let n = idx.len();
     if n < 2 * min_leaf.max(1) {
         return None;
@@ -89,6 +90,7 @@ fn best_split(examples: &[Example], idx: &[u32], joint: usize, min_leaf: usize) 
     let mut best: Option<Split> = None;
     let mut left_same = 0usize;
     for k in 0..n - 1 {
+        crate::interrupt::check_every(k);
         if values[k].1 {
             left_same += 1;
         }

@@ -24,6 +24,7 @@ pub fn balanced_pairs(
         return out;
     }
     for k in 0..count {
+        crate::interrupt::check();
         let (a, b, same) = if k % 2 == 0 && !pairable.is_empty() {
             // A same-class pair: a class weighted by its size, two of its members.
             let anchor = members[rng.below(members.len())];
