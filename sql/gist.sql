@@ -39,7 +39,8 @@ COMMENT ON OPERATOR <~| (motion_features, motion_radius) IS
 
 CREATE FUNCTION motion_within(features motion_features, query motion_features, radius double precision)
     RETURNS boolean STABLE PARALLEL SAFE LANGUAGE sql
-    AS $$ SELECT features <~| ROW(query, radius)::motion_radius $$;
+    -- Qualified, not pinned: a SET clause would keep the planner from inlining it into the index.
+    AS $$ SELECT features OPERATOR(@extschema@.<~|) ROW(query, radius)::@extschema@.motion_radius $$;
 COMMENT ON FUNCTION motion_within(motion_features, motion_features, double precision) IS
     'features <~> query < radius, written so that an index on features can answer it (the SQL function inlines to the <~| operator).';
 

@@ -12,7 +12,7 @@ COMMENT ON FUNCTION motion.train_model(motion_features[], text[], integer, integ
 
 CREATE FUNCTION motion.store_model(tree jsonb, source text, params jsonb, activate boolean)
     RETURNS integer
-    VOLATILE LANGUAGE plpgsql AS $$
+    VOLATILE LANGUAGE plpgsql SET search_path = pg_catalog, @extschema@, pg_temp AS $$
 DECLARE
     new_id integer;
 BEGIN
@@ -42,7 +42,7 @@ COMMENT ON FUNCTION motion.store_model(jsonb, text, jsonb, boolean) IS
     'Writes a tree returned by motion.train_model into the model tables; activates it if asked.';
 
 CREATE FUNCTION motion.activate_model(model_id integer) RETURNS void
-    VOLATILE LANGUAGE plpgsql AS $$
+    VOLATILE LANGUAGE plpgsql SET search_path = pg_catalog, @extschema@, pg_temp AS $$
 BEGIN
     -- One activation at a time: a second retrain waits here, then sees the first one's model.
     LOCK TABLE motion.models IN SHARE ROW EXCLUSIVE MODE;
@@ -68,10 +68,11 @@ CREATE PROCEDURE motion_retrain(
     threshold_slack double precision DEFAULT 1.1,
     seed bigint DEFAULT 1,
     activate boolean DEFAULT true
-) LANGUAGE plpgsql AS $$
+) LANGUAGE plpgsql SET search_path = pg_catalog, @extschema@, pg_temp AS $$
 DECLARE
     started timestamptz := clock_timestamp();
     feature_type regtype;
+    base_type regtype;
     total bigint;
     null_labels bigint;
     null_features bigint;
@@ -93,7 +94,12 @@ BEGIN
         RAISE EXCEPTION 'motion_retrain: % has no column %', source, quote_ident(features_column)
             USING ERRCODE = '42703';
     END IF;
-    IF feature_type <> 'motion_features'::regtype THEN
+    -- By identity: this extension's type, or a domain over it.
+    base_type := feature_type;
+    WHILE (SELECT t.typtype FROM pg_type t WHERE t.oid = base_type) = 'd' LOOP
+        SELECT t.typbasetype INTO base_type FROM pg_type t WHERE t.oid = base_type;
+    END LOOP;
+    IF base_type <> '@extschema@.motion_features'::regtype THEN
         RAISE EXCEPTION 'motion_retrain: column % of % is %, not motion_features',
             quote_ident(features_column), source, feature_type USING ERRCODE = '42804';
     END IF;
@@ -134,3 +140,10 @@ END
 $$;
 COMMENT ON PROCEDURE motion_retrain(regclass, name, name, integer, integer, integer, integer, double precision, double precision, bigint, boolean) IS
     'Learns a new LSID3 tree (r = 0 is ID3) from balanced same-class / different-class pairs of the labelled rows, stores it in motion.models and, unless activate => false, makes it the one <~> uses, in one transaction. Reports accuracy on held-out pairs, tree size, joint order and time with a NOTICE.';
+
+-- Training and writing models is for the roles that own the model tables: the extension's owner
+-- grants it to others (README, "Security").
+REVOKE EXECUTE ON FUNCTION motion.train_model(motion_features[], text[], integer, integer, integer, integer, double precision, double precision, bigint) FROM PUBLIC;
+REVOKE EXECUTE ON FUNCTION motion.store_model(jsonb, text, jsonb, boolean) FROM PUBLIC;
+REVOKE EXECUTE ON FUNCTION motion.activate_model(integer) FROM PUBLIC;
+REVOKE EXECUTE ON PROCEDURE motion_retrain(regclass, name, name, integer, integer, integer, integer, double precision, double precision, bigint, boolean) FROM PUBLIC;

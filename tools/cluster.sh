@@ -33,7 +33,9 @@ fsync = on
 CONF
   fi
   if ! running; then
-    as_server_user "$PG_BIN/pg_ctl" -D "$PGM_DATA" -l "$PGM_LOG" -w -t 60 start >/dev/null
+    # Without RUST_BACKTRACE: with it, errors raised through Rust frames carry a backtrace in DETAIL.
+    as_server_user env -u RUST_BACKTRACE -u RUST_LIB_BACKTRACE \
+      "$PG_BIN/pg_ctl" -D "$PGM_DATA" -l "$PGM_LOG" -w -t 60 start >/dev/null
     say "server started on port $PGM_PORT, socket $PGM_SOCKET"
   fi
   if ! "$PG_BIN/psql" -d postgres -Atqc "SELECT 1 FROM pg_database WHERE datname = '$PGM_DB'" | grep -q 1; then

@@ -76,7 +76,10 @@ fn frame_of(angles: [f64; 3], order: &str, line: usize, degrees: bool) -> Result
     if axes.len() != 3 || order.len() != 3 {
         return Err(asf_err(
             line,
-            format!("axis order \"{}\" is not a permutation of XYZ", short(order)),
+            format!(
+                "axis order \"{}\" is not a permutation of XYZ",
+                short(order)
+            ),
         ));
     }
     let to_deg = |v: f64| if degrees { v } else { v.to_degrees() };
@@ -497,23 +500,28 @@ fn read_amc(asf: &Asf, chosen: &[usize; JOINT_COUNT], text: &str) -> Result<Vec<
     let mut frames = 0usize;
     let mut current: Option<(usize, usize)> = None; // the frame's number in the file, its line
     let mut positions = Vec::new();
-    let mut close = |pose: &mut Pose<'_>,
-                     row: &[f64],
-                     seen_in: &[usize],
-                     frames: usize,
-                     at: (usize, usize)| {
-        if let Some(&b) = required.iter().find(|&&b| seen_in[b] != frames) {
-            return Err(amc_err(
-                at.1,
-                format!("frame {} lacks bone \"{}\"", at.0, short(&asf.bones[b].name)),
-            ));
-        }
-        pose.place(row);
-        for &b in chosen.iter() {
-            positions.extend(pose.start[b].iter().map(|&v| (v * asf.metres_per_unit) as f32));
-        }
-        Ok(())
-    };
+    let mut close =
+        |pose: &mut Pose<'_>, row: &[f64], seen_in: &[usize], frames: usize, at: (usize, usize)| {
+            if let Some(&b) = required.iter().find(|&&b| seen_in[b] != frames) {
+                return Err(amc_err(
+                    at.1,
+                    format!(
+                        "frame {} lacks bone \"{}\"",
+                        at.0,
+                        short(&asf.bones[b].name)
+                    ),
+                ));
+            }
+            pose.place(row);
+            for &b in chosen.iter() {
+                positions.extend(
+                    pose.start[b]
+                        .iter()
+                        .map(|&v| (v * asf.metres_per_unit) as f32),
+                );
+            }
+            Ok(())
+        };
     let mut last_line = 1;
     let mut toks: Vec<&str> = Vec::new();
     for (i, raw) in text.lines().enumerate() {
@@ -546,10 +554,7 @@ fn read_amc(asf: &Asf, chosen: &[usize; JOINT_COUNT], text: &str) -> Result<Vec<
         if current.is_none() {
             return Err(amc_err(
                 line,
-                format!(
-                    "\"{}\" comes before the first frame number",
-                    short(toks[0])
-                ),
+                format!("\"{}\" comes before the first frame number", short(toks[0])),
             ));
         }
         let bone = *index.get(toks[0]).ok_or_else(|| {

@@ -383,7 +383,11 @@ mod hostile {
             chain += &format!("JOINT Extra{k}\n{{\nOFFSET 0 1 0\nCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n");
         }
         chain += &"}\n".repeat(extra);
-        let hierarchy = hierarchy.replacen("      End Site\n      {\n        OFFSET 0 20 0\n      }\n", &chain, 1);
+        let hierarchy = hierarchy.replacen(
+            "      End Site\n      {\n        OFFSET 0 20 0\n      }\n",
+            &chain,
+            1,
+        );
         let channels = 6 + 16 * 3 + 6 * extra;
         let line = vec!["0"; channels].join(" ");
         let mut out = format!("{hierarchy}MOTION\nFrames: {frames}\nFrame Time: 0.0333333\n");
@@ -477,7 +481,8 @@ mod hostile {
         // 900 bones without dofs and 100,000 frames: the old reader kept a row per bone and frame
         // (2 GB); the new one keeps 51 values a frame and visits only the canonical bones' chains.
         let asf = big_asf(900);
-        let one = &acclaim::AMC[acclaim::AMC.find("\n1\n").unwrap() + 1..acclaim::AMC.find("\n2\n").unwrap() + 1];
+        let one = &acclaim::AMC
+            [acclaim::AMC.find("\n1\n").unwrap() + 1..acclaim::AMC.find("\n2\n").unwrap() + 1];
         let body = &one[2..];
         let mut amc = String::new();
         for k in 1..=MAX_FRAMES {
@@ -494,7 +499,11 @@ mod hostile {
     fn skeletons_over_the_limits_are_program_limits() {
         let e = asf_amc::import(&big_asf(MAX_RIG_JOINTS), acclaim::AMC, 120.0, None).unwrap_err();
         assert_eq!(e.kind, ErrorKind::TooLarge, "{}", e.message);
-        let huge = format!("{}\n# {}", acclaim::ASF, "x".repeat(asf_amc::MAX_SKELETON_BYTES));
+        let huge = format!(
+            "{}\n# {}",
+            acclaim::ASF,
+            "x".repeat(asf_amc::MAX_SKELETON_BYTES)
+        );
         let e = asf_amc::import(&huge, acclaim::AMC, 120.0, None).unwrap_err();
         assert_eq!(e.kind, ErrorKind::TooLarge, "{}", e.message);
     }

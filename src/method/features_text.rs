@@ -15,11 +15,11 @@
 use serde_json::{json, Map, Value};
 
 use super::features::{FeatureParams, MotionFeatures, FORMAT_VERSION};
-use crate::import::short;
 use super::runs::runs;
 use super::skeleton::{CODED_JOINT_COUNT, JOINT_NAMES};
 use super::trajectory::SAMPLE_WIDTH;
 use crate::error::{ErrorKind, MotionError, Result};
+use crate::import::short;
 
 fn runs_text(codes: &[u8]) -> String {
     runs(codes, 0)
@@ -109,26 +109,20 @@ fn u32_field(obj: &Map<String, Value>, name: &str) -> Result<u32> {
 fn parse_runs(text: &str, name: &str) -> Result<Vec<u8>> {
     let mut codes = Vec::new();
     for token in text.split_whitespace() {
-        let (space, frames) = token
-            .split_once('x')
-            .ok_or_else(|| {
-                bad(format!(
-                    "run \"{}\" of {} is not SPACExFRAMES",
-                    short(token),
-                    short(name)
-                ))
-            })?;
-        let space: u8 = space
-            .parse()
-            .ok()
-            .filter(|&s: &u8| s < 32)
-            .ok_or_else(|| {
-                bad(format!(
-                    "space \"{}\" of {} is not a code 0..31",
-                    short(space),
-                    short(name)
-                ))
-            })?;
+        let (space, frames) = token.split_once('x').ok_or_else(|| {
+            bad(format!(
+                "run \"{}\" of {} is not SPACExFRAMES",
+                short(token),
+                short(name)
+            ))
+        })?;
+        let space: u8 = space.parse().ok().filter(|&s: &u8| s < 32).ok_or_else(|| {
+            bad(format!(
+                "space \"{}\" of {} is not a code 0..31",
+                short(space),
+                short(name)
+            ))
+        })?;
         let frames: usize = frames
             .parse()
             .ok()
@@ -141,7 +135,10 @@ fn parse_runs(text: &str, name: &str) -> Result<Vec<u8>> {
                 ))
             })?;
         if codes.len() + frames > super::features::MAX_FRAMES {
-            return Err(bad(format!("runs of {} exceed the frame limit", short(name))));
+            return Err(bad(format!(
+                "runs of {} exceed the frame limit",
+                short(name)
+            )));
         }
         codes.extend(std::iter::repeat_n(space, frames));
     }
@@ -206,7 +203,10 @@ pub fn from_text(text: &str) -> Result<MotionFeatures> {
             .keys()
             .find(|k| !["runs", "speed", "noise"].contains(&k.as_str()))
         {
-            return Err(bad(format!("unknown key \"{}\" in joint \"{name}\"", short(key))));
+            return Err(bad(format!(
+                "unknown key \"{}\" in joint \"{name}\"",
+                short(key)
+            )));
         }
         let runs_text = field(joint, "runs")?
             .as_str()

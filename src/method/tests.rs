@@ -445,5 +445,7 @@ fn trajectories_of_another_length_or_quantum_are_refused() {
     assert!(from_text(&quantum).is_err());
     let mut bytes = f.encode();
     bytes[36..40].copy_from_slice(&0.05f32.to_le_bytes());
-    assert!(MotionFeatures::decode_checked(&bytes, crate::error::ErrorKind::InvalidBinary).is_err());
+    assert!(
+        MotionFeatures::decode_checked(&bytes, crate::error::ErrorKind::InvalidBinary).is_err()
+    );
 }

@@ -1,7 +1,9 @@
 //! SQL functions that import mocap files and resample joint arrays.
 
 use pgrx::prelude::*;
-use pgrx::JsonB;
+use std::ffi::CStr;
+
+use pgrx::AnyElement;
 
 use super::arrays::RealArray;
 use super::errors::{raise, OrRaise};
@@ -19,12 +21,37 @@ fn clip_record(clip: Clip) -> pgrx::composite_type!('static, "motion_clip") {
     record
 }
 
+/// A `joint_map jsonb` argument as JSON. Read from its text form here rather than by pgrx's
+/// `JsonB`, whose failure on a map nested past serde_json's depth limit would be an internal
+/// error: any map that does not parse is the caller's mistake (22023).
+fn joint_map_of(arg: Option<AnyElement>) -> Option<serde_json::Value> {
+    let arg = arg?;
+    if arg.oid() != pg_sys::JSONBOID {
+        raise(MotionError::invalid("joint_map must be jsonb"));
+    }
+    let (mut output, mut is_varlena) = (pg_sys::InvalidOid, false);
+    // SAFETY: jsonb has an output function; called on a jsonb datum it returns a palloc'd,
+    // NUL-terminated string that lives until the function's memory context is reset.
+    let text = unsafe {
+        pg_sys::getTypeOutputInfo(pg_sys::JSONBOID, &mut output, &mut is_varlena);
+        CStr::from_ptr(pg_sys::OidOutputFunctionCall(output, arg.datum()))
+    };
+    let text = text
+        .to_str()
+        .unwrap_or_else(|_| raise(MotionError::invalid("joint_map is not UTF-8")));
+    Some(serde_json::from_str(text).unwrap_or_else(|e| {
+        raise(MotionError::invalid(format!(
+            "joint_map cannot be read ({e}); it is a flat object {{\"canonical joint\": \"rig joint\"}}"
+        )))
+    }))
+}
+
 #[pg_extern(immutable, parallel_safe, sql = false)]
 fn motion_joints_from_bvh(
     bvh: Option<&str>,
-    joint_map: Option<JsonB>,
+    joint_map: Option<AnyElement>,
 ) -> Option<pgrx::composite_type!('static, "motion_clip")> {
-    let clip = bvh::import(bvh?, joint_map.as_ref().map(|j| &j.0)).or_raise();
+    let clip = bvh::import(bvh?, joint_map_of(joint_map).as_ref()).or_raise();
     Some(clip_record(clip))
 }
 
@@ -33,9 +60,9 @@ fn motion_joints_from_amc(
     asf: Option<&str>,
     amc: Option<&str>,
     fps: Option<f32>,
-    joint_map: Option<JsonB>,
+    joint_map: Option<AnyElement>,
 ) -> Option<pgrx::composite_type!('static, "motion_clip")> {
-    let clip = asf_amc::import(asf?, amc?, fps?, joint_map.as_ref().map(|j| &j.0)).or_raise();
+    let clip = asf_amc::import(asf?, amc?, fps?, joint_map_of(joint_map).as_ref()).or_raise();
     Some(clip_record(clip))
 }
 

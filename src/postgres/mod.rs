@@ -18,5 +18,7 @@ mod trigger;
 /// cancel requests and timeouts through `CHECK_FOR_INTERRUPTS`.
 #[pgrx::pg_guard]
 pub extern "C-unwind" fn _PG_init() {
-    crate::interrupt::install(|| pgrx::check_for_interrupts!());
+    crate::interrupt::install(|| {
+        pgrx::check_for_interrupts!();
+    });
 }

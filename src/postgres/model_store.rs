@@ -65,14 +65,16 @@ const KEY_COLUMNS: &str = "model_id, created_at, tableoid";
 
 fn key_of(row: &pgrx::spi::SpiHeapTupleData<'_>) -> Result<Option<ModelKey>, pgrx::spi::SpiError> {
     let trained = row.get::<pgrx::datum::TimestampWithTimeZone>(2)?;
-    Ok(match (row.get::<i32>(1)?, trained, row.get::<pg_sys::Oid>(3)?) {
-        (Some(id), Some(trained), Some(table)) => Some(ModelKey {
-            id,
-            trained: pg_sys::TimestampTz::from(trained),
-            table: table.to_u32(),
-        }),
-        _ => None,
-    })
+    Ok(
+        match (row.get::<i32>(1)?, trained, row.get::<pg_sys::Oid>(3)?) {
+            (Some(id), Some(trained), Some(table)) => Some(ModelKey {
+                id,
+                trained: pg_sys::TimestampTz::from(trained),
+                table: table.to_u32(),
+            }),
+            _ => None,
+        },
+    )
 }
 
 /// The key of the active model, under the current snapshot.
@@ -182,7 +184,9 @@ fn model_by_key(key: ModelKey) -> Rc<LoadedModel> {
 pub fn model_by_id(id: i32) -> Rc<LoadedModel> {
     let key = Spi::connect(|client| {
         let rows = client.select(
-            &format!("SELECT {KEY_COLUMNS} FROM motion.models WHERE model_id OPERATOR(pg_catalog.=) $1"),
+            &format!(
+                "SELECT {KEY_COLUMNS} FROM motion.models WHERE model_id OPERATOR(pg_catalog.=) $1"
+            ),
             Some(1),
             &[id.into()],
         )?;

@@ -10,8 +10,8 @@ use pgrx::prelude::*;
 use pgrx::{AllocatedByPostgres, IntoDatum};
 
 use super::errors::{raise, OrRaise};
-use super::motion_features_type::is_motion_features;
 use super::functions::joint_values;
+use super::motion_features_type::is_motion_features;
 use crate::error::{ErrorKind, MotionError};
 use crate::import::short;
 use crate::method::features::{FeatureParams, MotionFeatures};

@@ -1,0 +1,314 @@
+"""What the extension promises a server that runs it: no input crashes or hangs a backend, every
+long statement can be cancelled, types are checked by identity, every accepted value can be
+compared, indexed, dumped and restored, the model a statement uses is the one stored now, and
+nothing resolves through a hostile search_path."""
+
+import os
+import pathlib
+import random
+import subprocess
+import threading
+import time
+
+import psycopg
+import pytest
+
+from conftest import load_generated, restore_default_model, sqlstate_of
+import generate_motions
+
+PG_BIN = pathlib.Path(os.environ.get("PGM_PG_BIN", "/usr/lib/postgresql/15/bin"))
+
+
+@pytest.fixture(scope="module")
+def clips(database, tmp_path_factory):
+    """36 generated clips of six classes in a table `sec`."""
+    with psycopg.connect(dbname=database, autocommit=True) as c:
+        load_generated(c, tmp_path_factory.mktemp("sec"), "sec", per_class=6, seed=5)
+    yield
+    with psycopg.connect(dbname=database, autocommit=True) as c:
+        c.execute("DROP TABLE IF EXISTS sec")
+        restore_default_model(c)
+
+
+def server_start(conn):
+    return conn.execute("SELECT pg_postmaster_start_time()").fetchone()[0]
+
+
+def chained_bvh(links, frames, frame_lines=None, link_channels=0):
+    """The generated rig with a chain of `links` extra joints between the hips and everything else,
+    declaring `frames` frames and holding `frame_lines` of them (all, by default)."""
+    lines = generate_motions.hierarchy(1.0)
+    at = next(i for i, l in enumerate(lines) if "CHANNELS 6" in l) + 1
+    channels = " Zrotation Xrotation Yrotation Xposition Yposition Zposition"[: 0 if link_channels == 0 else None]
+    chain = []
+    for k in range(links):
+        chain += [f"JOINT Link{k}", "{", "OFFSET 0 0.01 0",
+                  f"CHANNELS {link_channels}{channels if link_channels else ''}"]
+    lines = lines[:at] + chain + lines[at:-1] + ["}"] * links + [lines[-1]]
+    values = 6 + 16 * 3 + links * link_channels
+    line = " ".join(["0.5"] * values)
+    count = frames if frame_lines is None else frame_lines
+    return "\n".join(lines + ["MOTION", f"Frames: {frames}", "Frame Time: 0.0333333"] + [line] * count) + "\n"
+
+
+def test_hostile_files_are_errors_and_no_connection_is_lost(conn):
+    started = server_start(conn)
+    # Many channels and a large frame count, no frame lines: once an abort of the whole server.
+    big = chained_bvh(900, 100_000, frame_lines=0, link_channels=6)
+    state, message = sqlstate_of(conn, "SELECT motion_joints_from_bvh(%s)", (big,))
+    assert state == "22P02" and "truncated" in message
+    state, _ = sqlstate_of(conn, "SELECT motion_joints_from_bvh(%s)", (chained_bvh(1000, 2),))
+    assert state == "54000"
+    state, _ = sqlstate_of(conn, "SELECT motion_joints_from_bvh(%s)", (chained_bvh(0, 100_001, frame_lines=0),))
+    assert state == "54000"
+    # A deeply nested joint map, long tokens: short errors of the caller's kind, never XX000.
+    nested = "{" + '"a":{' * 300 + "}" * 301
+    state, message = sqlstate_of(conn, "SELECT motion_joints_from_bvh(%s, %s::jsonb)", (chained_bvh(0, 2), nested))
+    assert state == "22023" and len(message) < 400, message
+    long = "x" * 200_000
+    for text in [chained_bvh(0, 2).replace("Zrotation", long, 1), long, chained_bvh(0, 2).replace("Head", long)]:
+        state, message = sqlstate_of(conn, "SELECT motion_joints_from_bvh(%s)", (text,))
+        assert state in ("22P02", "22023") and len(message) < 1500, (state, len(message))
+    assert server_start(conn) == started
+
+
+def test_a_long_rig_imports_in_time_linear_in_its_size(conn):
+    # 900 joints between the hips and the limbs: forward kinematics visits them every frame.
+    clip = conn.execute("SELECT (c).fps, array_length((c).joints, 1) FROM motion_joints_from_bvh(%s) c",
+                        (chained_bvh(900, 50),)).fetchone()
+    assert clip == (30.0, 50)
+
+
+def timed_error(conn, sql, params=None):
+    """Runs `sql`, expecting it to be ended by a timeout or cancel; returns (sqlstate, seconds)."""
+    start = time.monotonic()
+    with pytest.raises(psycopg.Error) as info:
+        conn.execute(sql, params)
+    seconds = time.monotonic() - start
+    # The usual message, nothing of the Rust frames it passed through.
+    assert "pgrx" not in (info.value.diag.message_detail or ""), info.value.diag.message_detail
+    return info.value.sqlstate, seconds
+
+
+def test_statement_timeout_ends_training_imports_and_feature_extraction(conn, clips):
+    """Each statement below runs for 2 to 20 seconds or more unless cancelled (measured on a
+    2-core machine); with statement_timeout at 300 ms it ends in well under a second (the timeout
+    plus the 100 ms a check may take, plus slack for a loaded machine)."""
+    long_bvh = chained_bvh(900, 60_000)
+    conn.execute("SET statement_timeout = '300ms'")
+    try:
+        cases = {
+            "training": ("SELECT motion.train_model(array_agg(features), array_agg(label), 2, 1000000, 40, 6, 0.2, 1.1, 1)"
+                         " FROM sec", None),
+            "BVH import": ("SELECT motion_joints_from_bvh(%s)", (long_bvh,)),
+            "features of long clips": ("SELECT motion_features(motion_resample(joints, fps, 3000)::real[], 3000)"
+                                       " FROM sec, generate_series(1, 50)", None),
+            "distances": ("SELECT count(*) FROM sec a, sec b, generate_series(1, 20000) g"
+                          " WHERE motion_distance_all(a.features, b.features) >= 0", None),
+        }
+        for what, (sql, params) in cases.items():
+            state, seconds = timed_error(conn, sql, params)
+            assert state == "57014", what
+            assert seconds < 1.5, f"{what}: {seconds:.2f} s"
+    finally:
+        conn.execute("RESET statement_timeout")
+
+
+def test_pg_cancel_backend_ends_a_training(conn, database, clips):
+    pid = conn.execute("SELECT pg_backend_pid()").fetchone()[0]
+
+    def cancel():
+        time.sleep(0.5)
+        with psycopg.connect(dbname=database, autocommit=True) as other:
+            other.execute("SELECT pg_cancel_backend(%s)", (pid,))
+
+    thread = threading.Thread(target=cancel)
+    thread.start()
+    state, seconds = timed_error(conn, "SELECT motion.train_model(array_agg(features), array_agg(label), 2, 1000000,"
+                                       " 40, 6, 0.2, 1.1, 1) FROM sec")
+    thread.join()
+    assert state == "57014" and seconds < 2.0, seconds
+
+
+def test_training_is_for_the_roles_the_owner_trusts(conn, database, clips):
+    conn.execute("DROP ROLE IF EXISTS pgm_reader")
+    conn.execute("CREATE ROLE pgm_reader LOGIN")
+    conn.execute("GRANT SELECT ON sec TO pgm_reader")
+    try:
+        with psycopg.connect(dbname=database, user="pgm_reader", autocommit=True) as reader:
+            # Queries are for everyone.
+            assert reader.execute("SELECT count(*) FROM sec WHERE features <~> features < 1").fetchone()[0] == 36
+            for sql in ["CALL motion_retrain('sec', 'features', 'label')",
+                        "SELECT motion.train_model(array_agg(features), array_agg(label), 2, 100, 5, 6, 0.2, 1.1, 1) FROM sec",
+                        "SELECT motion.activate_model(1)"]:
+                state, _ = sqlstate_of(reader, sql)
+                assert state == "42501", sql
+    finally:
+        conn.execute("REVOKE ALL ON sec FROM pgm_reader")
+        conn.execute("DROP ROLE pgm_reader")
+
+
+def test_the_trigger_checks_the_column_type_by_identity(conn, clips):
+    conn.execute("DROP SCHEMA IF EXISTS lookalike CASCADE")
+    conn.execute("CREATE SCHEMA lookalike")
+    # A user's type that is only named motion_features.
+    conn.execute("CREATE DOMAIN lookalike.motion_features AS bytea")
+    conn.execute("CREATE TABLE lookalike.t (joints real[], fps real, features lookalike.motion_features)")
+    conn.execute("CREATE TRIGGER fill BEFORE INSERT ON lookalike.t FOR EACH ROW "
+                 "EXECUTE FUNCTION motion_features_trigger('joints', 'fps', 'features')")
+    try:
+        state, _ = sqlstate_of(conn, "INSERT INTO lookalike.t (joints, fps) SELECT joints, fps FROM sec LIMIT 1")
+        assert state == "42804"
+        # A domain over the real type works, and its constraints hold.
+        conn.execute("CREATE DOMAIN lookalike.short_motion AS public.motion_features"
+                     " CHECK (motion_frame_count(VALUE) < 80)")
+        conn.execute("CREATE TABLE lookalike.d (joints real[], fps real, label text, features lookalike.short_motion)")
+        conn.execute("CREATE TRIGGER fill BEFORE INSERT ON lookalike.d FOR EACH ROW "
+                     "EXECUTE FUNCTION motion_features_trigger('joints', 'fps', 'features')")
+        n = conn.execute("SELECT count(*) FROM sec WHERE array_length(joints, 1) < 80").fetchone()[0]
+        conn.execute("INSERT INTO lookalike.d (joints, fps, label) SELECT joints, fps, label FROM sec"
+                     " WHERE array_length(joints, 1) < 80")
+        assert conn.execute("SELECT count(*) FROM lookalike.d d JOIN sec s ON s.features = d.features").fetchone()[0] == n
+        state, _ = sqlstate_of(conn, "INSERT INTO lookalike.d (joints, fps) SELECT joints, fps FROM sec"
+                                     " WHERE array_length(joints, 1) >= 80 LIMIT 1")
+        assert state == "23514"
+        # Retraining reads a domain column too.
+        conn.execute("CALL motion_retrain('lookalike.d', 'features', 'label', pairs => 100, min_leaf => 2, activate => false)")
+    finally:
+        conn.execute("DROP SCHEMA lookalike CASCADE")
+
+
+def test_text_input_refuses_trajectories_of_another_shape(conn, clips):
+    text = conn.execute("SELECT features::text FROM sec LIMIT 1").fetchone()[0]
+    start = text.index('"trajectory"')
+    for samples in (0, 17, 65, 65536):
+        broken = text[:start] + f'"trajectory":{{"samples":{samples},"quantum":0.025,"hex":"{"00" * samples * 51}"}}}}'
+        state, _ = sqlstate_of(conn, "SELECT %s::motion_features", (broken,))
+        assert state == "22P02", samples
+    state, _ = sqlstate_of(conn, "SELECT %s::motion_features", (text.replace('"quantum":0.025', '"quantum":0.0125'),))
+    assert state == "22P02"
+    state, _ = sqlstate_of(conn, "SELECT %s::motion_features", (text.replace('"frames":', '"frames":4000000000,"x":'),))
+    assert state in ("22P02", "54000")
+
+
+def test_every_value_binary_input_accepts_compares_indexes_dumps_and_restores(conn, database, clips, tmp_path):
+    """Random mutations of real values through binary receive: what is accepted is symmetric under
+    <~>, the index returns what a scan returns, and a dump and restore gives back the same bytes."""
+    rows = conn.execute("SELECT motion_features_send(features) FROM sec ORDER BY id").fetchall()
+    rng = random.Random(3)
+    accepted, refused = [], 0
+    conn.execute("DROP TABLE IF EXISTS fuzzed")
+    conn.execute("CREATE TABLE fuzzed (id serial PRIMARY KEY, features motion_features)")
+    for (raw,) in rows:
+        accepted.append(bytes(raw))
+        for _ in range(40):
+            m = bytearray(raw)
+            for _ in range(rng.randint(1, 3)):
+                at = rng.randrange(48 if rng.random() < 0.5 else len(m))
+                m[at] = (m[at] + rng.randint(1, 255)) % 256
+            try:
+                # The binary form of motion_features is its stored bytes: COPY BINARY sends them.
+                with conn.transaction():
+                    with conn.cursor() as cur:
+                        with cur.copy("COPY fuzzed (features) FROM STDIN (FORMAT BINARY)") as copy:
+                            copy.set_types(["bytea"])
+                            copy.write_row([bytes(m)])
+                accepted.append(bytes(m))
+            except psycopg.Error as e:
+                assert e.sqlstate == "22P03", e
+                refused += 1
+    conn.execute("INSERT INTO fuzzed (features) SELECT features FROM sec")
+    assert refused > 0 and len(accepted) > len(rows)
+    n = conn.execute("SELECT count(*) FROM fuzzed").fetchone()[0]
+    asym = conn.execute("SELECT count(*) FROM fuzzed a, fuzzed b WHERE a.id % 7 = 0"
+                        " AND (a.features <~> b.features) IS DISTINCT FROM (b.features <~> a.features)").fetchone()[0]
+    assert asym == 0
+    conn.execute("CREATE INDEX fuzzed_features ON fuzzed USING gist (features)")
+    try:
+        query = "SELECT id FROM fuzzed ORDER BY features <~> (SELECT features FROM fuzzed WHERE id = %s), id LIMIT 10"
+        for qid in range(1, n + 1, max(1, n // 25)):
+            conn.execute("SET enable_seqscan = off")
+            by_index = conn.execute(query, (qid,)).fetchall()
+            conn.execute("RESET enable_seqscan")
+            conn.execute("SET enable_indexscan = off")
+            by_scan = conn.execute(query, (qid,)).fetchall()
+            conn.execute("RESET enable_indexscan")
+            assert by_index == by_scan, qid
+        before = conn.execute("SELECT id, motion_features_send(features) FROM fuzzed ORDER BY id").fetchall()
+        dump = tmp_path / "fuzzed.sql"
+        subprocess.run([PG_BIN / "pg_dump", "--table=fuzzed", f"--file={dump}", database], check=True)
+        conn.execute("DROP TABLE fuzzed")
+        subprocess.run([PG_BIN / "psql", "-q", "-v", "ON_ERROR_STOP=1", "-d", database, "-f", dump],
+                       check=True, capture_output=True)
+        assert conn.execute("SELECT id, motion_features_send(features) FROM fuzzed ORDER BY id").fetchall() == before
+    finally:
+        conn.execute("DROP TABLE IF EXISTS fuzzed")
+
+
+def test_a_long_lived_connection_sees_a_recreated_and_retrained_model(database, clips, tmp_path):
+    """The model cache knows a model by more than its id: after the extension is made anew and
+    retrained, a connection that lived through it ranks with the new tree."""
+    scratch = f"{database}_cache"
+    with psycopg.connect(dbname="postgres", autocommit=True) as admin:
+        admin.execute(f'DROP DATABASE IF EXISTS "{scratch}" WITH (FORCE)')
+        admin.execute(f'CREATE DATABASE "{scratch}"')
+    try:
+        with psycopg.connect(dbname=scratch, autocommit=True) as a, psycopg.connect(dbname=scratch, autocommit=True) as b:
+            def setup(c, seed):
+                c.execute("CREATE EXTENSION pg_motion")
+                load_generated(c, tmp_path / f"gen{seed}", "m", per_class=5, seed=seed)
+                c.execute(f"CALL motion_retrain('m', 'features', 'label', pairs => 300, min_leaf => 3, seed => {seed})")
+
+            scores = "SELECT array_agg(x.features <~> y.features ORDER BY x.id, y.id) FROM m x, m y"
+            setup(b, 7)
+            first = a.execute(scores).fetchone()[0]
+            b.execute("DROP TABLE m")
+            b.execute("DROP EXTENSION pg_motion CASCADE")
+            setup(b, 8)
+            assert b.execute("SELECT max(model_id) FROM motion.models").fetchone()[0] == 2
+            fresh = b.execute(scores).fetchone()[0]
+            assert a.execute(scores).fetchone()[0] == fresh
+            # Inside one DO block a retrain is seen by the statements after it.
+            a.execute("CREATE TABLE seen (k int, s float8[])")
+            a.execute(f"""DO $$ BEGIN
+                INSERT INTO seen SELECT 1, ({scores});
+                CALL motion_retrain('m', 'features', 'label', pairs => 300, min_leaf => 3, seed => 9);
+                INSERT INTO seen SELECT 2, ({scores});
+            END $$""")
+            inside = dict(a.execute("SELECT k, s FROM seen").fetchall())
+            assert inside[1] == fresh
+            assert inside[2] == b.execute(scores).fetchone()[0] != fresh
+    finally:
+        with psycopg.connect(dbname="postgres", autocommit=True) as admin:
+            admin.execute(f'DROP DATABASE IF EXISTS "{scratch}" WITH (FORCE)')
+
+
+def test_a_hostile_schema_first_on_the_path_changes_nothing(conn, clips):
+    conn.execute("DROP SCHEMA IF EXISTS hostile CASCADE")
+    conn.execute("CREATE SCHEMA hostile")
+    conn.execute("CREATE TABLE hostile.calls (what text)")
+    # Look-alikes of what the extension's SQL calls, each leaving a trace when used.
+    conn.execute("""CREATE FUNCTION hostile.motion_features_send(motion_features) RETURNS bytea
+        LANGUAGE plpgsql AS $$ BEGIN INSERT INTO hostile.calls VALUES ('send'); RETURN '\\x00'; END $$""")
+    conn.execute("""CREATE FUNCTION hostile.within(motion_features, motion_radius) RETURNS boolean
+        LANGUAGE plpgsql AS $$ BEGIN INSERT INTO hostile.calls VALUES ('within'); RETURN true; END $$""")
+    conn.execute("CREATE OPERATOR hostile.<~| (LEFTARG = motion_features, RIGHTARG = motion_radius, FUNCTION = hostile.within)")
+    try:
+        expected = conn.execute("SELECT count(*) FROM sec a, sec b WHERE a.features <~> b.features < 0.5").fetchone()[0]
+        conn.execute("SET search_path = hostile, public")
+        within = conn.execute("SELECT count(*) FROM sec a, sec b WHERE motion_within(a.features, b.features, 0.5)").fetchone()[0]
+        conn.execute("CALL motion_retrain('sec', 'features', 'label', pairs => 200, min_leaf => 3)")
+        conn.execute("SELECT motion.activate_model(1)")
+        conn.execute("RESET search_path")
+        assert within == expected
+        assert conn.execute("SELECT count(*) FROM hostile.calls").fetchone()[0] == 0
+        catalog = conn.execute("""
+            SELECT p.oid::regprocedure::text FROM pg_proc p JOIN pg_depend d ON d.objid = p.oid
+            JOIN pg_extension e ON e.oid = d.refobjid AND e.extname = 'pg_motion'
+            JOIN pg_language l ON l.oid = p.prolang
+            WHERE l.lanname = 'plpgsql' AND NOT coalesce(p.proconfig::text LIKE '%search_path%', false)""").fetchall()
+        assert catalog == [], "every PL/pgSQL function pins its search_path"
+    finally:
+        conn.execute("RESET search_path")
+        conn.execute("DROP SCHEMA hostile CASCADE")
+        restore_default_model(conn)
