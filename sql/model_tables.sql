@@ -70,27 +70,31 @@ COMMENT ON COLUMN motion.model_nodes.calls_similar IS 'For a leaf: whether the t
 COMMENT ON COLUMN motion.model_nodes.gain IS 'For a split: its information gain on the training pairs.';
 
 -- Inserting an active model deactivates the one before it, so "at most one active" holds however
--- a row arrives: through motion.store_model, or through COPY when pg_restore loads a dump made
--- after the default model had been replaced.
+-- a row arrives: through motion.store_model, or through COPY when pg_restore loads a dump. The
+-- default model comes with CREATE EXTENSION: a dump's copy of it only says whether it was active.
 CREATE FUNCTION motion.models_keep_one_active() RETURNS trigger
     LANGUAGE plpgsql SET search_path = pg_catalog, @extschema@, pg_temp AS $$
 BEGIN
     IF NEW.is_active THEN
         UPDATE motion.models m SET is_active = false WHERE m.is_active AND m.model_id <> NEW.model_id;
     END IF;
+    IF NEW.model_id = 1 AND EXISTS (SELECT 1 FROM motion.models m WHERE m.model_id = 1) THEN
+        UPDATE motion.models m SET is_active = NEW.is_active WHERE m.model_id = 1;
+        RETURN NULL;
+    END IF;
     RETURN NEW;
 END
 $$;
 COMMENT ON FUNCTION motion.models_keep_one_active() IS
-    'Trigger function: a model inserted as active deactivates the others.';
+    'Trigger function: a model inserted as active deactivates the others; a restored copy of the default model only sets whether it is active.';
 CREATE TRIGGER models_keep_one_active BEFORE INSERT ON motion.models
     FOR EACH ROW EXECUTE FUNCTION motion.models_keep_one_active();
 COMMENT ON TRIGGER models_keep_one_active ON motion.models IS
     'Keeps at most one model active when rows are inserted (also by pg_restore).';
 
--- pg_dump keeps the models trained in a database (model 1 comes with CREATE EXTENSION, so it is
--- left out) and the counter that numbers them; pg_restore puts them back beside the default.
-SELECT pg_catalog.pg_extension_config_dump('motion.models', 'WHERE model_id > 1');
+-- pg_dump keeps the models trained in a database, whether the default one is active (its nodes
+-- come with CREATE EXTENSION) and the counter that numbers them; pg_restore puts them back.
+SELECT pg_catalog.pg_extension_config_dump('motion.models', '');
 SELECT pg_catalog.pg_extension_config_dump('motion.model_nodes', 'WHERE model_id > 1');
 SELECT pg_catalog.pg_extension_config_dump('motion.models_model_id_seq', '');
 

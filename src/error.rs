@@ -72,8 +72,19 @@ pub type Result<T> = std::result::Result<T, MotionError>;
 
 /// The error for a joint name that is not one of the 17 canonical joints.
 pub fn unknown_joint(name: &str) -> MotionError {
-    MotionError::invalid(format!("unknown joint \"{name}\"")).with_hint(format!(
+    MotionError::invalid(format!("unknown joint \"{}\"", short(name))).with_hint(format!(
         "The joints are: {}.",
         crate::method::skeleton::JOINT_NAMES.join(", ")
     ))
+}
+
+/// Longest token quoted in an error message, in characters.
+const QUOTED_CHARS: usize = 40;
+
+/// A token from the input cut to `QUOTED_CHARS` characters, so that an error message stays short.
+pub fn short(tok: &str) -> std::borrow::Cow<'_, str> {
+    match tok.char_indices().nth(QUOTED_CHARS) {
+        Some((cut, _)) => format!("{}...", &tok[..cut]).into(),
+        None => tok.into(),
+    }
 }

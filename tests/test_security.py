@@ -143,8 +143,18 @@ def test_training_is_for_the_roles_the_owner_trusts(conn, database, clips):
                         "SELECT motion.activate_model(1)"]:
                 state, _ = sqlstate_of(reader, sql)
                 assert state == "42501", sql
+        # What the README says to grant lets a role retrain.
+        for grant in ["GRANT EXECUTE ON PROCEDURE motion_retrain TO pgm_reader",
+                      "GRANT EXECUTE ON FUNCTION motion.train_model, motion.store_model, motion.activate_model TO pgm_reader",
+                      "GRANT INSERT, UPDATE ON motion.models, motion.model_nodes TO pgm_reader",
+                      "GRANT USAGE ON SEQUENCE motion.models_model_id_seq TO pgm_reader"]:
+            conn.execute(grant)
+        with psycopg.connect(dbname=database, user="pgm_reader", autocommit=True) as trainer:
+            trainer.execute("CALL motion_retrain('sec', 'features', 'label', pairs => 200, min_leaf => 3)")
+            assert trainer.execute("SELECT model_id > 1 FROM motion.models WHERE is_active").fetchone()[0]
     finally:
-        conn.execute("REVOKE ALL ON sec FROM pgm_reader")
+        restore_default_model(conn)
+        conn.execute("DROP OWNED BY pgm_reader")
         conn.execute("DROP ROLE pgm_reader")
 
 
@@ -312,3 +322,57 @@ def test_a_hostile_schema_first_on_the_path_changes_nothing(conn, clips):
         conn.execute("RESET search_path")
         conn.execute("DROP SCHEMA hostile CASCADE")
         restore_default_model(conn)
+
+
+BAD_CALLS = [
+    # (SQL over the table sec, a SQLSTATE the caller can act on)
+    ("SELECT features <~| ROW(NULL, 0.5)::motion_radius FROM sec", "22004"),
+    ("SELECT motion_codes(features, repeat('x', 100000)) FROM sec", "22023"),
+    ("SELECT motion_codes(features, 'root') FROM sec", "22023"),
+    ("SELECT motion_tree_dot(99)", "42704"),
+    ("SELECT motion.activate_model(99)", "42704"),
+    ("SELECT motion_features(joints, 0) FROM sec", "22023"),
+    ("SELECT motion_features(joints, 'nan') FROM sec", "22000"),
+    ("SELECT motion_features(array_fill(0.5::real, ARRAY[3, 17, 3]), 30)", "22023"),
+    ("SELECT motion_features(ARRAY[[1, NULL]]::real[], 30)", "22004"),
+    ("SELECT motion_features(array_fill(0::real, ARRAY[100001, 51]), 30)", "54000"),
+    ("SELECT motion_resample(array_fill(0::real, ARRAY[50000, 51]), 30, 90)", "54000"),
+    ("SELECT motion_resample(joints, 30, -1) FROM sec", "22023"),
+    ("SELECT motion_joints_from_amc('', '', 120)", "22P02"),
+    ("SELECT motion_joints_from_bvh('HIERARCHY', '[1, 2]')", "22023"),
+    ("SELECT motion_joints_from_bvh('HIERARCHY', '{\"tail\": \"x\"}')", "22023"),
+    ("SELECT '{}'::motion_features", "22P02"),
+    ("SELECT repeat('[', 100000)::motion_features", "22P02"),
+    ("SELECT motion_variation(joints, 1, true) FROM (SELECT array_fill('inf'::real, ARRAY[4, 51]) joints) j", "22000"),
+    ("CALL motion_retrain('sec', 'nope', 'label')", "42703"),
+    ("CALL motion_retrain('sec', 'label', 'label')", "42804"),
+    ("CALL motion_retrain('sec', 'features', 'label', pairs => 5)", "22023"),
+]
+
+
+@pytest.mark.parametrize("sql,state", BAD_CALLS)
+def test_bad_calls_get_a_proper_sqlstate_and_a_short_message(conn, clips, sql, state):
+    got, message = sqlstate_of(conn, sql)
+    assert got == state, message
+    assert len(message) < 1000, len(message)
+
+
+def test_a_database_without_an_active_model_restores_without_one(conn, database, clips, tmp_path):
+    conn.execute("UPDATE motion.models SET is_active = false")
+    restored = f"{database}_noactive"
+    try:
+        dump = tmp_path / "db.dump"
+        subprocess.run([PG_BIN / "pg_dump", "--format=custom", f"--file={dump}", database], check=True)
+        with psycopg.connect(dbname="postgres", autocommit=True) as admin:
+            admin.execute(f'DROP DATABASE IF EXISTS "{restored}" WITH (FORCE)')
+            admin.execute(f'CREATE DATABASE "{restored}"')
+        subprocess.run([PG_BIN / "pg_restore", "--exit-on-error", f"--dbname={restored}", dump], check=True)
+        with psycopg.connect(dbname=restored, autocommit=True) as c:
+            assert c.execute("SELECT count(*) FROM motion.models WHERE is_active").fetchone()[0] == 0
+            assert c.execute("SELECT count(*) FROM motion.models WHERE model_id = 1").fetchone()[0] == 1
+            state, _ = sqlstate_of(c, "SELECT a.features <~> a.features FROM sec a")
+            assert state == "55000"
+    finally:
+        conn.execute("SELECT motion.activate_model(1)")
+        with psycopg.connect(dbname="postgres", autocommit=True) as admin:
+            admin.execute(f'DROP DATABASE IF EXISTS "{restored}" WITH (FORCE)')

@@ -11,7 +11,8 @@ use std::collections::{HashMap, HashSet};
 
 use super::joint_map::{parse_overrides, resolve, ASF_CANDIDATES};
 use super::rotation::{add, apply, fixed_axes, mul, transpose, Axis, Mat3, Vec3, IDENTITY};
-use super::{short, Clip, MAX_RIG_JOINTS};
+use super::{Clip, MAX_RIG_JOINTS};
+use crate::error::short;
 use crate::error::{ErrorKind, MotionError, Result};
 use crate::method::features::MAX_FRAMES;
 use crate::method::skeleton::JOINT_COUNT;

@@ -11,7 +11,7 @@ use super::rotation::{add, apply, moving_axes, mul, Axis, Mat3, Vec3, IDENTITY};
 use std::collections::HashSet;
 
 use super::{Clip, MAX_RIG_JOINTS};
-use crate::error::{ErrorKind, MotionError, Result};
+use crate::error::{short, ErrorKind, MotionError, Result};
 use crate::method::features::MAX_FRAMES;
 use crate::method::skeleton::JOINT_COUNT;
 
@@ -41,11 +41,6 @@ struct Hierarchy {
 
 fn err(line: usize, why: impl std::fmt::Display) -> MotionError {
     MotionError::text(format!("BVH {}: {why}", super::at_line(line)))
-}
-
-/// A token cut to a length that keeps an error message short.
-fn short(tok: &str) -> std::borrow::Cow<'_, str> {
-    super::short(tok)
 }
 
 /// The lines of a file, numbered from 0, read once from the start.

@@ -4,7 +4,8 @@
 
 use serde_json::Value;
 
-use super::{short, some_names};
+use super::some_names;
+use crate::error::short;
 use crate::error::{unknown_joint, ErrorKind, MotionError, Result};
 use crate::method::skeleton::{joint_index, JOINT_COUNT, JOINT_NAMES};
 

@@ -11,6 +11,8 @@ pub mod joint_map;
 pub mod resample;
 pub mod rotation;
 
+use crate::error::short;
+
 #[cfg(test)]
 mod tests;
 
@@ -55,18 +57,6 @@ pub(crate) fn at_line(line: usize) -> String {
 /// The most joints (BVH) or bones (ASF) a rig may have: production rigs with fingers and faces
 /// run to a few hundred, and forward kinematics visits up to this many a frame.
 pub const MAX_RIG_JOINTS: usize = 1_000;
-
-/// Longest token quoted in an error message, in characters.
-const QUOTED_CHARS: usize = 40;
-
-/// A token from a file cut to `QUOTED_CHARS` characters, so that an error message stays short.
-pub fn short(tok: &str) -> std::borrow::Cow<'_, str> {
-    match tok.char_indices().nth(QUOTED_CHARS) {
-        Some((cut, _)) => format!("{}...", &tok[..cut]).into(),
-        None => tok.into(),
-    }
-}
-
 /// At most a dozen names, then how many more there are: rig joint lists in hints stay short.
 pub(crate) fn some_names(names: &[String]) -> String {
     const SHOWN: usize = 12;

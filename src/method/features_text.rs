@@ -18,8 +18,8 @@ use super::features::{FeatureParams, MotionFeatures, FORMAT_VERSION};
 use super::runs::runs;
 use super::skeleton::{CODED_JOINT_COUNT, JOINT_NAMES};
 use super::trajectory::SAMPLE_WIDTH;
+use crate::error::short;
 use crate::error::{ErrorKind, MotionError, Result};
-use crate::import::short;
 
 fn runs_text(codes: &[u8]) -> String {
     runs(codes, 0)

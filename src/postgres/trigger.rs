@@ -12,8 +12,8 @@ use pgrx::{AllocatedByPostgres, IntoDatum};
 use super::errors::{raise, OrRaise};
 use super::functions::joint_values;
 use super::motion_features_type::is_motion_features;
+use crate::error::short;
 use crate::error::{ErrorKind, MotionError};
-use crate::import::short;
 use crate::method::features::{FeatureParams, MotionFeatures};
 
 fn column(
