@@ -53,15 +53,22 @@ fi
 # A server started before this install keeps the old library loaded: restart it.
 "$PGM_REPO/tools/cluster.sh" restart
 
-# The extension keeps version 0.1.0 until a release ships upgrade scripts, so a database made by
-# an earlier build still has that build's SQL objects. When the installed script changed, make the
-# extension anew in the main database; that drops its motion_features columns, so the main job's
-# table goes too (tools/run.sh loads it again).
-script="$("$PG_CONFIG" --sharedir)/extension/pg_motion--0.1.0.sql"
+# A database made by an earlier release is updated in place (ALTER EXTENSION ... UPDATE runs the
+# upgrade scripts in sql/, keeping every table, index and model). Only a development build whose
+# install script changed without a new version makes the extension anew in the main database
+# (dropping its motion_features columns, so the main job's table goes too; tools/run.sh loads it
+# again).
+version="$(sed -n "s/^default_version = '\(.*\)'/\1/p" "$("$PG_CONFIG" --sharedir)/extension/pg_motion.control")"
+installed="$("$PG_BIN/psql" -Atqc "SELECT extversion FROM pg_extension WHERE extname = 'pg_motion'")"
+script="$("$PG_CONFIG" --sharedir)/extension/pg_motion--$version.sql"
 stamp="$PGM_CLUSTER_DIR/extension.md5"
-now="$(md5sum "$script" | cut -d' ' -f1)"
-if [ "$(cat "$stamp" 2>/dev/null)" != "$now" ]; then
-  say "the extension's SQL changed: making it anew in database $PGM_DB (and dropping its table motions)"
+now="$version $(md5sum "$script" | cut -d' ' -f1)"
+if [ -n "$installed" ] && [ "$installed" != "$version" ]; then
+  say "updating the extension in database $PGM_DB from $installed to $version"
+  "$PG_BIN/psql" -q -v ON_ERROR_STOP=1 -c "ALTER EXTENSION pg_motion UPDATE" >/dev/null
+  echo "$now" > "$stamp"
+elif [ "$(cat "$stamp" 2>/dev/null)" != "$now" ]; then
+  say "the extension's SQL changed within version $version: making it anew in database $PGM_DB (and dropping its table motions)"
   "$PG_BIN/psql" -q -v ON_ERROR_STOP=1 -c "DROP TABLE IF EXISTS motions" \
     -c "DROP EXTENSION IF EXISTS pg_motion CASCADE" -c "CREATE EXTENSION pg_motion" >/dev/null
   echo "$now" > "$stamp"

@@ -320,6 +320,14 @@ impl MotionFeatures {
     pub fn decode_checked(bytes: &[u8], kind: ErrorKind) -> Result<Self> {
         let value = Self::decode(bytes, kind)?;
         value.validate(kind)?;
+        // One value, one encoding: runs split or padded another way would compare unequal under
+        // `=` to the same motion.
+        if value.encode() != bytes {
+            return Err(MotionError::new(
+                kind,
+                "invalid motion_features value: the runs are not in their canonical form",
+            ));
+        }
         Ok(value)
     }
 

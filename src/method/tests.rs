@@ -449,3 +449,52 @@ fn trajectories_of_another_length_or_quantum_are_refused() {
         MotionFeatures::decode_checked(&bytes, crate::error::ErrorKind::InvalidBinary).is_err()
     );
 }
+
+/// Inputs the fuzzers found (`fuzz/run.sh`), replayed: each must be refused, or accepted exactly
+/// as given and read back through the text form.
+#[test]
+fn inputs_the_fuzzers_found_are_refused_or_round_trip() {
+    use super::features_text::{from_text, to_text};
+    use crate::error::ErrorKind::InvalidBinary;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/fuzz");
+    let files = |target: &str| -> Vec<Vec<u8>> {
+        let mut out: Vec<Vec<u8>> = std::fs::read_dir(root.join(target))
+            .map(|dir| {
+                dir.map(|e| std::fs::read(e.unwrap().path()).unwrap())
+                    .collect()
+            })
+            .unwrap_or_default();
+        out.sort();
+        out
+    };
+    let binary = files("binary_receive");
+    assert!(
+        !binary.is_empty(),
+        "the regression inputs are in tests/fixtures/fuzz"
+    );
+    for bytes in binary {
+        if let Ok(value) = MotionFeatures::decode_checked(&bytes, InvalidBinary) {
+            assert_eq!(value.encode(), bytes);
+            assert_eq!(from_text(&to_text(&value)).unwrap().encode(), bytes);
+        }
+    }
+    for text in files("text_input") {
+        if let Ok(value) = from_text(&String::from_utf8_lossy(&text)) {
+            let bytes = value.encode();
+            assert!(MotionFeatures::decode_checked(&bytes, InvalidBinary).is_ok());
+        }
+    }
+    for text in files("bvh") {
+        if let Ok(clip) = crate::import::bvh::import(&String::from_utf8_lossy(&text), None) {
+            assert_eq!(clip.positions.len(), clip.frames() * VALUES_PER_FRAME);
+        }
+    }
+    for text in files("asf_amc") {
+        let text = String::from_utf8_lossy(&text);
+        if let Some((asf, amc)) = text.split_once('\0') {
+            if let Ok(clip) = crate::import::asf_amc::import(asf, amc, 120.0, None) {
+                assert_eq!(clip.positions.len(), clip.frames() * VALUES_PER_FRAME);
+            }
+        }
+    }
+}

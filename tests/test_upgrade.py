@@ -1,0 +1,133 @@
+"""Upgrades keep users' data: a database made with release 0.1.0 (stored motions, a GiST index, a
+trained and active model) is updated in place with ALTER EXTENSION pg_motion UPDATE; every value
+still reads, queries give the same answers, the model is still active, and the extension's objects
+are exactly those of a fresh install."""
+
+import os
+import pathlib
+import shutil
+import subprocess
+
+import psycopg
+import pytest
+
+from conftest import ROOT, load_generated
+
+RELEASE_0_1_0 = "a29981e"
+PG_CONFIG = os.environ.get("PG_CONFIG", "/usr/lib/postgresql/15/bin/pg_config")
+
+
+def pg_config(flag):
+    return pathlib.Path(subprocess.run([PG_CONFIG, flag], check=True, capture_output=True, text=True).stdout.strip())
+
+
+@pytest.fixture(scope="module")
+def release_0_1_0():
+    """Release 0.1.0 built from its commit (tools/package_commit.sh; cached in target/)."""
+    has_commit = subprocess.run(["git", "-C", str(ROOT), "cat-file", "-e", f"{RELEASE_0_1_0}^{{commit}}"],
+                                capture_output=True).returncode == 0
+    if not has_commit:
+        pytest.skip(f"this clone lacks commit {RELEASE_0_1_0} (release 0.1.0): clone with its history")
+    libdir, extdir = pg_config("--pkglibdir"), pg_config("--sharedir") / "extension"
+    if not os.access(libdir, os.W_OK) or not os.access(extdir, os.W_OK):
+        pytest.skip(f"installing release 0.1.0 beside this build needs write access to {libdir} and {extdir}")
+    out = ROOT / "target" / f"release-{RELEASE_0_1_0}"
+    subprocess.run(["bash", str(ROOT / "tools" / "package_commit.sh"), RELEASE_0_1_0, str(out)], check=True)
+    return out, libdir, extdir
+
+
+def replace_file(source, target):
+    """Puts `source` at `target` by rename, so a backend that has the old file mapped keeps it."""
+    staging = target.with_name(f".{target.name}.new")
+    shutil.copyfile(source, staging)
+    os.replace(staging, target)
+
+
+# The extension's objects as the catalog describes them: definitions, settings, rights, comments.
+CATALOG = """
+SELECT pg_describe_object(d.classid, d.objid, 0) AS object,
+       CASE d.classid WHEN 'pg_proc'::regclass THEN pg_get_functiondef(d.objid) END AS definition,
+       CASE d.classid WHEN 'pg_proc'::regclass THEN (SELECT proacl::text FROM pg_proc WHERE oid = d.objid)
+                      WHEN 'pg_class'::regclass THEN (SELECT relacl::text FROM pg_class WHERE oid = d.objid) END AS acl,
+       obj_description(d.objid, d.classid::regclass::name) AS comment
+FROM pg_depend d JOIN pg_extension e ON e.oid = d.refobjid
+WHERE e.extname = 'pg_motion' AND d.deptype = 'e'
+UNION ALL
+SELECT 'column ' || c.relname || '.' || a.attname, format_type(a.atttypid, a.atttypmod), NULL,
+       col_description(c.oid, a.attnum)
+FROM pg_class c JOIN pg_namespace n ON n.oid = c.relnamespace JOIN pg_attribute a ON a.attrelid = c.oid
+WHERE n.nspname = 'motion' AND c.relkind = 'r' AND a.attnum > 0 AND NOT a.attisdropped
+UNION ALL
+SELECT 'config dump', array_to_string(ARRAY(SELECT x::regclass::text FROM unnest(extconfig) x), ','),
+       array_to_string(extcondition, ','), NULL
+FROM pg_extension WHERE extname = 'pg_motion'
+ORDER BY 1
+"""
+
+ANSWERS = ("SELECT q.id, array_agg(r.id ORDER BY r.d, r.id) FROM up q, LATERAL (SELECT m.id, m.features <~> q.features d"
+           " FROM up m ORDER BY m.features <~> q.features LIMIT 5) r WHERE q.id % 4 = 1 GROUP BY q.id ORDER BY q.id")
+
+
+def fresh_database(name):
+    with psycopg.connect(dbname="postgres", autocommit=True) as admin:
+        admin.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+        admin.execute(f'CREATE DATABASE "{name}"')
+
+
+def drop_database(name):
+    with psycopg.connect(dbname="postgres", autocommit=True) as admin:
+        admin.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+
+
+def test_a_database_of_release_0_1_0_updates_in_place_and_keeps_its_data(database, release_0_1_0, tmp_path):
+    old, libdir, extdir = release_0_1_0
+    upgraded, fresh = f"{database}_from_0_1_0", f"{database}_fresh"
+    current_library = tmp_path / "pg_motion.so"
+    shutil.copyfile(libdir / "pg_motion.so", current_library)
+    old_script = extdir / "pg_motion--0.1.0.sql"
+    fresh_database(upgraded)
+    try:
+        # Release 0.1.0's library and script, for the backends that start now.
+        replace_file(old / "lib" / "pg_motion.so", libdir / "pg_motion.so")
+        shutil.copyfile(old / "extension" / "pg_motion--0.1.0.sql", old_script)
+        with psycopg.connect(dbname=upgraded, autocommit=True) as c:
+            c.execute("CREATE EXTENSION pg_motion VERSION '0.1.0'")
+            load_generated(c, tmp_path / "clips", "up", per_class=5, seed=17)
+            c.execute("CREATE INDEX up_features ON up USING gist (features)")
+            c.execute("CALL motion_retrain('up', 'features', 'label', pairs => 300, min_leaf => 3, seed => 4)")
+            before = {
+                "values": c.execute("SELECT id, motion_features_send(features), features::text FROM up ORDER BY id").fetchall(),
+                "answers": c.execute(ANSWERS).fetchall(),
+                "active": c.execute("SELECT model_id, created_at FROM motion.models WHERE is_active").fetchall(),
+                "nodes": c.execute("SELECT * FROM motion.model_nodes ORDER BY model_id, node_id").fetchall(),
+            }
+    finally:
+        replace_file(current_library, libdir / "pg_motion.so")
+        old_script.unlink(missing_ok=True)
+    try:
+        with psycopg.connect(dbname=upgraded, autocommit=True) as c:
+            c.execute("ALTER EXTENSION pg_motion UPDATE")
+            version = c.execute("SELECT extversion FROM pg_extension WHERE extname = 'pg_motion'").fetchone()[0]
+            default = c.execute("SELECT default_version FROM pg_available_extensions WHERE name = 'pg_motion'").fetchone()[0]
+            assert version == default != "0.1.0"
+            assert c.execute("SELECT id, motion_features_send(features), features::text FROM up ORDER BY id").fetchall() \
+                == before["values"]
+            assert c.execute("SELECT model_id, created_at FROM motion.models WHERE is_active").fetchall() == before["active"]
+            assert c.execute("SELECT * FROM motion.model_nodes ORDER BY model_id, node_id").fetchall() == before["nodes"]
+            c.execute("SET enable_seqscan = off")
+            assert c.execute(ANSWERS).fetchall() == before["answers"]
+            c.execute("RESET enable_seqscan")
+            c.execute("SET enable_indexscan = off")
+            assert c.execute(ANSWERS).fetchall() == before["answers"]
+            c.execute("RESET enable_indexscan")
+            upgraded_catalog = c.execute(CATALOG).fetchall()
+        fresh_database(fresh)
+        with psycopg.connect(dbname=fresh, autocommit=True) as c:
+            c.execute("CREATE EXTENSION pg_motion")
+            fresh_catalog = c.execute(CATALOG).fetchall()
+        missing = sorted(set(fresh_catalog) - set(upgraded_catalog))
+        extra = sorted(set(upgraded_catalog) - set(fresh_catalog))
+        assert (missing, extra) == ([], []), "the upgrade script leaves the extension as a fresh install makes it"
+    finally:
+        drop_database(upgraded)
+        drop_database(fresh)
