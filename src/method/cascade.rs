@@ -14,8 +14,9 @@
 
 use super::features_view::FeaturesView;
 use super::joint_distance::{joint_distance, trajectory_distance};
+use super::trajectory::QUANTUM;
 use super::tree::Model;
-use crate::error::{MotionError, Result};
+use crate::error::Result;
 
 /// Weight of the path's mean joint distance in the re-ranking distance of an accepted pair.
 /// Measured on the development data (bench/retrieval.rs, cascade mAP, HDM05 mean of three folds /
@@ -50,21 +51,6 @@ pub struct Walk {
     pub score: f64,
 }
 
-fn require_trajectories(a: &FeaturesView, b: &FeaturesView) -> Result<()> {
-    if !a.has_trajectory() || !b.has_trajectory() {
-        return Err(MotionError::invalid(
-            "a motion_features value in format 1 has no trajectory to compare",
-        )
-        .with_hint("Recompute it: UPDATE t SET features = motion_features(joints, fps)."));
-    }
-    if a.trajectory().len() != b.trajectory().len() {
-        return Err(MotionError::invalid(
-            "the two values' trajectories have different sample counts",
-        ));
-    }
-    Ok(())
-}
-
 fn accepted_score(t: f64) -> f64 {
     t / (1.0 + t)
 }
@@ -78,7 +64,6 @@ fn walk_with(
     b: &FeaturesView,
     mut visit: impl FnMut(Visit),
 ) -> Result<(usize, Option<f64>, f64)> {
-    require_trajectories(a, b)?;
     let (mut at, mut sum, mut count) = (0usize, 0.0f64, 0usize);
     while let Some(joint) = model.nodes[at].joint {
         let node = &model.nodes[at];
@@ -102,7 +87,7 @@ fn walk_with(
     let leaf = &model.nodes[at];
     let mean = if count > 0 { sum / count as f64 } else { 0.0 };
     Ok(if leaf.accepted {
-        let t = trajectory_distance(a.trajectory(), b.trajectory(), a.trajectory_quantum);
+        let t = trajectory_distance(a.trajectory(), b.trajectory(), QUANTUM);
         (at, Some(t), accepted_score(t + PATH_WEIGHT * mean))
     } else {
         (at, None, 1.0 + (1.0 - leaf.share()) + mean)

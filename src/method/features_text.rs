@@ -14,10 +14,11 @@
 
 use serde_json::{json, Map, Value};
 
-use super::features::{FeatureParams, MotionFeatures, FORMAT_VERSION};
+use super::features::{FeatureParams, MotionFeatures};
+use super::format::{FORMAT_VERSION, TRAJECTORY_SAMPLES};
 use super::runs::runs;
 use super::skeleton::{CODED_JOINT_COUNT, JOINT_NAMES};
-use super::trajectory::SAMPLE_WIDTH;
+use super::trajectory::{QUANTUM, SAMPLE_WIDTH};
 use crate::error::short;
 use crate::error::{ErrorKind, MotionError, Result};
 
@@ -68,7 +69,7 @@ pub fn to_text(value: &MotionFeatures) -> String {
         "joints": Value::Object(joints),
         "trajectory": {
             "samples": value.trajectory.len() / SAMPLE_WIDTH,
-            "quantum": number(value.trajectory_quantum),
+            "quantum": number(QUANTUM),
             "hex": hex,
         },
     });
@@ -267,8 +268,13 @@ pub fn from_text(text: &str) -> Result<MotionFeatures> {
         codes,
         code_samples: Vec::new(),
         trajectory,
-        trajectory_quantum: quantum,
     };
+    if samples != TRAJECTORY_SAMPLES || quantum.to_bits() != QUANTUM.to_bits() {
+        return Err(bad(format!(
+            "a trajectory of {} samples in steps of {quantum}; this build keeps {TRAJECTORY_SAMPLES} in steps of {QUANTUM}",
+            samples
+        )));
+    }
     // Fill the derived fields where the text left them out, then validate everything.
     if value.frames as usize >= super::features::MIN_FRAMES
         && value.fps.is_finite()

@@ -19,11 +19,11 @@
 //!
 //! Layout (little-endian): u16 key version (1), u16 pooled samples S, u16 coordinates W, u16
 //! samples per pool P, then S x W minima (i8) and S x W maxima (i8). A key with S = 0 covers
-//! everything (a value in format 1 has no trajectory to bound).
+//! everything.
 
 use super::features_view::FeaturesView;
 use super::joint_distance::{trajectory_band, warp_step_penalty};
-use super::trajectory::SAMPLE_WIDTH;
+use super::trajectory::{QUANTUM, SAMPLE_WIDTH};
 
 pub const KEY_VERSION: u16 = 1;
 const HEADER: usize = 8;
@@ -50,9 +50,6 @@ impl IndexKey {
 
     /// The key of one value: a box of zero size around its trajectory.
     pub fn of(value: &FeaturesView) -> Self {
-        if !value.has_trajectory() {
-            return Self::everything();
-        }
         let t = value.trajectory();
         let n = t.len() / SAMPLE_WIDTH;
         let pooled = n.div_ceil(POOL);
@@ -165,10 +162,7 @@ impl IndexKey {
         if self.covers_everything() || n == 0 || n.div_ceil(POOL) != self.samples {
             return 0.0;
         }
-        let (w, penalty) = (
-            trajectory_band(n),
-            warp_step_penalty(query.trajectory_quantum) as u64,
-        );
+        let (w, penalty) = (trajectory_band(n), warp_step_penalty(QUANTUM) as u64);
         let mut total = 0u64;
         for i in 0..n {
             let sample = &t[i * SAMPLE_WIDTH..(i + 1) * SAMPLE_WIDTH];
@@ -193,7 +187,7 @@ impl IndexKey {
             }
             total += row_best;
         }
-        (total as f64 / n as f64).sqrt() * query.trajectory_quantum as f64
+        (total as f64 / n as f64).sqrt() * QUANTUM as f64
     }
 
     /// A lower bound of `query <~> v` for every value `v` inside the key, under any model.
@@ -268,7 +262,7 @@ mod tests {
             .fold(keys[0].clone(), |acc, k| acc.union(k));
         for q in &values {
             for (v, k) in values.iter().zip(&keys) {
-                let t = trajectory_distance(q.trajectory(), v.trajectory(), q.trajectory_quantum);
+                let t = trajectory_distance(q.trajectory(), v.trajectory(), QUANTUM);
                 assert!(k.trajectory_lower_bound(q) <= t + 1e-9);
                 assert!(all.trajectory_lower_bound(q) <= t + 1e-9);
             }

@@ -19,7 +19,7 @@
 use super::features_view::FeaturesView;
 use super::relations::CODE_BITS;
 use super::skeleton::CODED_JOINT_COUNT;
-use super::trajectory::SAMPLE_WIDTH;
+use super::trajectory::{QUANTUM, SAMPLE_WIDTH};
 
 /// Weight of the code DTW against the speed term: METHOD.md section 10's best (0.9 over 0.8).
 pub const ALPHA: f64 = 0.9;
@@ -195,18 +195,12 @@ fn code_part(a: &FeaturesView, b: &FeaturesView, slot: usize, dtw: u32) -> f64 {
         + (1.0 - ALPHA) * speed_term(a.speed[slot], b.speed[slot])
 }
 
-fn both_have_trajectories(a: &FeaturesView, b: &FeaturesView) -> bool {
-    a.has_trajectory() && b.has_trajectory() && a.trajectory().len() == b.trajectory().len()
-}
-
-/// `d_j(a, b)` for a coded joint slot, in [0, 1]. A value without a trajectory (format 1)
-/// compares codes alone, as METHOD.md section 6 does.
+/// `d_j(a, b)` for a coded joint slot, in [0, 1]: half the codes' part (docs/method.md,
+/// "Per-joint distance"), half the joint's own trajectory.
 pub fn joint_distance(a: &FeaturesView, b: &FeaturesView, slot: usize) -> f64 {
     let (ca, cb) = (a.codes(slot), b.codes(slot));
     let n = ca.len();
-    if !both_have_trajectories(a, b) || a.trajectory().len() != n * SAMPLE_WIDTH {
-        return code_part(a, b, slot, code_dtw(ca, cb, band(n), u32::MAX));
-    }
+    debug_assert_eq!(a.trajectory().len(), n * SAMPLE_WIDTH);
     // Both DTWs (codes, and the joint's trajectory at the same sample count) in one pass.
     // Each side's samples gathered once (the joint's three coordinates and its code, 8 bytes a
     // sample), so the band's cells read two small arrays with no offset arithmetic: 472 ns a
@@ -234,7 +228,7 @@ pub fn joint_distance(a: &FeaturesView, b: &FeaturesView, slot: usize) -> f64 {
             (dx * dx + dy * dy + dz * dz) as u32,
         )
     });
-    let t = (track_sum as f64 / n as f64).sqrt() * a.trajectory_quantum as f64;
+    let t = (track_sum as f64 / n as f64).sqrt() * QUANTUM as f64;
     (1.0 - TRAJECTORY_WEIGHT) * code_part(a, b, slot, codes_sum)
         + TRAJECTORY_WEIGHT * trajectory_part(t)
 }
@@ -245,12 +239,7 @@ pub fn joint_lower_bound(a: &FeaturesView, b: &FeaturesView, slot: usize) -> f64
     let (ca, cb) = (a.codes(slot), b.codes(slot));
     let w = band(ca.len());
     let lb = code_lower_bound(ca, cb, w).max(code_lower_bound(cb, ca, w));
-    let codes = code_part(a, b, slot, lb);
-    if both_have_trajectories(a, b) {
-        (1.0 - TRAJECTORY_WEIGHT) * codes
-    } else {
-        codes
-    }
+    (1.0 - TRAJECTORY_WEIGHT) * code_part(a, b, slot, lb)
 }
 
 /// All 16 joint distances.

@@ -7,6 +7,7 @@ pub mod cascade;
 pub mod features;
 pub mod features_text;
 pub mod features_view;
+pub mod format;
 pub mod index_key;
 pub mod joint_distance;
 pub mod relations;

@@ -177,7 +177,7 @@ fn binary_format_round_trips_and_rejects_damage() {
     assert!(MotionFeatures::decode_checked(&c, InvalidBinary).is_err());
     // A speed that does not follow from the codes.
     let mut s = bytes.clone();
-    s[super::features::HEADER_BYTES] ^= 1;
+    s[super::format::HEADER_BYTES] ^= 1;
     assert!(MotionFeatures::decode_checked(&s, InvalidBinary).is_err());
     // Reserved field set.
     let mut r = bytes;
@@ -186,21 +186,15 @@ fn binary_format_round_trips_and_rejects_damage() {
 }
 
 #[test]
-fn format_1_values_without_a_trajectory_are_refused_as_input() {
+fn values_of_another_version_are_refused_with_a_hint() {
     use crate::error::ErrorKind::InvalidBinary;
-    let f = features(&walk_clip(45, 30.0, 5));
-    let v2 = f.encode();
-    // Format 1: the same first 32 bytes with version 1, a reserved zero, speed, noise, codes.
-    let mut v1 = v2[..32].to_vec();
-    v1[0] = 1;
-    v1.extend_from_slice(&[0, 0, 0, 0]);
-    v1.extend_from_slice(&v2[super::features::HEADER_BYTES..super::features::SAMPLES_OFFSET]);
-    v1.extend_from_slice(&f.codes);
-    // It decodes, but nothing could compare it: input refuses it.
-    let old = MotionFeatures::decode(&v1, InvalidBinary).unwrap();
-    assert!(!old.has_trajectory());
-    let e = MotionFeatures::decode_checked(&v1, InvalidBinary).unwrap_err();
-    assert!(e.message.contains("trajectory"), "{}", e.message);
+    let mut bytes = features(&walk_clip(45, 30.0, 5)).encode();
+    for version in [1u16, 3] {
+        bytes[..2].copy_from_slice(&version.to_le_bytes());
+        let e = MotionFeatures::decode_checked(&bytes, InvalidBinary).unwrap_err();
+        assert!(e.message.contains("not known"), "{}", e.message);
+        assert!(e.hint.is_some());
+    }
 }
 
 #[test]
