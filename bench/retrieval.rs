@@ -22,7 +22,7 @@ use pg_motion::method::cascade::{all_joint_distance, walk};
 use pg_motion::method::features::MotionFeatures;
 use pg_motion::method::features_view::FeaturesView;
 use pg_motion::method::skeleton::VALUES_PER_FRAME;
-use pg_motion::method::tree::{train, GrowParams, Model, TrainParams};
+use pg_motion::method::tree::{train, Model, TrainOptions, TrainParams};
 
 struct Clip {
     label: String,
@@ -437,25 +437,17 @@ fn main() {
         .map(str::to_string)
         .collect();
     let timing_queries: usize = opt("--timing-queries", "20").parse().unwrap();
-    let d = GrowParams::default();
-    let params = TrainParams {
-        grow: GrowParams {
-            r: opt("--r", &d.r.to_string()).parse().unwrap(),
-            min_leaf: opt("--min-leaf", &d.min_leaf.to_string()).parse().unwrap(),
-            max_depth: opt("--max-depth", &d.max_depth.to_string())
-                .parse()
-                .unwrap(),
-            accept_share: opt("--accept-share", &d.accept_share.to_string())
-                .parse()
-                .unwrap(),
-            threshold_slack: opt("--threshold-slack", &d.threshold_slack.to_string())
-                .parse()
-                .unwrap(),
-            seed: opt("--seed", "1").parse().unwrap(),
-        },
-        pairs: opt("--pairs", "4000").parse().unwrap(),
-        held_out_share: 0.2,
-    };
+    let number = |name: &str| opt(name, "").parse::<f64>().ok();
+    let params = TrainParams::from_options(&TrainOptions {
+        r: number("--r").map(|v| v as i64),
+        pairs: number("--pairs").map(|v| v as i64),
+        min_leaf: number("--min-leaf").map(|v| v as i64),
+        max_depth: number("--max-depth").map(|v| v as i64),
+        accept_share: number("--accept-share"),
+        threshold_slack: number("--threshold-slack"),
+        seed: number("--seed").map(|v| v as i64),
+    })
+    .expect("training options in range");
     if !data.is_dir() {
         eprintln!("skipped: {} is absent", data.display());
         return;

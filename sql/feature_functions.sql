@@ -1,16 +1,18 @@
 -- Computing features from joint arrays, and looking inside a motion_features value.
 
+-- The parameters default to NULL, which takes the extension's default (1, 0.03, 1: kept in one
+-- place, FeatureParams in src/method/features.rs, which the ingest trigger uses too).
 CREATE FUNCTION motion_features(
     joints real[],
     fps real,
-    lambda_scale real DEFAULT 1.0,
-    noise_epsilon real DEFAULT 0.03,
-    speed_threshold_scale real DEFAULT 1.0
+    lambda_scale real DEFAULT NULL,
+    noise_epsilon real DEFAULT NULL,
+    speed_threshold_scale real DEFAULT NULL
 ) RETURNS motion_features
-    IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c
+    IMMUTABLE PARALLEL SAFE LANGUAGE c
     AS 'MODULE_PATHNAME', 'motion_features_from_joints_wrapper';
 COMMENT ON FUNCTION motion_features(real[], real, real, real, real) IS
-    'Features of a clip from world joint positions, real[frames][17][3] or real[frames][51] in motion_joint_names() order, Y up. lambda_scale multiplies every far-rule threshold, noise_epsilon is the noise-run share (0 turns noise removal off), speed_threshold_scale multiplies every speed threshold.';
+    'Features of a clip from world joint positions, real[frames][17][3] or real[frames][51] in motion_joint_names() order, Y up (NULL joints or fps give NULL). lambda_scale (default 1) multiplies every far-rule threshold, noise_epsilon (default 0.03) is the noise-run share (0 turns noise removal off), speed_threshold_scale (default 1) multiplies every speed threshold; NULL takes the default.';
 
 CREATE FUNCTION motion_joint_names() RETURNS text[]
     IMMUTABLE PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_joint_names_wrapper';

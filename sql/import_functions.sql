@@ -1,4 +1,4 @@
--- Importing mocap files, resampling, and the ingest trigger.
+-- Importing mocap files, resampling, and variations of clips.
 
 CREATE TYPE motion_clip AS (fps real, joints real[]);
 COMMENT ON TYPE motion_clip IS
@@ -19,11 +19,6 @@ CREATE FUNCTION motion_resample(joints real[], from_fps real, to_fps real) RETUR
     IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_resample_wrapper';
 COMMENT ON FUNCTION motion_resample(real[], real, real) IS
     'A joint array resampled from from_fps to to_fps by linear interpolation, same duration and layout ([frames][17][3] or [frames][51]).';
-
-CREATE FUNCTION motion_features_trigger() RETURNS trigger
-    LANGUAGE c AS 'MODULE_PATHNAME', 'motion_features_trigger_wrapper';
-COMMENT ON FUNCTION motion_features_trigger() IS
-    'BEFORE INSERT OR UPDATE ... FOR EACH ROW EXECUTE FUNCTION motion_features_trigger(''joints column'', ''fps column'', ''features column''): computes the features column from the joint array and frame rate on insert and whenever either changes; bad input rejects the row.';
 
 CREATE FUNCTION motion_variation(joints real[], seed bigint, mirror boolean DEFAULT false) RETURNS real[]
     IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_variation_wrapper';

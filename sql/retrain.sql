@@ -1,6 +1,8 @@
 -- Retraining: CALL motion_retrain(source, features_column, label_column, ...) learns a new tree
 -- from labelled rows, writes it to motion.models / model_nodes and activates it, all in the
 -- caller's transaction: a query running beside it sees the old model or the new one, whole.
+-- Training parameters left NULL take their defaults, kept with their ranges in one place
+-- (TrainParams in src/method/tree/mod.rs).
 
 CREATE FUNCTION motion.train_model(
     features motion_features[], labels text[], r integer, pairs integer, min_leaf integer,
@@ -26,12 +28,10 @@ BEGIN
             ARRAY(SELECT jsonb_array_elements_text(tree->'joint_weights')::float8),
             (tree->>'seconds')::float8)
     RETURNING model_id INTO new_id;
+    -- The nodes by the table's own column names (the names the trainer's rows use).
     INSERT INTO motion.model_nodes
-    SELECT new_id, n.node_id, n.joint, n.threshold, n.similar_child, n.dissimilar_child,
-           n.same_class_share, n.pairs, n.same_class_pairs, n.calls_similar, n.gain
-    FROM jsonb_to_recordset(tree->'nodes') AS n(node_id int, joint text, threshold float8,
-         similar_child int, dissimilar_child int, same_class_share float8, pairs int,
-         same_class_pairs int, calls_similar boolean, gain float8);
+    SELECT (jsonb_populate_record(NULL::motion.model_nodes, n || jsonb_build_object('model_id', new_id))).*
+    FROM jsonb_array_elements(tree->'nodes') n;
     IF activate THEN
         PERFORM motion.activate_model(new_id);
     END IF;
@@ -60,13 +60,13 @@ CREATE PROCEDURE motion_retrain(
     source regclass,
     features_column name,
     label_column name,
-    r integer DEFAULT 2,
-    pairs integer DEFAULT 4000,
-    min_leaf integer DEFAULT 40,
-    max_depth integer DEFAULT 6,
-    accept_share double precision DEFAULT 0.2,
-    threshold_slack double precision DEFAULT 1.1,
-    seed bigint DEFAULT 1,
+    r integer DEFAULT NULL,
+    pairs integer DEFAULT NULL,
+    min_leaf integer DEFAULT NULL,
+    max_depth integer DEFAULT NULL,
+    accept_share double precision DEFAULT NULL,
+    threshold_slack double precision DEFAULT NULL,
+    seed bigint DEFAULT NULL,
     activate boolean DEFAULT true
 ) LANGUAGE plpgsql SET search_path = pg_catalog, @extschema@, pg_temp AS $$
 DECLARE
@@ -80,9 +80,6 @@ DECLARE
     labels text[];
     tree jsonb;
     new_id integer;
-    params jsonb := jsonb_build_object('r', r, 'pairs', pairs, 'min_leaf', min_leaf,
-        'max_depth', max_depth, 'accept_share', accept_share, 'threshold_slack', threshold_slack,
-        'seed', seed);
 BEGIN
     IF source IS NULL OR features_column IS NULL OR label_column IS NULL THEN
         RAISE EXCEPTION 'motion_retrain: source, features_column and label_column must not be NULL'
@@ -129,8 +126,9 @@ BEGIN
         INTO feats, labels;
     tree := motion.train_model(coalesce(feats, '{}'), coalesce(labels, '{}'), r, pairs, min_leaf,
                                   max_depth, accept_share, threshold_slack, seed);
+    -- The parameters as training used them, defaults filled in.
     new_id := motion.store_model(tree, format('%s (%I, %I)', source, features_column, label_column),
-                                    params, activate);
+                                    tree->'params', activate);
     RAISE NOTICE 'motion_retrain: model % from % motions in % classes: held-out accuracy %, % leaves (% nodes), joint order %, % s',
         new_id, tree->>'motions', tree->>'classes',
         round((tree->>'held_out_accuracy')::numeric, 3), tree->>'tree_leaves', tree->>'tree_nodes',
@@ -139,7 +137,7 @@ BEGIN
 END
 $$;
 COMMENT ON PROCEDURE motion_retrain(regclass, name, name, integer, integer, integer, integer, double precision, double precision, bigint, boolean) IS
-    'Learns a new LSID3 tree (r = 0 is ID3) from balanced same-class / different-class pairs of the labelled rows, stores it in motion.models and, unless activate => false, makes it the one <~> uses, in one transaction. Reports accuracy on held-out pairs, tree size, joint order and time with a NOTICE.';
+    'Learns a new LSID3 tree (r = 0 is ID3) from balanced same-class / different-class pairs of the labelled rows, stores it in motion.models and, unless activate => false, makes it the one <~> uses, in one transaction. Parameters left NULL take their defaults (r 2, pairs 4000, min_leaf 40, max_depth 6, accept_share 0.2, threshold_slack 1.1, seed 1). Reports accuracy on held-out pairs, tree size, joint order and time with a NOTICE.';
 
 -- Training and writing models is for the roles that own the model tables: the extension's owner
 -- grants it to others (README, "Security").

@@ -48,3 +48,8 @@ CREATE FUNCTION motion_tree_dot(model_id integer DEFAULT NULL) RETURNS text
     STABLE PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_tree_dot_wrapper';
 COMMENT ON FUNCTION motion_tree_dot(integer) IS
     'Graphviz text of a model''s tree (the active model''s by default): dot -Tpng to draw it.';
+
+CREATE FUNCTION motion_similarity_counters() RETURNS TABLE (evaluations bigint, index_bounds bigint)
+    VOLATILE PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_similarity_counters_wrapper';
+COMMENT ON FUNCTION motion_similarity_counters() IS
+    'How many exact <~> evaluations and index lower bounds this backend has computed since it started (for benchmarks: take differences).';

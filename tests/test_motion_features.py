@@ -8,7 +8,7 @@ import struct
 import psycopg
 import pytest
 
-from conftest import real_array_literal, sqlstate_of
+from conftest import ROOT, real_array_literal, sqlstate_of
 
 JOINTS = ["root", "lhip", "rhip", "lknee", "rknee", "lankle", "rankle", "ltoe", "rtoe", "chest",
           "head", "lshoulder", "rshoulder", "lelbow", "relbow", "lwrist", "rwrist"]
@@ -136,12 +136,22 @@ def test_optional_thresholds_change_the_codes(conn, walk):
     assert fast == 0
 
 
-def test_functions_are_immutable_strict_and_parallel_safe(conn):
-    rows = conn.execute(
-        "SELECT p.proname, p.provolatile, p.proisstrict, p.proparallel FROM pg_proc p"
+def test_every_function_has_the_volatility_strictness_and_parallel_safety_the_readme_promises(conn):
+    readme = (ROOT / "README.md").read_text()
+    section = readme.split("### Every function's volatility, strictness and parallel safety", 1)[1].split("\n## ", 1)[0]
+    words = {"immutable": "i", "stable": "s", "volatile": "v", "yes": True, "no": False,
+             "safe": "s", "restricted": "r", "unsafe": "u"}
+    promised = set()
+    for line in section.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 4 and cells[0].startswith("`"):
+            promised.add((cells[0].strip("`"), words[cells[1]], words[cells[2]], words[cells[3]]))
+    actual = set(conn.execute(
+        "SELECT p.oid::regprocedure::text, p.provolatile::text, p.proisstrict, p.proparallel::text FROM pg_proc p"
         " JOIN pg_depend d ON d.objid = p.oid JOIN pg_extension e ON d.refobjid = e.oid"
-        " WHERE e.extname = 'pg_motion' AND p.proname = 'motion_features'").fetchall()
-    assert rows == [("motion_features", "i", True, "s")]
+        " WHERE e.extname = 'pg_motion' AND d.deptype = 'e'").fetchall())
+    assert len(promised) > 30
+    assert sorted(actual - promised) == [] and sorted(promised - actual) == []
 
 
 def test_every_object_has_a_comment(conn):

@@ -22,8 +22,6 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tools"))
 import load_motions  # noqa: E402
 
-PARAMS = {"r": 2, "pairs": 4000, "min_leaf": 40, "max_depth": 6, "accept_share": 0.2, "threshold_slack": 1.1,
-          "seed": 1}
 SCRATCH = "pg_motion_default_model"
 
 
@@ -46,22 +44,22 @@ def main():
             print(f"loaded {s['loaded']} motions", file=sys.stderr)
             order = "label, md5(motion_features_send(features))"
             tree = conn.execute(
+                # NULL parameters: motion_retrain's defaults, which the tree reports back.
                 f"SELECT motion.train_model(array_agg(features ORDER BY {order}), array_agg(label ORDER BY {order}),"
-                " %(r)s, %(pairs)s, %(min_leaf)s, %(max_depth)s, %(accept_share)s, %(threshold_slack)s, %(seed)s)"
-                " FROM dev_motions",
-                PARAMS).fetchone()[0]
+                " NULL, NULL, NULL, NULL, NULL, NULL, NULL) FROM dev_motions").fetchone()[0]
     finally:
         with psycopg.connect(dbname="postgres", autocommit=True) as admin:
             admin.execute(f"DROP DATABASE IF EXISTS {SCRATCH} WITH (FORCE)")
     tree.pop("seconds", None)  # keeps the file the same from one rebuild to the next
+    params = tree.pop("params")
     source = "default model: Bandai Namco dataset 2 and HDM05 at 30 fps, all labels (tools/train_default_model.py)"
     text = (
         "-- The default model, installed with the extension so that <~> works before any retrain.\n"
         "-- Written by tools/train_default_model.py (rerun it to rebuild): an LSID3 tree learnt with\n"
-        f"-- motion_retrain's defaults {json.dumps(PARAMS)} from {tree['motions']} motions in\n"
+        f"-- motion_retrain's defaults {json.dumps(params)} from {tree['motions']} motions in\n"
         f"-- {tree['classes']} classes; held-out accuracy {tree['held_out_accuracy']:.3f}, {tree['tree_leaves']} leaves.\n"
         f"SELECT motion.store_model($model${json.dumps(tree, sort_keys=True)}$model$::jsonb,\n"
-        f"    '{source}', '{json.dumps(PARAMS)}'::jsonb, true);\n"
+        f"    '{source}', '{json.dumps(params)}'::jsonb, true);\n"
     )
     (ROOT / "sql" / "default_model.sql").write_text(text)
     print(f"wrote sql/default_model.sql: {tree['tree_leaves']} leaves, held-out accuracy {tree['held_out_accuracy']:.3f}, "

@@ -33,7 +33,7 @@ unsafe fn entries(vector: &Internal) -> Vec<pg_sys::Datum> {
     }
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_gist_compress(entry_in: Internal) -> Internal {
     unsafe {
         let e = entry(&entry_in);
@@ -56,7 +56,7 @@ fn motion_gist_compress(entry_in: Internal) -> Internal {
     }
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_gist_union(vector: Internal, mut size: Internal) -> Vec<u8> {
     let keys: Vec<IndexKey> = unsafe { entries(&vector) }
         .into_iter()
@@ -75,7 +75,7 @@ fn motion_gist_union(vector: Internal, mut size: Internal) -> Vec<u8> {
     union
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_gist_penalty(original: Internal, new: Internal, mut result: Internal) -> Internal {
     unsafe {
         let growth = key_of(entry(&original).key).growth(&key_of(entry(&new).key));
@@ -90,7 +90,7 @@ fn motion_gist_penalty(original: Internal, new: Internal, mut result: Internal) 
     result
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_gist_picksplit(vector: Internal, mut split: Internal) -> Internal {
     unsafe {
         let datums = entries(&vector);
@@ -125,7 +125,7 @@ fn motion_gist_picksplit(vector: Internal, mut split: Internal) -> Internal {
     split
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_gist_same(a: &[u8], b: &[u8], mut result: Internal) -> Internal {
     unsafe {
         if let Some(r) = result.get_mut::<bool>() {
@@ -138,7 +138,7 @@ fn motion_gist_same(a: &[u8], b: &[u8], mut result: Internal) -> Internal {
 /// The strategy of the radius operator `<~|`.
 const WITHIN_RADIUS: i16 = 2;
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_gist_consistent(
     entry_in: Internal,
     query: Internal,
@@ -154,13 +154,13 @@ fn motion_gist_consistent(
         if strategy != WITHIN_RADIUS {
             return true;
         }
-        let (features, radius) = super::operator::radius_query(query.unwrap().expect("a query"));
+        let (features, radius) = super::radius::radius_query(query.unwrap().expect("a query"));
         let key = key_of(entry(&entry_in).key);
         key.score_lower_bound(&FeaturesView::parse(&features).or_raise()) < radius
     }
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_gist_distance(
     entry_in: Internal,
     query: &[u8],
@@ -168,7 +168,7 @@ fn motion_gist_distance(
     _subtype: pg_sys::Oid,
     mut recheck: Internal,
 ) -> f64 {
-    super::operator::count_bound();
+    super::similarity::count_bound();
     unsafe {
         // Leaf keys bound their row's score from below too: the executor computes the real
         // <~> on the heap row and reorders.

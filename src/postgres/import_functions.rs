@@ -7,7 +7,7 @@ use pgrx::AnyElement;
 
 use super::arrays::RealArray;
 use super::errors::{raise, OrRaise};
-use super::functions::joint_values;
+use super::feature_functions::joint_values;
 use crate::error::MotionError;
 use crate::import::{asf_amc, bvh, resample::resample, Clip};
 
@@ -46,7 +46,7 @@ fn joint_map_of(arg: Option<AnyElement>) -> Option<serde_json::Value> {
     }))
 }
 
-#[pg_extern(immutable, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_joints_from_bvh(
     bvh: Option<&str>,
     joint_map: Option<AnyElement>,
@@ -55,7 +55,7 @@ fn motion_joints_from_bvh(
     Some(clip_record(clip))
 }
 
-#[pg_extern(immutable, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_joints_from_amc(
     asf: Option<&str>,
     amc: Option<&str>,
@@ -66,7 +66,7 @@ fn motion_joints_from_amc(
     Some(clip_record(clip))
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_resample(joints: Array<'_, f32>, from_fps: f32, to_fps: f32) -> RealArray {
     let (values, rank) = joint_values(joints);
     let width = crate::method::skeleton::VALUES_PER_FRAME;
@@ -86,7 +86,7 @@ fn joints_like(values: Vec<f32>, rank: usize) -> RealArray {
     }
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_variation(joints: Array<'_, f32>, seed: i64, mirror: bool) -> RealArray {
     let (values, rank) = joint_values(joints);
     crate::method::features::check_finite(&values).or_raise();

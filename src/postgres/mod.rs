@@ -4,14 +4,15 @@
 
 mod arrays;
 mod errors;
-mod functions;
+mod feature_functions;
 mod gist;
 mod import_functions;
-mod model_store;
+mod model_tables;
 mod motion_features_type;
-mod operator;
+mod radius;
+mod retrain;
 mod schema;
-mod training;
+mod similarity;
 mod trigger;
 
 /// Runs when Postgres loads the library: long loops of the method and the importers check for

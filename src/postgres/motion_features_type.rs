@@ -16,7 +16,7 @@ pub fn stored(bytes: &[u8]) -> MotionFeatures {
     MotionFeatures::decode(bytes, ErrorKind::Corrupted).or_raise()
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_features_in(input: &CStr, _typoid: pg_sys::Oid, _typmod: i32) -> Vec<u8> {
     let text = input
         .to_str()
@@ -25,13 +25,13 @@ fn motion_features_in(input: &CStr, _typoid: pg_sys::Oid, _typmod: i32) -> Vec<u
     from_text(text).or_raise().encode()
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_features_out(value: &[u8]) -> CString {
     let text = to_text(&stored(value));
     CString::new(text).expect("JSON text has no NUL byte")
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_features_recv(mut buffer: Internal, _typoid: pg_sys::Oid, _typmod: i32) -> Vec<u8> {
     // SAFETY: Postgres passes a StringInfo to a type's receive function.
     let info = unsafe { buffer.get_mut::<pg_sys::StringInfoData>() }
@@ -49,19 +49,19 @@ fn motion_features_recv(mut buffer: Internal, _typoid: pg_sys::Oid, _typmod: i32
     value.encode()
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_features_send(value: &[u8]) -> Vec<u8> {
     // The on-disk format is already little-endian and versioned: send it as it is, once checked.
     stored(value);
     value.to_vec()
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_features_eq(a: &[u8], b: &[u8]) -> bool {
     a == b
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_features_ne(a: &[u8], b: &[u8]) -> bool {
     a != b
 }

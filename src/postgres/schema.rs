@@ -16,9 +16,14 @@ pgrx::extension_sql_file!(
     requires = ["feature_functions"]
 );
 pgrx::extension_sql_file!(
+    "../../sql/trigger.sql",
+    name = "trigger",
+    requires = ["import_functions"]
+);
+pgrx::extension_sql_file!(
     "../../sql/model_tables.sql",
     name = "model_tables",
-    requires = ["import_functions"]
+    requires = ["trigger"]
 );
 pgrx::extension_sql_file!(
     "../../sql/similarity.sql",
@@ -36,7 +41,8 @@ pgrx::extension_sql_file!(
     requires = ["retrain"]
 );
 pgrx::extension_sql_file!(
-    "../../sql/gist.sql",
-    name = "gist",
+    "../../sql/radius.sql",
+    name = "radius",
     requires = ["similarity"]
 );
+pgrx::extension_sql_file!("../../sql/gist.sql", name = "gist", requires = ["radius"]);

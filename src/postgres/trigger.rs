@@ -10,7 +10,7 @@ use pgrx::prelude::*;
 use pgrx::{AllocatedByPostgres, IntoDatum};
 
 use super::errors::{raise, OrRaise};
-use super::functions::joint_values;
+use super::feature_functions::joint_values;
 use super::motion_features_type::is_motion_features;
 use crate::error::short;
 use crate::error::{ErrorKind, MotionError};

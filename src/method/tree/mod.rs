@@ -32,9 +32,89 @@ impl Default for TrainParams {
     fn default() -> Self {
         TrainParams {
             grow: GrowParams::default(),
+            // Enough pairs that every split's threshold is learnt from hundreds of them.
             pairs: 4000,
             held_out_share: 0.2,
         }
+    }
+}
+
+/// What `motion_retrain` (or `motion.train_model`) was given: each `None` (SQL NULL) takes the
+/// default of [`TrainParams`]. These are the one home of the defaults and ranges.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TrainOptions {
+    pub r: Option<i64>,
+    pub pairs: Option<i64>,
+    pub min_leaf: Option<i64>,
+    pub max_depth: Option<i64>,
+    pub accept_share: Option<f64>,
+    pub threshold_slack: Option<f64>,
+    pub seed: Option<i64>,
+}
+
+impl TrainParams {
+    /// The parameters for `options`, defaults filled in, each checked against its range.
+    pub fn from_options(o: &TrainOptions) -> crate::error::Result<TrainParams> {
+        use crate::error::MotionError;
+        let d = TrainParams::default();
+        let whole = |v: Option<i64>, default: usize, lo: i64, hi: i64, name: &str| {
+            let v = v.unwrap_or(default as i64);
+            if (lo..=hi).contains(&v) {
+                Ok(v as usize)
+            } else {
+                Err(MotionError::invalid(format!(
+                    "{name} must be between {lo} and {hi}, not {v}"
+                )))
+            }
+        };
+        let share = |v: Option<f64>, default: f64, lo: f64, hi: f64, name: &str| {
+            let v = v.unwrap_or(default);
+            if v.is_finite() && (lo..=hi).contains(&v) {
+                Ok(v)
+            } else {
+                Err(MotionError::invalid(format!(
+                    "{name} must be between {lo} and {hi}, not {v}"
+                )))
+            }
+        };
+        Ok(TrainParams {
+            grow: GrowParams {
+                r: whole(o.r, d.grow.r, 0, 8, "r")?,
+                min_leaf: whole(o.min_leaf, d.grow.min_leaf, 1, 100_000, "min_leaf")?,
+                max_depth: whole(o.max_depth, d.grow.max_depth, 1, 16, "max_depth")?,
+                accept_share: share(
+                    o.accept_share,
+                    d.grow.accept_share,
+                    0.0,
+                    1.0,
+                    "accept_share",
+                )?,
+                threshold_slack: share(
+                    o.threshold_slack,
+                    d.grow.threshold_slack,
+                    0.5,
+                    2.0,
+                    "threshold_slack",
+                )?,
+                seed: o.seed.map(|s| s as u64).unwrap_or(d.grow.seed),
+            },
+            pairs: whole(o.pairs, d.pairs, 20, 1_000_000, "pairs")?,
+            held_out_share: d.held_out_share,
+        })
+    }
+
+    /// The parameters as `motion.models.params` keeps them (the names of `motion_retrain`'s
+    /// arguments).
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "r": self.grow.r,
+            "pairs": self.pairs,
+            "min_leaf": self.grow.min_leaf,
+            "max_depth": self.grow.max_depth,
+            "accept_share": self.grow.accept_share,
+            "threshold_slack": self.grow.threshold_slack,
+            "seed": self.grow.seed as i64,
+        })
     }
 }
 
@@ -68,9 +148,6 @@ pub fn train(
             "training needs at least 10 labelled motions, there are {}",
             motions.len()
         )));
-    }
-    if params.pairs < 20 {
-        return Err(MotionError::invalid("pairs must be at least 20"));
     }
     let mut rng = rng::Rng::new(params.grow.seed);
     let mut order: Vec<usize> = (0..motions.len()).collect();

@@ -180,3 +180,120 @@ impl Model {
         Ok(())
     }
 }
+
+/// One row of `motion.model_nodes` (without `model_id`): the one description of a stored node.
+/// Training writes rows as JSON (`motion.store_model` fills the table's columns by these names)
+/// and the model store reads `to_jsonb` of the table's rows back into it.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct NodeRow {
+    pub node_id: u32,
+    /// The joint a split compares, by name; `None` for a leaf.
+    pub joint: Option<String>,
+    pub threshold: Option<f64>,
+    pub similar_child: Option<u32>,
+    pub dissimilar_child: Option<u32>,
+    pub same_class_share: f64,
+    pub pairs: u32,
+    pub same_class_pairs: u32,
+    /// For a leaf: whether the tree calls the pairs reaching it similar.
+    pub calls_similar: Option<bool>,
+    /// For a split: its information gain.
+    pub gain: Option<f64>,
+}
+
+impl Model {
+    /// The tree as table rows, node 0 first.
+    pub fn rows(&self) -> Vec<NodeRow> {
+        self.nodes
+            .iter()
+            .enumerate()
+            .map(|(i, n)| {
+                let split = n.joint.is_some();
+                NodeRow {
+                    node_id: i as u32,
+                    joint: n.joint.map(|j| JOINT_NAMES[j + 1].to_string()),
+                    threshold: split.then_some(n.threshold),
+                    similar_child: split.then_some(n.similar),
+                    dissimilar_child: split.then_some(n.dissimilar),
+                    same_class_share: n.share(),
+                    pairs: n.pairs,
+                    same_class_pairs: n.same_pairs,
+                    calls_similar: (!split).then_some(n.accepted),
+                    gain: split.then_some(n.gain),
+                }
+            })
+            .collect()
+    }
+
+    /// The tree from table rows in node order, checked (see [`Model::check`]).
+    pub fn from_rows(rows: &[NodeRow]) -> Result<Model, String> {
+        let mut nodes = Vec::with_capacity(rows.len());
+        for (i, row) in rows.iter().enumerate() {
+            if row.node_id as usize != i {
+                return Err(format!(
+                    "node {} stands where node {i} was expected (ids run 0, 1, 2, ... from the root)",
+                    row.node_id
+                ));
+            }
+            let joint = match &row.joint {
+                Some(name) => Some(crate::method::skeleton::coded_joint(name).map_err(|_| {
+                    format!("node {i} names joint \"{}\"", crate::error::short(name))
+                })?),
+                None => None,
+            };
+            nodes.push(Node {
+                joint,
+                threshold: row.threshold.unwrap_or(0.0),
+                similar: row.similar_child.unwrap_or(0),
+                dissimilar: row.dissimilar_child.unwrap_or(0),
+                pairs: row.pairs,
+                same_pairs: row.same_class_pairs,
+                accepted: row.calls_similar.unwrap_or(false),
+                gain: row.gain.unwrap_or(0.0),
+            });
+        }
+        let model = Model::new(nodes);
+        model.check()?;
+        Ok(model)
+    }
+}
+
+#[cfg(test)]
+mod row_tests {
+    use super::*;
+
+    #[test]
+    fn a_tree_goes_through_its_rows_and_back_unchanged() {
+        let leaf = |accepted, pairs, same| Node {
+            joint: None,
+            threshold: 0.0,
+            similar: 0,
+            dissimilar: 0,
+            pairs,
+            same_pairs: same,
+            accepted,
+            gain: 0.0,
+        };
+        let model = Model::new(vec![
+            Node {
+                joint: Some(4),
+                threshold: 0.25,
+                similar: 1,
+                dissimilar: 2,
+                gain: 0.4,
+                ..leaf(false, 100, 50)
+            },
+            leaf(true, 60, 45),
+            leaf(false, 40, 5),
+        ]);
+        let rows = model.rows();
+        let json = serde_json::to_string(&rows).unwrap();
+        let back: Vec<NodeRow> = serde_json::from_str(&json).unwrap();
+        assert_eq!(Model::from_rows(&back).unwrap(), model);
+        assert_eq!(rows[1].calls_similar, Some(true));
+        assert_eq!(rows[0].threshold, Some(0.25));
+        let mut shuffled = back.clone();
+        shuffled.swap(1, 2);
+        assert!(Model::from_rows(&shuffled).is_err());
+    }
+}

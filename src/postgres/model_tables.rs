@@ -14,11 +14,13 @@ use std::cell::RefCell;
 use std::rc::Rc;
 
 use pgrx::prelude::*;
+use pgrx::JsonB;
 
-use super::errors::{raise, OrRaise};
+use super::errors::raise;
 use crate::error::{ErrorKind, MotionError};
-use crate::method::skeleton::{coded_joint, CODED_JOINT_COUNT};
-use crate::method::tree::{Model, Node};
+use crate::method::skeleton::CODED_JOINT_COUNT;
+use crate::method::tree::model::NodeRow;
+use crate::method::tree::Model;
 
 /// A model as the operator uses it.
 pub struct LoadedModel {
@@ -103,53 +105,42 @@ fn active_model_key() -> ModelKey {
 
 fn read_model(key: ModelKey) -> LoadedModel {
     let id = key.id;
-    let (nodes, weights) = Spi::connect(|client| {
+    let (rows, weights) = Spi::connect(|client| {
         let args = [id.into()];
         let mut weights = None;
-        for row in client.select("SELECT joint_weights FROM motion.models WHERE model_id OPERATOR(pg_catalog.=) $1", Some(1), &args)? {
+        for row in client.select(
+            "SELECT joint_weights FROM motion.models WHERE model_id OPERATOR(pg_catalog.=) $1",
+            Some(1),
+            &args,
+        )? {
             weights = row.get::<Vec<f64>>(1)?;
         }
-        let mut nodes = Vec::new();
-        let rows = client.select(
-            "SELECT node_id, joint, threshold, similar_child, dissimilar_child, pairs, same_class_pairs, \
-             coalesce(calls_similar, false), coalesce(gain, 0) \
-             FROM motion.model_nodes WHERE model_id OPERATOR(pg_catalog.=) $1 ORDER BY node_id",
+        let mut rows = Vec::new();
+        for row in client.select(
+            "SELECT to_jsonb(n) FROM motion.model_nodes n WHERE model_id OPERATOR(pg_catalog.=) $1 ORDER BY node_id",
             None,
             &args,
-        )?;
-        for row in rows {
-            let node_id: i32 = row.get(1)?.unwrap_or(-1);
-            let joint: Option<String> = row.get(2)?;
-            let joint = joint.map(|name| coded_joint(&name).or_raise());
-            if node_id != nodes.len() as i32 {
-                error(
-                    ErrorKind::Corrupted,
-                    format!("model {id} has node {node_id} where node {} was expected", nodes.len()),
-                    "Node ids must run 0, 1, 2, ... with the root at 0.",
-                );
+        )? {
+            if let Some(JsonB(value)) = row.get::<JsonB>(1)? {
+                rows.push(serde_json::from_value::<NodeRow>(value).unwrap_or_else(|e| {
+                    error(
+                        ErrorKind::Corrupted,
+                        format!("model {id} has a node row that does not read: {e}"),
+                        "",
+                    )
+                }));
             }
-            nodes.push(Node {
-                joint,
-                threshold: row.get::<f64>(3)?.unwrap_or(0.0),
-                similar: row.get::<i32>(4)?.unwrap_or(0) as u32,
-                dissimilar: row.get::<i32>(5)?.unwrap_or(0) as u32,
-                pairs: row.get::<i32>(6)?.unwrap_or(0) as u32,
-                same_pairs: row.get::<i32>(7)?.unwrap_or(0) as u32,
-                accepted: row.get::<bool>(8)?.unwrap_or(false),
-                gain: row.get::<f64>(9)?.unwrap_or(0.0),
-            });
         }
-        Ok::<_, pgrx::spi::SpiError>((nodes, weights))
+        Ok::<_, pgrx::spi::SpiError>((rows, weights))
     })
     .unwrap_or_else(|e| spi_error(e));
-    let model = Model::new(nodes);
-    if let Err(why) = model.check() {
+    let model = Model::from_rows(&rows).unwrap_or_else(|why| {
         error(
             ErrorKind::Corrupted,
             format!("model {id} is not a valid tree: {why}"),
             "",
-        );
-    }
+        )
+    });
     let weights = match weights {
         Some(w) if w.len() == CODED_JOINT_COUNT => {
             let mut out = [0.0; CODED_JOINT_COUNT];

@@ -3,12 +3,11 @@
 
 use pgrx::iter::TableIterator;
 use pgrx::prelude::*;
-use pgrx::{FromDatum, JsonB};
+use pgrx::JsonB;
 use serde_json::json;
 
 use super::errors::OrRaise;
-use super::model_store::{model_by_id, statement_model};
-use crate::error::MotionError;
+use super::model_tables::{model_by_id, statement_model};
 use crate::method::cascade::{all_joint_distance, walk};
 use crate::method::features_view::FeaturesView;
 use crate::method::joint_distance::{joint_distance, joint_lower_bound};
@@ -23,42 +22,47 @@ pub fn count_bound() {
     COUNTS.with(|c| c.set((c.get().0, c.get().1 + 1)));
 }
 
-#[pg_extern(volatile, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_similarity_counters(
 ) -> TableIterator<'static, (name!(evaluations, i64), name!(index_bounds, i64))> {
     TableIterator::once(COUNTS.with(|c| c.get()))
 }
 
-fn view(bytes: &[u8]) -> FeaturesView<'_> {
+/// Counts one exact `<~>` evaluation.
+pub fn count_evaluation() {
+    COUNTS.with(|c| c.set((c.get().0 + 1, c.get().1)));
+}
+
+pub fn view(bytes: &[u8]) -> FeaturesView<'_> {
     FeaturesView::parse(bytes).or_raise()
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_similarity(a: &[u8], b: &[u8], fcinfo: pg_sys::FunctionCallInfo) -> f64 {
     let model = statement_model(fcinfo);
-    COUNTS.with(|c| c.set((c.get().0 + 1, c.get().1)));
+    count_evaluation();
     crate::method::cascade::score(&model.model, &view(a), &view(b)).or_raise()
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_joint_distance(a: &[u8], b: &[u8], joint: &str) -> f64 {
     let slot = coded_joint(joint).or_raise();
     joint_distance(&view(a), &view(b), slot)
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_joint_lower_bound(a: &[u8], b: &[u8], joint: &str) -> f64 {
     let slot = coded_joint(joint).or_raise();
     joint_lower_bound(&view(a), &view(b), slot)
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_distance_all(a: &[u8], b: &[u8], fcinfo: pg_sys::FunctionCallInfo) -> f64 {
     let model = statement_model(fcinfo);
     all_joint_distance(&model.weights, &view(a), &view(b))
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_explain(a: &[u8], b: &[u8], fcinfo: pg_sys::FunctionCallInfo) -> JsonB {
     let model = statement_model(fcinfo);
     let w = walk(&model.model, &view(a), &view(b)).or_raise();
@@ -91,47 +95,11 @@ fn motion_explain(a: &[u8], b: &[u8], fcinfo: pg_sys::FunctionCallInfo) -> JsonB
     }))
 }
 
-#[pg_extern(stable, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_tree_dot(model_id: Option<i32>, fcinfo: pg_sys::FunctionCallInfo) -> String {
     let model = match model_id {
         Some(id) => model_by_id(id),
         None => statement_model(fcinfo),
     };
     model.model.to_dot(&format!("pg_motion model {}", model.id))
-}
-
-/// The query and radius of a `motion_radius` value.
-///
-/// # Safety
-/// `datum` must be a non-null `motion_radius` composite datum.
-pub unsafe fn radius_query(datum: pg_sys::Datum) -> (Vec<u8>, f64) {
-    unsafe {
-        let header = pg_sys::pg_detoast_datum(datum.cast_mut_ptr()) as pg_sys::HeapTupleHeader;
-        let (mut null_query, mut null_radius) = (false, false);
-        let query = pg_sys::GetAttributeByNum(header, 1, &mut null_query);
-        let radius = pg_sys::GetAttributeByNum(header, 2, &mut null_radius);
-        match (
-            <&[u8]>::from_datum(query, null_query),
-            f64::from_datum(radius, null_radius),
-        ) {
-            (Some(f), Some(r)) => (f.to_vec(), r),
-            _ => crate::postgres::errors::raise(MotionError::new(
-                crate::error::ErrorKind::NullValue,
-                "a motion_radius needs both its query and its radius",
-            )),
-        }
-    }
-}
-
-#[pg_extern(stable, strict, parallel_safe, sql = false)]
-fn motion_within_radius(
-    features: &[u8],
-    query: pgrx::Internal,
-    fcinfo: pg_sys::FunctionCallInfo,
-) -> bool {
-    // The motion_radius composite arrives as a plain datum (declared in SQL, read here).
-    let (q, radius) = unsafe { radius_query(query.unwrap().expect("a motion_radius")) };
-    let model = statement_model(fcinfo);
-    COUNTS.with(|c| c.set((c.get().0 + 1, c.get().1)));
-    crate::method::cascade::score(&model.model, &view(features), &view(&q)).or_raise() < radius
 }

@@ -33,46 +33,51 @@ pub fn joint_values(joints: Array<'_, f32>) -> (Vec<f32>, usize) {
     (values, raw.dims().len())
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+/// `motion_features(joints, fps, ...)`: NULL joints or fps give NULL; a NULL parameter (the SQL
+/// default) takes `FeatureParams::default()`'s value.
+#[pg_extern(sql = false)]
 fn motion_features_from_joints(
-    joints: Array<'_, f32>,
-    fps: f32,
-    lambda_scale: f32,
-    noise_epsilon: f32,
-    speed_threshold_scale: f32,
-) -> Vec<u8> {
-    let (values, _) = joint_values(joints);
+    joints: Option<Array<'_, f32>>,
+    fps: Option<f32>,
+    lambda_scale: Option<f32>,
+    noise_epsilon: Option<f32>,
+    speed_threshold_scale: Option<f32>,
+) -> Option<Vec<u8>> {
+    let (values, _) = joint_values(joints?);
+    let d = FeatureParams::default();
     let params = FeatureParams {
-        lambda_scale,
-        speed_threshold_scale,
-        noise_epsilon,
+        lambda_scale: lambda_scale.unwrap_or(d.lambda_scale),
+        speed_threshold_scale: speed_threshold_scale.unwrap_or(d.speed_threshold_scale),
+        noise_epsilon: noise_epsilon.unwrap_or(d.noise_epsilon),
     };
-    MotionFeatures::compute(&values, fps, params)
-        .or_raise()
-        .encode()
+    Some(
+        MotionFeatures::compute(&values, fps?, params)
+            .or_raise()
+            .encode(),
+    )
 }
 
-#[pg_extern(immutable, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_joint_names() -> Vec<&'static str> {
     JOINT_NAMES.to_vec()
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_frame_count(features: &[u8]) -> i32 {
     stored(features).frames as i32
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_fps(features: &[u8]) -> f32 {
     stored(features).fps
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_body_scale(features: &[u8]) -> f32 {
     stored(features).body_scale
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_codes(features: &[u8], joint: &str) -> Vec<i32> {
     let slot = coded_joint(joint).or_raise();
     stored(features)
@@ -82,7 +87,7 @@ fn motion_codes(features: &[u8], joint: &str) -> Vec<i32> {
         .collect()
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_runs(
     features: &[u8],
     joint: &str,
@@ -96,18 +101,18 @@ fn motion_runs(
     TableIterator::new(rows)
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_speed(features: &[u8], joint: &str) -> f64 {
     let slot = coded_joint(joint).or_raise();
     stored(features).speed[slot] as f64
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_overall_speed(features: &[u8]) -> f64 {
     stored(features).overall_speed()
 }
 
-#[pg_extern(immutable, strict, parallel_safe, sql = false)]
+#[pg_extern(sql = false)]
 fn motion_noise_fraction(features: &[u8], joint: &str) -> f64 {
     let slot = coded_joint(joint).or_raise();
     stored(features).noise[slot] as f64
