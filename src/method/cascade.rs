@@ -51,8 +51,26 @@ pub struct Walk {
     pub score: f64,
 }
 
-fn accepted_score(t: f64) -> f64 {
-    t / (1.0 + t)
+/// Every pair the tree rejects scores at least this; every pair it accepts, less.
+pub const REJECTED_FLOOR: f64 = 1.0;
+
+/// The score of an accepted pair whose re-ranking distance is `r`: `r / (1 + r)`, in [0, 1).
+fn accepted_score(r: f64) -> f64 {
+    r / (1.0 + r)
+}
+
+/// The score of a rejected pair: how unsure its leaf is and how far its path's joints are.
+fn rejected_score(leaf_share: f64, mean_path_distance: f64) -> f64 {
+    REJECTED_FLOOR + (1.0 - leaf_share) + mean_path_distance
+}
+
+/// A lower bound of the score of any pair whose trajectory distance is at least `t`, under any
+/// model: an accepted pair scores `accepted_score(t + PATH_WEIGHT * mean d_j)`, which grows with
+/// both terms (and the path term is never negative), and a rejected pair at least
+/// `REJECTED_FLOOR`. The index's bound is this of its trajectory bound, so the score's shape
+/// lives here alone.
+pub fn score_lower_bound(t: f64) -> f64 {
+    accepted_score(t).min(REJECTED_FLOOR)
 }
 
 /// The one walk behind `walk` and `score`: from the root to a leaf, computing each node's joint
@@ -90,7 +108,7 @@ fn walk_with(
         let t = trajectory_distance(a.trajectory(), b.trajectory(), QUANTUM);
         (at, Some(t), accepted_score(t + PATH_WEIGHT * mean))
     } else {
-        (at, None, 1.0 + (1.0 - leaf.share()) + mean)
+        (at, None, rejected_score(leaf.share(), mean))
     })
 }
 

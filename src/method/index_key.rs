@@ -190,10 +190,10 @@ impl IndexKey {
         (total as f64 / n as f64).sqrt() * QUANTUM as f64
     }
 
-    /// A lower bound of `query <~> v` for every value `v` inside the key, under any model.
+    /// A lower bound of `query <~> v` for every value `v` inside the key, under any model: the
+    /// cascade's own bound of its score, of this key's trajectory bound.
     pub fn score_lower_bound(&self, query: &FeaturesView) -> f64 {
-        let t = self.trajectory_lower_bound(query);
-        (t / (1.0 + t)).min(1.0)
+        super::cascade::score_lower_bound(self.trajectory_lower_bound(query))
     }
 }
 

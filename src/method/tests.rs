@@ -492,3 +492,61 @@ fn inputs_the_fuzzers_found_are_refused_or_round_trip() {
         }
     }
 }
+
+/// The index bounds the cascade's score through `cascade::score_lower_bound`: under trees that
+/// accept, reject or split, every score is at least the bound of its trajectory distance and of
+/// every key's trajectory bound, and a tree that accepts everything meets the bound exactly (so a
+/// change to the score's shape that the bound does not follow fails here, either way).
+#[test]
+fn the_index_bound_follows_the_score_the_cascade_gives() {
+    use super::cascade::{score, score_lower_bound, PATH_WEIGHT};
+    use super::features_view::FeaturesView;
+    use super::index_key::IndexKey;
+    use super::joint_distance::trajectory_distance;
+    use super::trajectory::QUANTUM;
+    use super::tree::{Model, Node};
+
+    let leaf = |accepted, same_pairs| Node {
+        joint: None,
+        threshold: 0.0,
+        similar: 0,
+        dissimilar: 0,
+        pairs: 10,
+        same_pairs,
+        accepted,
+        gain: 0.0,
+    };
+    let split = |joint: usize, threshold| Node {
+        joint: Some(joint),
+        threshold,
+        similar: 1,
+        dissimilar: 2,
+        ..leaf(false, 5)
+    };
+    let accept_all = Model::new(vec![leaf(true, 10)]);
+    let models = [
+        accept_all.clone(),
+        Model::new(vec![leaf(false, 0)]),
+        Model::new(vec![split(3, 0.2), leaf(true, 9), leaf(false, 1)]),
+        Model::new(vec![split(12, 0.05), leaf(true, 10), leaf(false, 10)]),
+    ];
+    let values: Vec<MotionFeatures> = (0..10)
+        .map(|s| features(&walk_clip(30 + 6 * s as usize, 30.0, s)))
+        .collect();
+    let views: Vec<FeaturesView> = values.iter().cloned().map(FeaturesView::owned).collect();
+    let keys: Vec<IndexKey> = views.iter().map(IndexKey::of).collect();
+    for (i, a) in views.iter().enumerate() {
+        for (j, b) in views.iter().enumerate() {
+            let t = trajectory_distance(a.trajectory(), b.trajectory(), QUANTUM);
+            for model in &models {
+                let s = score(model, a, b).unwrap();
+                assert!(score_lower_bound(t) <= s + 1e-12, "{i} {j}");
+                assert!(keys[j].score_lower_bound(a) <= s + 1e-12, "{i} {j}");
+            }
+            if PATH_WEIGHT == 0.0 {
+                let s = score(&accept_all, a, b).unwrap();
+                assert!((s - score_lower_bound(t)).abs() < 1e-12, "{i} {j}: {s}");
+            }
+        }
+    }
+}
