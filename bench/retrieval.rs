@@ -7,7 +7,7 @@
 //!
 //! Splits: HDM05 leave-one-actor-out (queries from one actor, gallery and training from the other
 //! two, each actor in turn); Bandai-2 cross-style (queries in one style, gallery and training from
-//! the others; `--styles` picks which, default `normal`, METHOD.md section 10's split). HDM05 is
+//! the others; `--styles` picks which, default `normal`, the development data's README split). HDM05 is
 //! resampled from 120 to 30 fps first, for every method alike.
 //! Writes `retrieval.json` (every number) into the output folder.
 

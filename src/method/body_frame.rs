@@ -1,4 +1,4 @@
-//! The body-local frame of every frame (METHOD.md section 2): origin at the root, up = world up
+//! The body-local frame of every frame (docs/method.md, "Skeleton and body frame"): origin at the root, up = world up
 //! (Y), left = horizontal part of (lhip - rhip), front = left x up, and the clip's body scale.
 
 use super::skeleton::{

@@ -1,5 +1,5 @@
-//! Cascaded retrieval (METHOD.md section 8): walk the tree for a pair, comparing only the joints on
-//! the path, and fold the result into one score, lower = more similar.
+//! Cascaded retrieval (docs/method.md, "Cascade and score"): walk the tree for a pair, comparing
+//! only the joints on the path, and fold the result into one score, lower = more similar.
 //!
 //! The score:
 //! - a pair the tree calls similar (its leaf is accepted) pays for the trajectory DTW `T` and
@@ -9,8 +9,8 @@
 //!   joints on its path, in [1, 3].
 //!
 //! So every candidate the tree accepts ranks before every one it rejects; the accepted are ranked
-//! by the precise trajectory distance (METHOD.md section 10: the codes alone rank far worse than
-//! DTW on positions), the rejected by how sure the tree is and how far their joints are.
+//! by the precise trajectory distance (the codes alone rank far worse than DTW on positions),
+//! the rejected by how sure the tree is and how far their joints are.
 
 use super::features_view::FeaturesView;
 use super::joint_distance::{joint_distance, trajectory_distance};
@@ -18,15 +18,8 @@ use super::trajectory::QUANTUM;
 use super::tree::Model;
 use crate::error::Result;
 
-/// Weight of the path's mean joint distance in the re-ranking distance of an accepted pair.
-/// Measured on the development data (bench/retrieval.rs, cascade mAP, HDM05 mean of three folds /
-/// Bandai-2): 0 gave 0.924 / 0.768, 0.5 0.928 / 0.769, 1 0.931 / 0.769, 2 0.934 / 0.767, 4 0.935 /
-/// 0.759. But the index bounds the score by the trajectory alone, and with weight 2 that bound
-/// loosened enough (bench/index.py, 100k rows: 8,500 exact evaluations a query instead of 3,300,
-/// p50 2.9 instead of 8.2 times faster than a sequential scan) to cost more than the 0.01 of mAP
-/// it bought; kept at 0 until the index bounds the path term too. Measured again with the
-/// penalised re-ranking DTW (`WARP_STEP_PENALTY`, band 15%, seed 1): 0 gave 0.931 / 0.788, 1
-/// 0.936 / 0.785, 2 0.938 / 0.780: still a trade of Bandai for HDM05, so still 0.
+/// Weight of the path's mean joint distance in the re-ranking distance of an accepted pair: 0, as
+/// more traded Bandai-2 for HDM05 and loosened the index's bound (bench/results/tuning.md).
 pub const PATH_WEIGHT: f64 = 0.0;
 
 /// One node the walk visited.

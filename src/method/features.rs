@@ -33,7 +33,7 @@ impl Default for FeatureParams {
         FeatureParams {
             lambda_scale: 1.0,
             speed_threshold_scale: 1.0,
-            // METHOD.md section 5's default; the prototype found noise removal about neutral.
+            // The method's default share; noise removal measured about neutral (bench/results/tuning.md).
             noise_epsilon: 0.03,
         }
     }

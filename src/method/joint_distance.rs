@@ -1,5 +1,5 @@
-//! Comparing one joint of two motions (METHOD.md section 6), and the trajectory distance that
-//! re-ranks the candidates the tree calls similar (section 10).
+//! Comparing one joint of two motions (docs/method.md, "Per-joint distance"), and the trajectory
+//! distance that re-ranks the candidates the tree calls similar ("Re-ranking").
 //!
 //! `d_j` in [0, 1] blends two parts, half each:
 //! - the paper's: `ALPHA * DTW(codes) + (1 - ALPHA) * |v_a - v_b| / max(v_a, v_b)`, DTW over the
@@ -11,21 +11,19 @@
 //! - the joint's own body-normalised trajectory: banded DTW `T_j` (body scales), as
 //!   `T_j / (T_j + TRAJECTORY_HALF)`.
 //!
-//! Measured on the development data (bench/retrieval.rs, HDM05 leave-one-actor-out, 16 samples):
-//! with codes alone the cascade's mAP was 0.81-0.85, with half codes and half trajectory 0.92-0.93,
-//! DTW on positions 0.93. The trajectory part without warping was 10 times cheaper but lost 0.03
-//! to 0.05 mAP; one DTW over codes and positions together lost about 0.02.
+//! The measurements behind the constants are in bench/results/tuning.md.
 
 use super::features_view::FeaturesView;
 use super::relations::CODE_BITS;
 use super::skeleton::CODED_JOINT_COUNT;
 use super::trajectory::{QUANTUM, SAMPLE_WIDTH};
 
-/// Weight of the code DTW against the speed term: METHOD.md section 10's best (0.9 over 0.8).
+/// Weight of the code DTW against the speed term: 0.9 ranked better than 0.8 (bench/results/tuning.md).
 pub const ALPHA: f64 = 0.9;
-/// Sakoe-Chiba band as a share of the sequence length: 15% (wider bands hurt, section 10).
+/// Sakoe-Chiba band as a share of the sequence length: wider bands than 15% hurt (bench/results/tuning.md).
 pub const BAND_FRACTION: f64 = 0.15;
-/// Weight of the joint's own trajectory in `d_j` (0 would be METHOD.md section 6 exactly).
+/// Weight of the joint's own trajectory in `d_j`: half lifted HDM05 from 0.81-0.85 to 0.92-0.93
+/// (bench/results/tuning.md); 0 would be the paper's codes alone.
 pub const TRAJECTORY_WEIGHT: f64 = 0.5;
 /// The joint trajectory distance (body scales) that maps to 0.5 in `d_j`'s trajectory part.
 pub const TRAJECTORY_HALF: f64 = 0.3;
@@ -201,10 +199,8 @@ pub fn joint_distance(a: &FeaturesView, b: &FeaturesView, slot: usize) -> f64 {
     let (ca, cb) = (a.codes(slot), b.codes(slot));
     let n = ca.len();
     debug_assert_eq!(a.trajectory().len(), n * SAMPLE_WIDTH);
-    // Both DTWs (codes, and the joint's trajectory at the same sample count) in one pass.
-    // Each side's samples gathered once (the joint's three coordinates and its code, 8 bytes a
-    // sample), so the band's cells read two small arrays with no offset arithmetic: 472 ns a
-    // joint before, 308 ns after (bench/retrieval.rs --micro, HDM05 clips).
+    // Both DTWs (codes, and the joint's trajectory at the same sample count) in one pass, each
+    // side's samples gathered once so the band's cells read two small arrays (a third faster).
     let gather = |t: &[i8], codes: &[u8]| {
         let mut out = [[0i16; 4]; 64];
         for (i, row) in out.iter_mut().enumerate().take(n) {
@@ -296,21 +292,12 @@ fn sample_cost(a: &[i16; LANES], b: &[i16; LANES]) -> u32 {
 }
 
 /// What each warping step of the re-ranking trajectory DTW costs, in squared body scales (the
-/// unit of a sample's local cost): a step that holds one clip still must buy its way. Measured
-/// on the development data (bench/retrieval.rs, 16 samples, cascade mAP HDM05 mean of three folds
-/// / Bandai-2 cross-style, tree seed 1): band 3 unpenalised 0.933 / 0.749, 0.03 per step 0.933 / 0.755, 0.09 0.933 /
-/// 0.767, 0.16 0.932 / 0.778, 0.25 0.931 / 0.788, 0.375 0.930 / 0.795, 0.625 0.926 / 0.797; band 4
-/// with 0.25 0.931 / 0.788, band 2 with 0.09 0.931 / 0.770; band 1 unpenalised (the previous
-/// choice) 0.924 / 0.768, band 0 (no warping) 0.912 / 0.779. Bandai's takes start and end alike,
-/// so free warping lets a walk match a turning walk; HDM05's actors keep their own timing, so some
-/// warping must stay cheap. 0.25 keeps most of HDM05's gain and all of Bandai's. Over tree seeds
-/// 1-3 it gave 0.935 / 0.783 on average. (Adding velocities to the samples lost 0.01 to 0.1.)
+/// unit of a sample's local cost), so that a step holding one clip still must buy its way: 0.25
+/// kept most of HDM05's gain from warping and all of Bandai-2's (bench/results/tuning.md).
 pub const WARP_STEP_PENALTY: f64 = 0.25;
 
-/// Band of the re-ranking trajectory DTW as a share of its samples: 10%, two samples of 16. With
-/// the penalty, band 2 and band 3 (15%) ranked alike (0.929 / 0.788 against 0.930 / 0.788), and
-/// band 2 compares 74 sample pairs where band 3 compares 94: the cascade went from 2.46 to 2.54
-/// times faster than the all-joint baseline over the whole Bandai gallery (same run).
+/// Band of the re-ranking trajectory DTW as a share of its samples: 10% (two of 16) ranked as
+/// 15% did and compares a fifth fewer sample pairs (bench/results/tuning.md).
 pub const TRAJECTORY_BAND_FRACTION: f64 = 0.1;
 
 /// The re-ranking band for trajectories of `n` samples.
@@ -338,9 +325,11 @@ pub fn trajectory_distance(a: &[i8], b: &[i8], quantum: f32) -> f64 {
     trajectory_distance_portable(a, b, quantum)
 }
 
-/// The same code compiled for AVX2: the 64-lane sample cost takes half the instructions of
-/// x86-64's baseline SSE2, and the re-ranking DTW is the cascade's largest cost per accepted
-/// candidate (bench/retrieval.rs --micro, 16 samples: 789 ns a pair with SSE2, 488 ns with AVX2).
+/// The same code compiled for AVX2: the re-ranking DTW is the cascade's largest cost per accepted
+/// candidate, and AVX2 takes a third off it (bench/results/tuning.md).
+///
+/// # Safety
+/// The CPU must have AVX2 (`is_x86_feature_detected!("avx2")`).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn trajectory_distance_avx2(a: &[i8], b: &[i8], quantum: f32) -> f64 {

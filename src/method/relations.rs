@@ -1,5 +1,6 @@
-//! The spatial rules of METHOD.md section 3 (the paper's Fr, L, H, Fa and the speed relation V),
-//! combined into one space code a joint and frame (section 4): `16*Fr + 8*L + 4*H + 2*Fa + V`.
+//! The spatial rules of docs/method.md, "Spatial transformation features" (the paper's Fr, L,
+//! H, Fa and the speed relation V), combined into one space code a joint and frame:
+//! `16*Fr + 8*L + 4*H + 2*Fa + V`.
 
 use super::body_frame::{body_frames, dot, midpoint, norm, sub, Positions, Vec3};
 use super::skeleton::{

@@ -1,4 +1,4 @@
-//! Time properties (METHOD.md section 5): runs of a joint's code sequence, noise spaces, and the
+//! Time properties (docs/method.md, "Time properties"): runs of a joint's code sequence, noise spaces, and the
 //! space transformation speed.
 
 /// One run of a code sequence: the joint stays in `space` for `frames` frames.
@@ -10,8 +10,8 @@ pub struct Run {
 }
 
 /// Shortest run, in frames, that is not noise: `epsilon * frames`, clamped to 0.1 s .. 0.5 s of
-/// frames (METHOD.md section 5: a bound relative to the clip's length alone would erase whole gait
-/// phases of a long take). `epsilon = 0` turns noise removal off (every run is kept).
+/// frames (a bound relative to the clip's length alone would erase whole gait phases of a long
+/// take). `epsilon = 0` turns noise removal off (every run is kept).
 pub fn noise_min_frames(frames: usize, fps: f64, epsilon: f64) -> u32 {
     if epsilon <= 0.0 {
         return 0;

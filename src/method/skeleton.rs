@@ -1,5 +1,5 @@
-//! The 17 canonical joints (METHOD.md section 1), their halves, and the per-joint
-//! references and thresholds of the spatial rules (section 3).
+//! The 17 canonical joints (docs/method.md, "Skeleton and body frame"), their halves, and the per-joint
+//! references and thresholds of the spatial rules.
 //!
 //! Every threshold of the rules has its home here, next to the reason it was chosen.
 
@@ -147,18 +147,15 @@ const fn far_from(joint: usize, lambda: f32) -> Option<FarRule> {
 
 /// Rules of every coded joint, indexed by canonical joint index (the root's entry is unused).
 ///
-/// References and lambdas: the table of METHOD.md section 3, which the prototype of section 10
-/// measured ("non-rigid Fa references", HDM05 mAP 0.885 / Bandai-2 0.575 together with the speed
-/// bit and alpha 0.9).
+/// References and lambdas: the non-rigid references of docs/method.md, "Spatial transformation
+/// features", which ranked best with the speed bit (bench/results/tuning.md, "Features").
 ///
-/// Shoulders: their `Fa` bit against the opposite hip stays constant for a given rig (the two
-/// development rigs' shoulder widths differ by 2.3x, METHOD.md section 3), so it describes the
-/// skeleton, not the motion; the bit is dropped (held at 0) rather than replaced by a relation we
-/// could not validate.
+/// Shoulders: their `Fa` bit against the opposite hip stays constant for a given rig, so it
+/// describes the skeleton, not the motion; the bit is held at 0.
 ///
-/// Speed thresholds `mu`: the development data's per-joint medians (METHOD.md section 3: about
-/// 0.05 body scales per second for ankles and toes, i.e. stance against swing, up to 0.8-0.9 for the
-/// wrists); joints in between take values interpolated along the kinematic chain.
+/// Speed thresholds `mu`: the development data's per-joint medians (stance against swing for ankles
+/// and toes, up to 0.8-0.9 body scales a second for the wrists); joints in between take values
+/// interpolated along the kinematic chain.
 pub const JOINT_RULES: [JointRules; JOINT_COUNT] = [
     // root: no codes
     rules(ROOT, None, 0.0),

@@ -1,5 +1,5 @@
-//! The compact body-normalised trajectory kept for re-ranking (METHOD.md section 10): every coded
-//! joint relative to the root, and the root relative to where it is on average, in the clip's
+//! The compact body-normalised trajectory kept for re-ranking (docs/method.md, "Re-ranking"):
+//! every coded joint relative to the root, and the root relative to where it is on average, in the clip's
 //! body frame (left, up, front, taken from the mean facing over the clip), divided by the body
 //! scale, resampled to a fixed number of samples over normalised time and quantised to one byte a
 //! coordinate.

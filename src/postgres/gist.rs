@@ -2,6 +2,10 @@
 //! boxes. The distance of an entry is a lower bound of `<~>` for everything below it, and leaf
 //! entries ask for a recheck, so `ORDER BY features <~> q LIMIT k` through the index returns what a
 //! sequential scan returns.
+//!
+//! Each function opens with the contract GiST holds it to (src/backend/access/gist/README and
+//! gist.h of PostgreSQL 15). Pointers arrive as `internal`; the helpers below are the only places
+//! that turn them into references.
 
 use pgrx::prelude::*;
 use pgrx::{FromDatum, Internal, IntoDatum};
@@ -10,54 +14,95 @@ use super::errors::OrRaise;
 use crate::method::features_view::FeaturesView;
 use crate::method::index_key::{pick_split, IndexKey};
 
-/// The key bytes of an entry's datum (index tuples may hold short or compressed varlenas).
+/// The strategy of the radius operator `<~|` (strategy 1, `<~>`, is the ordering operator).
+const WITHIN_RADIUS: i16 = 2;
+
+/// The key of an index entry's datum; a key that does not decode covers everything (so a damaged
+/// key can cost time, never answers).
+///
+/// # Safety
+/// `datum` must be a non-null varlena datum of the index's storage type (`bytea`): short,
+/// compressed or toasted forms are fine, `from_datum` detoasts.
 unsafe fn key_of(datum: pg_sys::Datum) -> IndexKey {
+    // SAFETY: the caller's contract.
     match unsafe { <&[u8]>::from_datum(datum, false) } {
         Some(bytes) => IndexKey::decode(bytes),
         None => IndexKey::everything(),
     }
 }
 
+/// The `GISTENTRY` an `internal` argument points to.
+///
+/// # Safety
+/// `internal` must be the `GISTENTRY *` GiST passes to a support function, valid for the call.
 unsafe fn entry(internal: &Internal) -> &pg_sys::GISTENTRY {
-    unsafe { internal.get::<pg_sys::GISTENTRY>() }.expect("a GISTENTRY")
+    // SAFETY: the caller's contract.
+    unsafe { internal.get::<pg_sys::GISTENTRY>() }.expect("GiST passes a GISTENTRY")
 }
 
-/// The entries of a GistEntryVector: offsets 1..n (offset 0 is unused).
+/// The key datums of a `GistEntryVector`, offsets 0..n (union uses them all; picksplit's entries
+/// start at offset 1).
+///
+/// # Safety
+/// `vector` must be the `GistEntryVector *` GiST passes to union or picksplit, whose `n` entries
+/// are valid for the call.
 unsafe fn entries(vector: &Internal) -> Vec<pg_sys::Datum> {
+    // SAFETY: the caller's contract: `vector` points to a GistEntryVector of `n` entries, laid
+    // out one after the other from `vector.vector`.
     unsafe {
         let v = vector
             .get::<pg_sys::GistEntryVector>()
-            .expect("a GistEntryVector");
+            .expect("GiST passes a GistEntryVector");
         let base = v.vector.as_ptr();
         (0..v.n as usize).map(|i| (*base.add(i)).key).collect()
     }
 }
 
-#[pg_extern(sql = false)]
-fn motion_gist_compress(entry_in: Internal) -> Internal {
-    unsafe {
-        let e = entry(&entry_in);
-        if !e.leafkey {
-            return entry_in;
-        }
-        // A heap value: reduce it to its key.
-        let bytes = <&[u8]>::from_datum(e.key, false).expect("a motion_features value");
-        let key = IndexKey::of(&FeaturesView::parse(bytes).or_raise());
-        let out =
-            pg_sys::palloc(std::mem::size_of::<pg_sys::GISTENTRY>()) as *mut pg_sys::GISTENTRY;
-        *out = pg_sys::GISTENTRY {
-            key: key.encode().into_datum().expect("a key datum"),
-            rel: e.rel,
-            page: e.page,
-            offset: e.offset,
-            leafkey: false,
-        };
-        Internal::from(Some(pg_sys::Datum::from(out)))
+/// Writes `value` where an `internal` out-argument points.
+///
+/// # Safety
+/// `out` must point to a writable `T` for the call (GiST's `float *`, `bool *` or `int *`).
+unsafe fn set<T>(out: &mut Internal, value: T) {
+    // SAFETY: the caller's contract.
+    if let Some(slot) = unsafe { out.get_mut::<T>() } {
+        *slot = value;
     }
 }
 
+/// compress(GISTENTRY *entry) -> GISTENTRY *: a leaf entry carries a heap value, which becomes its
+/// key (a box of zero size around its trajectory); other entries already hold keys and pass
+/// through. The new entry is palloc'd in the caller's memory context.
+#[pg_extern(sql = false)]
+fn motion_gist_compress(entry_in: Internal) -> Internal {
+    // SAFETY: GiST passes a GISTENTRY.
+    let e = unsafe { entry(&entry_in) };
+    if !e.leafkey {
+        return entry_in;
+    }
+    // SAFETY: a leaf entry's key is the indexed column's value, a motion_features varlena.
+    let bytes = unsafe { <&[u8]>::from_datum(e.key, false) }.expect("a leaf holds a value");
+    let key = IndexKey::of(&FeaturesView::parse(bytes).or_raise());
+    let out = pg_sys::GISTENTRY {
+        key: key.encode().into_datum().expect("a key datum"),
+        rel: e.rel,
+        page: e.page,
+        offset: e.offset,
+        leafkey: false,
+    };
+    // SAFETY: palloc returns memory for one GISTENTRY (or raises), which we fill whole.
+    unsafe {
+        let slot =
+            pg_sys::palloc(std::mem::size_of::<pg_sys::GISTENTRY>()) as *mut pg_sys::GISTENTRY;
+        slot.write(out);
+        Internal::from(Some(pg_sys::Datum::from(slot)))
+    }
+}
+
+/// union(GistEntryVector *entries, int *size) -> key: the box covering every entry's key; its
+/// size in bytes (varlena header included) goes to `*size`.
 #[pg_extern(sql = false)]
 fn motion_gist_union(vector: Internal, mut size: Internal) -> Vec<u8> {
+    // SAFETY: GiST passes a GistEntryVector of keys of this class.
     let keys: Vec<IndexKey> = unsafe { entries(&vector) }
         .into_iter()
         .map(|d| unsafe { key_of(d) })
@@ -67,77 +112,79 @@ fn motion_gist_union(vector: Internal, mut size: Internal) -> Vec<u8> {
         .skip(1)
         .fold(keys[0].clone(), |acc, k| acc.union(k))
         .encode();
-    unsafe {
-        if let Some(s) = size.get_mut::<i32>() {
-            *s = (union.len() + pg_sys::VARHDRSZ) as i32;
-        }
-    }
+    // SAFETY: GiST passes an int * for the size.
+    unsafe { set(&mut size, (union.len() + pg_sys::VARHDRSZ) as i32) };
     union
 }
 
+/// penalty(GISTENTRY *original, GISTENTRY *new, float *penalty): how much the original key would
+/// grow to take in the new one, never negative; infinite growth is reported as the largest float.
 #[pg_extern(sql = false)]
 fn motion_gist_penalty(original: Internal, new: Internal, mut result: Internal) -> Internal {
+    // SAFETY: GiST passes two GISTENTRYs holding keys of this class, and a float *.
     unsafe {
         let growth = key_of(entry(&original).key).growth(&key_of(entry(&new).key));
-        if let Some(r) = result.get_mut::<f32>() {
-            *r = if growth.is_finite() {
+        set(
+            &mut result,
+            if growth.is_finite() {
                 growth as f32
             } else {
                 f32::MAX
-            };
-        }
+            },
+        );
     }
     result
 }
 
+/// picksplit(GistEntryVector *entries, GIST_SPLITVEC *split): entries 1..n go left or right, every
+/// one to exactly one side and neither side empty; the offset arrays and both sides' union keys
+/// are palloc'd into `split`.
 #[pg_extern(sql = false)]
 fn motion_gist_picksplit(vector: Internal, mut split: Internal) -> Internal {
-    unsafe {
-        let datums = entries(&vector);
-        // Offsets 1..n-1 hold the entries to split.
-        let keys: Vec<IndexKey> = datums[1..].iter().map(|&d| key_of(d)).collect();
-        let (left, right) = pick_split(&keys);
-        let s = split
-            .get_mut::<pg_sys::GIST_SPLITVEC>()
-            .expect("a GIST_SPLITVEC");
-        let side = |group: &[usize]| -> (*mut pg_sys::OffsetNumber, pg_sys::Datum) {
-            let offsets =
-                pg_sys::palloc(std::mem::size_of::<pg_sys::OffsetNumber>() * group.len().max(1))
-                    as *mut pg_sys::OffsetNumber;
-            for (k, &i) in group.iter().enumerate() {
-                *offsets.add(k) = (i + 1) as pg_sys::OffsetNumber;
-            }
-            let union = group
-                .iter()
-                .skip(1)
-                .fold(keys[group[0]].clone(), |acc, &i| acc.union(&keys[i]));
-            (offsets, union.encode().into_datum().expect("a key datum"))
+    // SAFETY: GiST passes a GistEntryVector of keys of this class.
+    let datums = unsafe { entries(&vector) };
+    let keys: Vec<IndexKey> = datums[1..].iter().map(|&d| unsafe { key_of(d) }).collect();
+    let (left, right) = pick_split(&keys);
+    let side = |group: &[usize]| -> (*mut pg_sys::OffsetNumber, pg_sys::Datum) {
+        // SAFETY: palloc returns room for the group's offsets (at least one), all written below.
+        let offsets = unsafe {
+            pg_sys::palloc(std::mem::size_of::<pg_sys::OffsetNumber>() * group.len().max(1))
+                as *mut pg_sys::OffsetNumber
         };
-        let (l, ld) = side(&left);
-        let (r, rd) = side(&right);
-        s.spl_left = l;
-        s.spl_nleft = left.len() as i32;
-        s.spl_ldatum = ld;
-        s.spl_right = r;
-        s.spl_nright = right.len() as i32;
-        s.spl_rdatum = rd;
-    }
+        for (k, &i) in group.iter().enumerate() {
+            // SAFETY: k < group.len(), within the allocation.
+            unsafe { *offsets.add(k) = (i + 1) as pg_sys::OffsetNumber };
+        }
+        let union = group
+            .iter()
+            .skip(1)
+            .fold(keys[group[0]].clone(), |acc, &i| acc.union(&keys[i]));
+        (offsets, union.encode().into_datum().expect("a key datum"))
+    };
+    let (l, ld) = side(&left);
+    let (r, rd) = side(&right);
+    // SAFETY: GiST passes a GIST_SPLITVEC for us to fill.
+    let s = unsafe { split.get_mut::<pg_sys::GIST_SPLITVEC>() }.expect("GiST passes a split");
+    s.spl_left = l;
+    s.spl_nleft = left.len() as i32;
+    s.spl_ldatum = ld;
+    s.spl_right = r;
+    s.spl_nright = right.len() as i32;
+    s.spl_rdatum = rd;
     split
 }
 
+/// same(key a, key b, bool *result): whether two keys are equal, byte for byte.
 #[pg_extern(sql = false)]
 fn motion_gist_same(a: &[u8], b: &[u8], mut result: Internal) -> Internal {
-    unsafe {
-        if let Some(r) = result.get_mut::<bool>() {
-            *r = a == b;
-        }
-    }
+    // SAFETY: GiST passes a bool *.
+    unsafe { set(&mut result, a == b) };
     result
 }
 
-/// The strategy of the radius operator `<~|`.
-const WITHIN_RADIUS: i16 = 2;
-
+/// consistent(GISTENTRY *entry, query, strategy, subtype, bool *recheck) -> bool: false only when
+/// no value below the entry can match. For `<~|` (within a radius) that is when the entry's bound
+/// of `<~>` is at least the radius; every match is rechecked on the heap row.
 #[pg_extern(sql = false)]
 fn motion_gist_consistent(
     entry_in: Internal,
@@ -146,20 +193,25 @@ fn motion_gist_consistent(
     _subtype: pg_sys::Oid,
     mut recheck: Internal,
 ) -> bool {
-    unsafe {
-        // Every match is rechecked on the heap row: the key only bounds the score.
-        if let Some(r) = recheck.get_mut::<bool>() {
-            *r = true;
-        }
-        if strategy != WITHIN_RADIUS {
-            return true;
-        }
-        let (features, radius) = super::radius::radius_query(query.unwrap().expect("a query"));
-        let key = key_of(entry(&entry_in).key);
-        key.score_lower_bound(&FeaturesView::parse(&features).or_raise()) < radius
+    // SAFETY: GiST passes a bool * for the recheck flag.
+    unsafe { set(&mut recheck, true) };
+    if strategy != WITHIN_RADIUS {
+        return true;
     }
+    // SAFETY: for strategy 2 the query is the operator's right argument, a non-null
+    // motion_radius; the entry is a GISTENTRY holding a key of this class.
+    let (features, radius, key) = unsafe {
+        let (features, radius) =
+            super::radius::radius_query(query.unwrap().expect("a radius query"));
+        (features, radius, key_of(entry(&entry_in).key))
+    };
+    key.score_lower_bound(&FeaturesView::parse(&features).or_raise()) < radius
 }
 
+/// distance(GISTENTRY *entry, query, strategy, subtype, bool *recheck) -> float8: a lower bound of
+/// `value <~> query` for every value below the entry, under any model (keys hold no model, so a
+/// retrain never invalidates an index). Leaf distances are rechecked: the executor computes the
+/// real `<~>` on the heap row and reorders.
 #[pg_extern(sql = false)]
 fn motion_gist_distance(
     entry_in: Internal,
@@ -169,16 +221,10 @@ fn motion_gist_distance(
     mut recheck: Internal,
 ) -> f64 {
     super::similarity::count_bound();
-    unsafe {
-        // Leaf keys bound their row's score from below too: the executor computes the real
-        // <~> on the heap row and reorders.
-        if let Some(r) = recheck.get_mut::<bool>() {
-            *r = true;
-        }
-        // A bound under any model: walking the active tree with per-joint bounds from the boxes
-        // was measured tighter (5,800 exact evaluations a query at 100k rows instead of 8,500,
-        // with the path term in the score) but slower per entry (p50 119 ms against 106 ms).
-        let key = key_of(entry(&entry_in).key);
-        key.score_lower_bound(&FeaturesView::parse(query).or_raise())
-    }
+    // SAFETY: GiST passes a GISTENTRY holding a key of this class, and a bool *.
+    let key = unsafe {
+        set(&mut recheck, true);
+        key_of(entry(&entry_in).key)
+    };
+    key.score_lower_bound(&FeaturesView::parse(query).or_raise())
 }

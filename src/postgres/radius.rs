@@ -38,7 +38,8 @@ fn motion_within_radius(
     query: pgrx::Internal,
     fcinfo: pg_sys::FunctionCallInfo,
 ) -> bool {
-    // The motion_radius composite arrives as a plain datum (declared in SQL, read here).
+    // SAFETY: the function is STRICT and declared on motion_radius, so the composite arrives as a
+    // non-null motion_radius datum (read here rather than by pgrx's composite support).
     let (q, radius) = unsafe { radius_query(query.unwrap().expect("a motion_radius")) };
     let model = statement_model(fcinfo);
     count_evaluation();

@@ -23,23 +23,10 @@ pub struct GrowParams {
     pub seed: u64,
 }
 
-/// Defaults measured on the development data (bench/retrieval.rs, HDM05 leave-one-actor-out,
-/// 4000 pairs): min_leaf 10 and accept_share 0.5 grew near-pure leaves whose "similar" set
-/// recalled 0.75-0.88 of each class (cascade mAP 0.920-0.929); min_leaf 40 with accept_share 0.2
-/// recalls 0.85-0.95 (mAP 0.913-0.944) for 20% more trajectory comparisons; accept_share 0.1
-/// gained nothing more on average. max_depth 5 instead of 8 lost up to 0.02.
-///
-/// threshold_slack: the thresholds are learnt from pairs within the gallery, but a query is from
-/// another actor or style, so its true matches sit a little further away than the training pairs
-/// did, and the tree rejected 5-15% of them on HDM05. Measured with the penalised re-ranking
-/// (bench/retrieval.rs, cascade / all-joint mAP, mean over tree seeds 1-3, HDM05 / Bandai-2, and
-/// the cascade's speed-up over the all-joint baseline on the whole Bandai gallery, seed 1):
-/// depth 8, slack 1.0: 0.933 / 0.939 and 0.783, 2.58 times (4.0 / 5.5 joints compared a
-/// candidate); slack 1.05: 0.940 / 0.939 and 0.784; slack 1.1: 0.943 / 0.939 and 0.785 but 2.33
-/// times (4.5 / 5.7 joints); slack 1.2: 0.943 and 0.784 (4.9 / 6.0 joints). With depth 6 the path
-/// is shorter: slack 1.0 0.933 / 0.937 and 0.789; slack 1.1 0.944 / 0.937 and 0.788, 2.92 times
-/// (4.4 / 4.5 joints), above the all-joint baseline on every seed; depth 7 with slack 1.1 0.942 /
-/// 0.946, 2.60 times. So depth 6 and slack 1.1.
+/// Defaults chosen on the development data (bench/results/tuning.md, "The tree"): min_leaf 40 with accept_share
+/// 0.2 keeps 85-95% of a query's matches in the similar set; max_depth 6 with threshold_slack 1.1
+/// gave the best mAP with the shortest paths, since a query's matches sit a little further away
+/// than the gallery pairs the thresholds were learnt from.
 impl Default for GrowParams {
     fn default() -> Self {
         GrowParams {

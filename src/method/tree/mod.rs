@@ -1,4 +1,4 @@
-//! Learning the joint order (METHOD.md section 7): a decision tree over pairs of motions whose
+//! Learning the joint order (docs/method.md, "Learning the joint order"): a decision tree over pairs of motions whose
 //! attributes are "joint j is similar: d_j <= theta", grown by ID3 or by LSID3 (Esmeir and
 //! Markovitch, ICML 2004), the anytime lookahead variant.
 
