@@ -16,8 +16,10 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+mod baselines;
+
+use baselines::{embedding, l2, position_dtw, positions_for_dtw};
 use pg_motion::import::{asf_amc, bvh, resample::resample};
-use pg_motion::method::baselines::{embedding, l2, position_dtw, positions_for_dtw};
 use pg_motion::method::cascade::{all_joint_distance, walk};
 use pg_motion::method::features::MotionFeatures;
 use pg_motion::method::features_view::FeaturesView;

@@ -1,7 +1,6 @@
 //! The paper's method in plain Rust (no Postgres): `cargo test` covers all of it.
 
 pub mod augment;
-pub mod baselines;
 pub mod body_frame;
 pub mod cascade;
 pub mod features;

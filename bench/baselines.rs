@@ -1,13 +1,13 @@
-//! The comparison methods of the retrieval benchmark, kept beside the method so that every
-//! method is measured in the same language and process:
+//! The comparison methods of the retrieval benchmark, in the benchmark rather than the shipped
+//! library, and in Rust so that every method is measured in the same language and process:
 //! - multivariate DTW on body-normalised joint positions (full length, Sakoe-Chiba band 15%), what
 //!   a DTW script would do;
 //! - a fixed-length embedding of the same positions (resampled to 32 frames, flattened), compared
 //!   by L2, what a pgvector user would do.
 
-use super::body_frame::{body_scale, Positions};
-use super::joint_distance::BAND_FRACTION;
-use super::trajectory::{normalised_positions, resample_rows, SAMPLE_WIDTH};
+use pg_motion::method::body_frame::{body_scale, Positions};
+use pg_motion::method::joint_distance::BAND_FRACTION;
+use pg_motion::method::trajectory::{normalised_positions, resample_rows, SAMPLE_WIDTH};
 
 /// Frames of the embedding.
 pub const EMBEDDING_FRAMES: usize = 32;
