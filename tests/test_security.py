@@ -13,7 +13,7 @@ import time
 import psycopg
 import pytest
 
-from conftest import load_generated, restore_default_model, sqlstate_of
+from conftest import ROOT, load_generated, restore_default_model, sqlstate_of
 import generate_motions
 
 PG_BIN = pathlib.Path(os.environ.get("PGM_PG_BIN", "/usr/lib/postgresql/15/bin"))
@@ -95,12 +95,17 @@ def test_statement_timeout_ends_training_imports_and_feature_extraction(conn, cl
     2-core machine); with statement_timeout at 300 ms it ends in well under a second (the timeout
     plus the 100 ms a check may take, plus slack for a loaded machine)."""
     long_bvh = chained_bvh(900, 60_000)
+    fixtures = ROOT / "tests" / "fixtures"
+    asf, amc = (fixtures / "tiny.asf").read_text(), (fixtures / "tiny.amc").read_text()
+    frame = amc[amc.index("\n1\n") + 3:amc.index("\n2\n") + 1]
+    long_amc = "".join(f"{k}\n{frame}" for k in range(1, 100_001))
     conn.execute("SET statement_timeout = '300ms'")
     try:
         cases = {
             "training": ("SELECT motion.train_model(array_agg(features), array_agg(label), 2, 1000000, 40, 6, 0.2, 1.1, 1)"
                          " FROM sec", None),
             "BVH import": ("SELECT motion_joints_from_bvh(%s)", (long_bvh,)),
+            "ASF/AMC import": ("SELECT motion_joints_from_amc(%s, %s, 120) FROM generate_series(1, 5)", (asf, long_amc)),
             "features of long clips": ("SELECT motion_features(motion_resample(joints, fps, 3000)::real[], 3000)"
                                        " FROM sec, generate_series(1, 50)", None),
             "distances": ("SELECT count(*) FROM sec a, sec b, generate_series(1, 20000) g"
@@ -128,6 +133,27 @@ def test_pg_cancel_backend_ends_a_training(conn, database, clips):
                                        " 40, 6, 0.2, 1.1, 1) FROM sec")
     thread.join()
     assert state == "57014" and seconds < 2.0, seconds
+
+
+def test_pg_terminate_backend_ends_a_training(database, clips):
+    with psycopg.connect(dbname=database, autocommit=True) as victim:
+        pid = victim.execute("SELECT pg_backend_pid()").fetchone()[0]
+
+        def terminate():
+            time.sleep(0.5)
+            with psycopg.connect(dbname=database, autocommit=True) as other:
+                other.execute("SELECT pg_terminate_backend(%s)", (pid,))
+
+        thread = threading.Thread(target=terminate)
+        thread.start()
+        start = time.monotonic()
+        with pytest.raises(psycopg.OperationalError):
+            victim.execute("SELECT motion.train_model(array_agg(features), array_agg(label), 2, 1000000,"
+                           " 40, 6, 0.2, 1.1, 1) FROM sec")
+        thread.join()
+        assert time.monotonic() - start < 2.0
+    with psycopg.connect(dbname=database, autocommit=True) as after:
+        assert after.execute("SELECT count(*) FROM pg_stat_activity WHERE pid = %s", (pid,)).fetchone()[0] == 0
 
 
 def test_training_is_for_the_roles_the_owner_trusts(conn, database, clips):
