@@ -28,6 +28,22 @@ LIBRARY = "load_library"
 SOURCE = "load_source"
 
 
+def by_index_and_by_scan(conn, sql, params=None):
+    """The rows of `sql` planned with the index (sequential scans off) and without it (index
+    scans off), on one connection."""
+    conn.execute("SET enable_seqscan = off")
+    try:
+        by_index = conn.execute(sql, params).fetchall()
+    finally:
+        conn.execute("RESET enable_seqscan")
+    conn.execute("SET enable_indexscan = off")
+    try:
+        by_scan = conn.execute(sql, params).fetchall()
+    finally:
+        conn.execute("RESET enable_indexscan")
+    return by_index, by_scan
+
+
 def prepare(dbname, source_table=None):
     """A source of clips and an empty library with the ingest trigger and a GiST index."""
     with psycopg.connect(dbname=dbname, autocommit=True) as c:
@@ -109,12 +125,7 @@ def run(dbname, seconds=60.0, ingesters=2, queriers=2, retrainers=1, source_tabl
         query = (f"SELECT id, features <~> q.f FROM {LIBRARY}, (SELECT features f FROM {LIBRARY} WHERE name = %s) q"
                  " ORDER BY 2, 1 LIMIT 10")
         for k in range(1, sources + 1, max(1, sources // 20)):
-            c.execute("SET enable_seqscan = off")
-            by_index = c.execute(query, (f"seed {k}",)).fetchall()
-            c.execute("RESET enable_seqscan")
-            c.execute("SET enable_indexscan = off")
-            by_scan = c.execute(query, (f"seed {k}",)).fetchall()
-            c.execute("RESET enable_indexscan")
+            by_index, by_scan = by_index_and_by_scan(c, query, (f"seed {k}",))
             mismatches += by_index != by_scan
         # Leave the models as they were: the one active before, none of the load's.
         if was_active:

@@ -16,8 +16,10 @@ SHARED_DATA = pathlib.Path(os.environ.get("PGM_SHARED_DATA", ROOT.parent / "shar
 TEST_DB = os.environ.get("PGM_TEST_DB", "pg_motion_test")
 
 sys.path.insert(0, str(ROOT / "tools"))
+sys.path.insert(0, str(ROOT / "bench"))
 import generate_motions  # noqa: E402
 import load_motions  # noqa: E402
+from load import by_index_and_by_scan  # noqa: E402,F401 - for the tests
 
 
 def load_generated(conn, folder, table, per_class, seed):

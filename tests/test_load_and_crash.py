@@ -2,17 +2,14 @@
 an index build comes back with no partial rows and exact index answers."""
 
 import subprocess
-import sys
 import threading
 import time
 
 import psycopg
 import pytest
 
-from conftest import ROOT, load_generated, restore_default_model
-
-sys.path.insert(0, str(ROOT / "bench"))
-import load  # noqa: E402
+from conftest import ROOT, by_index_and_by_scan, load_generated, restore_default_model
+import load
 
 
 def crash():
@@ -83,13 +80,8 @@ def test_a_crash_during_a_bulk_ingest_leaves_no_partial_rows(database, source):
     with psycopg.connect(dbname=database, autocommit=True) as c:
         assert c.execute("SELECT count(*) FROM crash_lib").fetchone()[0] == before
         assert c.execute("SELECT count(*) FROM crash_lib WHERE features IS NULL").fetchone()[0] == 0
-        c.execute("SET enable_seqscan = off")
-        by_index = c.execute("SELECT id FROM crash_lib ORDER BY features <~> (SELECT features FROM crash_src"
-                             " WHERE id = 3), id LIMIT 10").fetchall()
-        c.execute("RESET enable_seqscan")
-        c.execute("SET enable_indexscan = off")
-        by_scan = c.execute("SELECT id FROM crash_lib ORDER BY features <~> (SELECT features FROM crash_src"
-                            " WHERE id = 3), id LIMIT 10").fetchall()
+        by_index, by_scan = by_index_and_by_scan(
+            c, "SELECT id FROM crash_lib ORDER BY features <~> (SELECT features FROM crash_src WHERE id = 3), id LIMIT 10")
         assert by_index == by_scan
 
 
@@ -109,10 +101,5 @@ def test_a_crash_during_an_index_build_leaves_no_index_and_a_rebuild_is_exact(da
         query = ("SELECT id, features <~> q.f FROM crash_big, (SELECT features f FROM crash_src WHERE id = %s) q"
                  " ORDER BY 2, 1 LIMIT 10")
         for qid in (1, 9, 17, 30):
-            c.execute("SET enable_seqscan = off")
-            by_index = c.execute(query, (qid,)).fetchall()
-            c.execute("RESET enable_seqscan")
-            c.execute("SET enable_indexscan = off")
-            by_scan = c.execute(query, (qid,)).fetchall()
-            c.execute("RESET enable_indexscan")
+            by_index, by_scan = by_index_and_by_scan(c, query, (qid,))
             assert by_index == by_scan, qid

@@ -13,7 +13,7 @@ import time
 import psycopg
 import pytest
 
-from conftest import ROOT, load_generated, restore_default_model, sqlstate_of
+from conftest import ROOT, by_index_and_by_scan, load_generated, restore_default_model, sqlstate_of
 import generate_motions
 
 PG_BIN = pathlib.Path(os.environ.get("PGM_PG_BIN", "/usr/lib/postgresql/15/bin"))
@@ -28,6 +28,11 @@ def clips(database, tmp_path_factory):
     with psycopg.connect(dbname=database, autocommit=True) as c:
         c.execute("DROP TABLE IF EXISTS sec")
         restore_default_model(c)
+
+
+# A training that runs for about 20 s on the clips of `sec` unless it is cancelled.
+LONG_TRAINING = ("SELECT motion.train_model(array_agg(features), array_agg(label), 2, 1000000, 40, 6, 0.2, 1.1, 1)"
+                 " FROM sec")
 
 
 def server_start(conn):
@@ -102,8 +107,7 @@ def test_statement_timeout_ends_training_imports_and_feature_extraction(conn, cl
     conn.execute("SET statement_timeout = '300ms'")
     try:
         cases = {
-            "training": ("SELECT motion.train_model(array_agg(features), array_agg(label), 2, 1000000, 40, 6, 0.2, 1.1, 1)"
-                         " FROM sec", None),
+            "training": (LONG_TRAINING, None),
             "BVH import": ("SELECT motion_joints_from_bvh(%s)", (long_bvh,)),
             "ASF/AMC import": ("SELECT motion_joints_from_amc(%s, %s, 120) FROM generate_series(1, 5)", (asf, long_amc)),
             "features of long clips": ("SELECT motion_features(motion_resample(joints, fps, 3000)::real[], 3000)"
@@ -129,8 +133,7 @@ def test_pg_cancel_backend_ends_a_training(conn, database, clips):
 
     thread = threading.Thread(target=cancel)
     thread.start()
-    state, seconds = timed_error(conn, "SELECT motion.train_model(array_agg(features), array_agg(label), 2, 1000000,"
-                                       " 40, 6, 0.2, 1.1, 1) FROM sec")
+    state, seconds = timed_error(conn, LONG_TRAINING)
     thread.join()
     assert state == "57014" and seconds < 2.0, seconds
 
@@ -148,8 +151,7 @@ def test_pg_terminate_backend_ends_a_training(database, clips):
         thread.start()
         start = time.monotonic()
         with pytest.raises(psycopg.OperationalError):
-            victim.execute("SELECT motion.train_model(array_agg(features), array_agg(label), 2, 1000000,"
-                           " 40, 6, 0.2, 1.1, 1) FROM sec")
+            victim.execute(LONG_TRAINING)
         thread.join()
         assert time.monotonic() - start < 2.0
     with psycopg.connect(dbname=database, autocommit=True) as after:
@@ -263,12 +265,7 @@ def test_every_value_binary_input_accepts_compares_indexes_dumps_and_restores(co
     try:
         query = "SELECT id FROM fuzzed ORDER BY features <~> (SELECT features FROM fuzzed WHERE id = %s), id LIMIT 10"
         for qid in range(1, n + 1, max(1, n // 25)):
-            conn.execute("SET enable_seqscan = off")
-            by_index = conn.execute(query, (qid,)).fetchall()
-            conn.execute("RESET enable_seqscan")
-            conn.execute("SET enable_indexscan = off")
-            by_scan = conn.execute(query, (qid,)).fetchall()
-            conn.execute("RESET enable_indexscan")
+            by_index, by_scan = by_index_and_by_scan(conn, query, (qid,))
             assert by_index == by_scan, qid
         before = conn.execute("SELECT id, motion_features_send(features) FROM fuzzed ORDER BY id").fetchall()
         dump = tmp_path / "fuzzed.sql"

@@ -11,7 +11,7 @@ import subprocess
 import psycopg
 import pytest
 
-from conftest import ROOT, load_generated
+from conftest import ROOT, by_index_and_by_scan, load_generated
 
 RELEASE_0_1_0 = "a29981e"
 PG_CONFIG = os.environ.get("PG_CONFIG", "/usr/lib/postgresql/15/bin/pg_config")
@@ -114,12 +114,7 @@ def test_a_database_of_release_0_1_0_updates_in_place_and_keeps_its_data(databas
                 == before["values"]
             assert c.execute("SELECT model_id, created_at FROM motion.models WHERE is_active").fetchall() == before["active"]
             assert c.execute("SELECT * FROM motion.model_nodes ORDER BY model_id, node_id").fetchall() == before["nodes"]
-            c.execute("SET enable_seqscan = off")
-            assert c.execute(ANSWERS).fetchall() == before["answers"]
-            c.execute("RESET enable_seqscan")
-            c.execute("SET enable_indexscan = off")
-            assert c.execute(ANSWERS).fetchall() == before["answers"]
-            c.execute("RESET enable_indexscan")
+            assert by_index_and_by_scan(c, ANSWERS) == (before["answers"], before["answers"])
             upgraded_catalog = c.execute(CATALOG).fetchall()
         fresh_database(fresh)
         with psycopg.connect(dbname=fresh, autocommit=True) as c:

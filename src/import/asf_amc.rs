@@ -388,21 +388,9 @@ impl Asf {
 }
 
 impl Asf {
-    /// The bones forward kinematics must visit to place the `chosen` ones: they and their
-    /// ancestors.
+    /// The bones forward kinematics must visit to place the `chosen` ones.
     fn needed(&self, chosen: &[usize]) -> Vec<bool> {
-        let mut needed = vec![false; self.bones.len()];
-        for &c in chosen {
-            let mut at = Some(c);
-            while let Some(b) = at {
-                if needed[b] {
-                    break;
-                }
-                needed[b] = true;
-                at = self.bones[b].parent;
-            }
-        }
-        needed
+        super::with_ancestors(self.bones.len(), chosen, |b| self.bones[b].parent)
     }
 }
 

@@ -266,21 +266,9 @@ impl Hierarchy {
         self.joints.iter().map(|j| j.name.clone()).collect()
     }
 
-    /// The joints forward kinematics must visit to place the `chosen` ones: they and their
-    /// ancestors.
+    /// The joints forward kinematics must visit to place the `chosen` ones.
     fn needed(&self, chosen: &[usize]) -> Vec<bool> {
-        let mut needed = vec![false; self.joints.len()];
-        for &c in chosen {
-            let mut at = Some(c);
-            while let Some(j) = at {
-                if needed[j] {
-                    break;
-                }
-                needed[j] = true;
-                at = self.joints[j].parent;
-            }
-        }
-        needed
+        super::with_ancestors(self.joints.len(), chosen, |j| self.joints[j].parent)
     }
 
     /// World rotations and positions of the needed joints in one frame line.

@@ -57,6 +57,27 @@ pub(crate) fn at_line(line: usize) -> String {
 /// The most joints (BVH) or bones (ASF) a rig may have: production rigs with fingers and faces
 /// run to a few hundred, and forward kinematics visits up to this many a frame.
 pub const MAX_RIG_JOINTS: usize = 1_000;
+/// The joints forward kinematics must visit to place the `chosen` ones: they and their ancestors
+/// (`parent_of` gives a joint's parent), so that a rig's other branches cost nothing a frame.
+pub(crate) fn with_ancestors(
+    count: usize,
+    chosen: &[usize],
+    parent_of: impl Fn(usize) -> Option<usize>,
+) -> Vec<bool> {
+    let mut needed = vec![false; count];
+    for &c in chosen {
+        let mut at = Some(c);
+        while let Some(j) = at {
+            if needed[j] {
+                break;
+            }
+            needed[j] = true;
+            at = parent_of(j);
+        }
+    }
+    needed
+}
+
 /// At most a dozen names, then how many more there are: rig joint lists in hints stay short.
 pub(crate) fn some_names(names: &[String]) -> String {
     const SHOWN: usize = 12;

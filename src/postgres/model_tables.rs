@@ -79,13 +79,13 @@ fn key_of(row: &pgrx::spi::SpiHeapTupleData<'_>) -> Result<Option<ModelKey>, pgr
     )
 }
 
-/// The key of the active model, under the current snapshot.
-fn active_model_key() -> ModelKey {
-    let key = Spi::connect(|client| {
+/// The key of the model `condition` picks (a `WHERE` clause over motion.models), if any.
+fn model_key_where(condition: &str, args: &[pgrx::datum::DatumWithOid]) -> Option<ModelKey> {
+    Spi::connect(|client| {
         let rows = client.select(
-            &format!("SELECT {KEY_COLUMNS} FROM motion.models WHERE is_active"),
+            &format!("SELECT {KEY_COLUMNS} FROM motion.models WHERE {condition}"),
             Some(1),
-            &[],
+            args,
         )?;
         let mut key = None;
         for row in rows {
@@ -93,8 +93,12 @@ fn active_model_key() -> ModelKey {
         }
         Ok::<_, pgrx::spi::SpiError>(key)
     })
-    .unwrap_or_else(|e| spi_error(e));
-    key.unwrap_or_else(|| {
+    .unwrap_or_else(|e| spi_error(e))
+}
+
+/// The key of the active model, under the current snapshot.
+fn active_model_key() -> ModelKey {
+    model_key_where("is_active", &[]).unwrap_or_else(|| {
         error(
             ErrorKind::NotReady,
             "pg_motion has no active model".into(),
@@ -173,21 +177,7 @@ fn model_by_key(key: ModelKey) -> Rc<LoadedModel> {
 
 /// A model by id, as stored now.
 pub fn model_by_id(id: i32) -> Rc<LoadedModel> {
-    let key = Spi::connect(|client| {
-        let rows = client.select(
-            &format!(
-                "SELECT {KEY_COLUMNS} FROM motion.models WHERE model_id OPERATOR(pg_catalog.=) $1"
-            ),
-            Some(1),
-            &[id.into()],
-        )?;
-        let mut key = None;
-        for row in rows {
-            key = key_of(&row)?;
-        }
-        Ok::<_, pgrx::spi::SpiError>(key)
-    })
-    .unwrap_or_else(|e| spi_error(e));
+    let key = model_key_where("model_id OPERATOR(pg_catalog.=) $1", &[id.into()]);
     match key {
         Some(key) => model_by_key(key),
         None => error(
