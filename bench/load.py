@@ -131,6 +131,7 @@ def run(dbname, seconds=60.0, ingesters=2, queriers=2, retrainers=1, source_tabl
         if was_active:
             c.execute("SELECT motion.activate_model(%s)", was_active)
         c.execute("DELETE FROM motion.models WHERE source LIKE %s AND NOT is_active", (f"{LIBRARY} %",))
+        c.execute(f"DROP TABLE {LIBRARY}, {SOURCE}")
     report = {
         "seconds": round(elapsed, 1),
         "workers": {"ingest": ingesters, "query": queriers, "retrain": retrainers},
