@@ -200,7 +200,11 @@ def test_the_trigger_checks_the_column_type_by_identity(conn, clips):
         # A domain over the real type works, and its constraints hold.
         conn.execute("CREATE DOMAIN lookalike.short_motion AS public.motion_features"
                      " CHECK (motion_frame_count(VALUE) < 80)")
-        conn.execute("CREATE TABLE lookalike.d (joints real[], fps real, label text, features lookalike.short_motion)")
+        # Domains over the joints' and the frame rate's types work too.
+        conn.execute("CREATE DOMAIN lookalike.joints AS real[]")
+        conn.execute("CREATE DOMAIN lookalike.rate AS real CHECK (VALUE > 0)")
+        conn.execute("CREATE TABLE lookalike.d (joints lookalike.joints, fps lookalike.rate, label text,"
+                     " features lookalike.short_motion)")
         conn.execute("CREATE TRIGGER fill BEFORE INSERT ON lookalike.d FOR EACH ROW "
                      "EXECUTE FUNCTION motion_features_trigger('joints', 'fps', 'features')")
         n = conn.execute("SELECT count(*) FROM sec WHERE array_length(joints, 1) < 80").fetchone()[0]

@@ -57,7 +57,7 @@ fn fps_of(
     oid: pg_sys::Oid,
     name: &str,
 ) -> Option<f32> {
-    // SAFETY: as above.
+    // SAFETY: getBaseType reads the syscache for a type the row has.
     let got = match unsafe { pg_sys::getBaseType(oid) } {
         pg_sys::FLOAT4OID => tuple.get_by_index::<f32>(attno),
         pg_sys::FLOAT8OID => tuple
@@ -145,7 +145,7 @@ fn motion_features_trigger<'a>(
                 .or_raise();
             features.encode().into_datum()
         }
-        // NULL joints or fps: no features (as the STRICT function would give).
+        // NULL joints or fps: no features (as motion_features gives).
         _ => None,
     };
     // SAFETY: getBaseType as above; domain_check reads the datum `encode` just made (or none)
