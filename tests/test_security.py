@@ -123,16 +123,21 @@ def test_statement_timeout_ends_training_imports_and_feature_extraction(conn, cl
         conn.execute("RESET statement_timeout")
 
 
-def test_pg_cancel_backend_ends_a_training(conn, database, clips):
-    pid = conn.execute("SELECT pg_backend_pid()").fetchone()[0]
-
-    def cancel():
-        time.sleep(0.5)
+def signal_later(database, function, pid, seconds=0.5):
+    """Calls pg_cancel_backend or pg_terminate_backend on `pid` from another connection after
+    `seconds`; returns the started thread."""
+    def send():
+        time.sleep(seconds)
         with psycopg.connect(dbname=database, autocommit=True) as other:
-            other.execute("SELECT pg_cancel_backend(%s)", (pid,))
+            other.execute(f"SELECT {function}(%s)", (pid,))
 
-    thread = threading.Thread(target=cancel)
+    thread = threading.Thread(target=send)
     thread.start()
+    return thread
+
+
+def test_pg_cancel_backend_ends_a_training(conn, database, clips):
+    thread = signal_later(database, "pg_cancel_backend", conn.execute("SELECT pg_backend_pid()").fetchone()[0])
     state, seconds = timed_error(conn, LONG_TRAINING)
     thread.join()
     assert state == "57014" and seconds < 2.0, seconds
@@ -141,14 +146,7 @@ def test_pg_cancel_backend_ends_a_training(conn, database, clips):
 def test_pg_terminate_backend_ends_a_training(database, clips):
     with psycopg.connect(dbname=database, autocommit=True) as victim:
         pid = victim.execute("SELECT pg_backend_pid()").fetchone()[0]
-
-        def terminate():
-            time.sleep(0.5)
-            with psycopg.connect(dbname=database, autocommit=True) as other:
-                other.execute("SELECT pg_terminate_backend(%s)", (pid,))
-
-        thread = threading.Thread(target=terminate)
-        thread.start()
+        thread = signal_later(database, "pg_terminate_backend", pid)
         start = time.monotonic()
         with pytest.raises(psycopg.OperationalError):
             victim.execute(LONG_TRAINING)
