@@ -1,13 +1,20 @@
 #!/usr/bin/env python3
 """The GiST index against sequential scans for `ORDER BY features <~> q LIMIT 10`, in one run on
 the same data: latency p50 / p95 of an index scan, a sequential scan and a parallel sequential
-scan, exact <~> evaluations per query, index size and build time, and a check that the index
-returns exactly what the sequential scan returns.
+scan, exact <~> evaluations and index entries looked at per query, index size and build time, and
+a check that the index returns exactly what the sequential scan returns.
 
     eval "$(bash tools/cluster.sh env)"
     .venv/bin/python bench/index.py [--sizes 10000,100000] [--queries 100]
 
-The rows are the real clips of the `motions` table (tools/run.sh loads them, 30 fps) plus
+Two kinds of query, both in every run:
+- new clips: the library holds none of them nor any variation of them. They are the held-out
+  group of the development data, every Bandai-2 clip of style `normal` and every HDM05 clip of
+  actor `dg` (other performers and another recording session than the library's), half the
+  queries from each source;
+- library rows: real clips of the library itself.
+
+The library is the other real clips of the `motions` table (tools/run.sh loads them, 30 fps) plus
 documented variations of them (motion_variation: smooth time warp, 1% noise, every other one
 mirrored left/right; label kept). Writes bench/results/index.json and index.md.
 """
@@ -23,15 +30,19 @@ import psycopg
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 K = 10
+# The held-out group: its clips are the new-clip queries and neither they nor their variations
+# are in the library.
+HELD_OUT = "coalesce(meta->>'style' = 'normal' OR meta->>'actor' = 'dg', false)"
 
 
 def build(n, source):
     with psycopg.connect(autocommit=True) as c:
-        base = c.execute(f"SELECT count(*) FROM {source}").fetchone()[0]
+        base = c.execute(f"SELECT count(*) FROM {source} WHERE NOT {HELD_OUT}").fetchone()[0]
         c.execute("DROP TABLE IF EXISTS bench_library")
         c.execute("CREATE TABLE bench_library (id bigserial PRIMARY KEY, label text, variant int, features motion_features)")
         c.execute("ALTER TABLE bench_library ALTER COLUMN features SET STORAGE main")
-        c.execute(f"INSERT INTO bench_library (label, variant, features) SELECT label, 0, features FROM {source}")
+        c.execute(f"INSERT INTO bench_library (label, variant, features) SELECT label, 0, features FROM {source}"
+                  f" WHERE NOT {HELD_OUT}")
     variants = max(0, -(-(n - base) // base))
     started = time.monotonic()
 
@@ -39,7 +50,8 @@ def build(n, source):
         with psycopg.connect(autocommit=True) as c:
             for v in range(1 + part, variants + 1, 2):
                 c.execute(f"INSERT INTO bench_library (label, variant, features) SELECT label, {v},"
-                          f" motion_features(motion_variation(joints, {v} * 1000003 + id, {v} % 2 = 0), fps) FROM {source}")
+                          f" motion_features(motion_variation(joints, {v} * 1000003 + id, {v} % 2 = 0), fps) FROM {source}"
+                          f" WHERE NOT {HELD_OUT}")
 
     threads = [threading.Thread(target=work, args=(p,)) for p in range(2)]
     [t.start() for t in threads]
@@ -62,6 +74,23 @@ def percentile(values, p):
     return values[min(len(values) - 1, int(round(p / 100 * (len(values) - 1))))]
 
 
+def counters(c):
+    return c.execute("SELECT evaluations, index_entries FROM motion_similarity_counters()").fetchone()
+
+
+def measure(c, sql, qids):
+    """Latencies, answers and work per query of one kind of query in the current mode."""
+    timed(c, sql, (qids[0],))  # warm
+    before = counters(c)
+    latencies, answers = [], []
+    for q in qids:
+        t, rows_ = timed(c, sql, (q,))
+        latencies.append(t)
+        answers.append(rows_)
+    after = counters(c)
+    return latencies, answers, [(a - b) / len(qids) for a, b in zip(after, before)]
+
+
 def run(n, queries, source):
     rows, fill_seconds = build(n, source)
     out = {"rows": rows, "fill_seconds": round(fill_seconds, 1)}
@@ -72,11 +101,22 @@ def run(n, queries, source):
         out["index_build_seconds"] = round(time.monotonic() - start, 1)
         out["index_mb"] = round(c.execute("SELECT pg_relation_size('bench_library_features')").fetchone()[0] / 2**20, 1)
         out["table_mb"] = round(c.execute("SELECT pg_table_size('bench_library')").fetchone()[0] / 2**20, 1)
-        qids = [r[0] for r in c.execute("SELECT id FROM bench_library WHERE variant = 0 ORDER BY md5(id::text) LIMIT %s", (queries,))]
-        sql = ("SELECT id, features <~> (SELECT features FROM bench_library WHERE id = %s) AS d"
-               " FROM bench_library ORDER BY d LIMIT 10")
-        plan = "\n".join(r[0] for r in c.execute("EXPLAIN " + sql % qids[0]))
-        assert "bench_library_features" in plan, plan
+        kinds = {
+            "new_clips": (
+                [r[0] for r in c.execute(
+                    f"(SELECT id FROM {source} WHERE {HELD_OUT} AND meta ? 'style' ORDER BY md5(id::text) LIMIT %s)"
+                    f" UNION ALL (SELECT id FROM {source} WHERE {HELD_OUT} AND meta ? 'actor' ORDER BY md5(id::text) LIMIT %s)",
+                    (queries - queries // 2, queries // 2))],
+                f"SELECT id, features <~> (SELECT features FROM {source} WHERE id = %s) AS d"
+                " FROM bench_library ORDER BY d LIMIT 10"),
+            "library_rows": (
+                [r[0] for r in c.execute("SELECT id FROM bench_library WHERE variant = 0 ORDER BY md5(id::text) LIMIT %s", (queries,))],
+                "SELECT id, features <~> (SELECT features FROM bench_library WHERE id = %s) AS d"
+                " FROM bench_library ORDER BY d LIMIT 10"),
+        }
+        for qids, sql in kinds.values():
+            plan = "\n".join(r[0] for r in c.execute("EXPLAIN " + sql % qids[0]))
+            assert "bench_library_features" in plan, plan
         modes = {
             "index_scan": ["SET enable_indexscan = on", "SET max_parallel_workers_per_gather = 0"],
             "sequential_scan": ["SET enable_indexscan = off", "SET enable_bitmapscan = off", "SET max_parallel_workers_per_gather = 0"],
@@ -84,37 +124,32 @@ def run(n, queries, source):
                                          "SET max_parallel_workers_per_gather = 2", "SET parallel_setup_cost = 0",
                                          "SET parallel_tuple_cost = 0", "SET min_parallel_table_scan_size = 0"],
         }
-        answers = {}
-        for mode, settings in modes.items():
-            c.execute("RESET ALL")
-            for s in settings:
-                c.execute(s)
-            plan = "\n".join(r[0] for r in c.execute("EXPLAIN " + sql % qids[0]))
-            timed(c, sql, (qids[0],))  # warm
-            before = c.execute("SELECT evaluations FROM motion_similarity_counters()").fetchone()[0]
-            latencies = []
-            answers[mode] = []
-            for q in qids:
-                t, rows_ = timed(c, sql, (q,))
-                latencies.append(t)
-                answers[mode].append(rows_)
-            after = c.execute("SELECT evaluations FROM motion_similarity_counters()").fetchone()[0]
-            out[mode] = {
-                "p50_ms": round(percentile(latencies, 50) * 1000, 2),
-                "p95_ms": round(percentile(latencies, 95) * 1000, 2),
+        for kind, (qids, sql) in kinds.items():
+            res = out[kind] = {"queries": len(qids)}
+            answers = {}
+            for mode, settings in modes.items():
+                c.execute("RESET ALL")
+                for s in settings:
+                    c.execute(s)
+                plan = "\n".join(r[0] for r in c.execute("EXPLAIN " + sql % qids[0]))
+                latencies, answers[mode], (evaluations, entries) = measure(c, sql, qids)
                 # Parallel workers count in their own backends: the leader's share only.
-                "exact_evaluations_per_query": round((after - before) / len(qids), 1) if mode != "parallel_sequential_scan" else None,
-                "plan_uses": "index" if "bench_library_features" in plan else ("parallel seq scan" if "Gather" in plan else "seq scan"),
-            }
-        c.execute("RESET ALL")
-        same = sum(1 for a, b in zip(answers["index_scan"], answers["sequential_scan"])
-                   if [d for _, d in a] == [d for _, d in b])
-        out["queries"] = len(qids)
-        out["identical_answers"] = same
-        out["evaluation_ratio"] = round(out["sequential_scan"]["exact_evaluations_per_query"] /
-                                        max(out["index_scan"]["exact_evaluations_per_query"], 1e-9), 1)
-        out["latency_ratio_p50"] = round(out["sequential_scan"]["p50_ms"] / out["index_scan"]["p50_ms"], 1)
-        out["latency_ratio_p95"] = round(out["sequential_scan"]["p95_ms"] / out["index_scan"]["p95_ms"], 1)
+                leader_only = mode == "parallel_sequential_scan"
+                res[mode] = {
+                    "p50_ms": round(percentile(latencies, 50) * 1000, 2),
+                    "p95_ms": round(percentile(latencies, 95) * 1000, 2),
+                    "exact_evaluations_per_query": None if leader_only else round(evaluations, 1),
+                    "index_entries_per_query": None if leader_only else round(entries, 1),
+                    "plan_uses": "index" if "bench_library_features" in plan else ("parallel seq scan" if "Gather" in plan else "seq scan"),
+                }
+            c.execute("RESET ALL")
+            res["identical_answers"] = sum(1 for a, b in zip(answers["index_scan"], answers["sequential_scan"])
+                                           if [d for _, d in a] == [d for _, d in b])
+            i, s = res["index_scan"], res["sequential_scan"]
+            res["evaluation_ratio"] = round(s["exact_evaluations_per_query"] / max(i["exact_evaluations_per_query"], 1e-9), 1)
+            res["latency_ratio_p50"] = round(s["p50_ms"] / i["p50_ms"], 1)
+            res["latency_ratio_p95"] = round(s["p95_ms"] / i["p95_ms"], 1)
+            res["index_p95_over_p50"] = round(i["p95_ms"] / i["p50_ms"], 2)
     print(json.dumps(out))
     return out
 
@@ -124,25 +159,32 @@ def main():
     ap.add_argument("--sizes", default="10000,100000")
     ap.add_argument("--queries", type=int, default=100)
     ap.add_argument("--source", default="motions")
+    ap.add_argument("--out", default="index", help="results go to bench/results/OUT.json and OUT.md")
     args = ap.parse_args()
-    results = {"command": f"python bench/index.py --sizes {args.sizes} --queries {args.queries}",
+    out_flag = "" if args.out == "index" else f" --out {args.out}"
+    results = {"command": f"python bench/index.py --sizes {args.sizes} --queries {args.queries}{out_flag}",
                "k": K, "runs": [run(int(n), args.queries, args.source) for n in args.sizes.split(",")]}
     with psycopg.connect(autocommit=True) as c:
         c.execute("DROP TABLE IF EXISTS bench_library")
     res = ROOT / "bench" / "results"
-    (res / "index.json").write_text(json.dumps(results, indent=2) + "\n")
+    (res / f"{args.out}.json").write_text(json.dumps(results, indent=2) + "\n")
     lines = ["# The GiST index against sequential scans", "",
-             f"Command: `{results['command']}`; `ORDER BY features <~> q LIMIT {K}`, the queries real clips of the library.",
-             "Rows: the 3,090 real clips (30 fps) and variations of them (motion_variation: time warp, 1% noise,",
-             "every other one mirrored; label kept); `fill s` is the time to compute the variations' features.", "",
-             "| rows | fill s | index build s | index MB | table MB | index p50 / p95 ms | seq p50 / p95 ms | parallel seq p50 / p95 ms | exact evaluations index / seq | evaluations ratio | p50 latency ratio | identical answers |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             f"Command: `{results['command']}`; `ORDER BY features <~> q LIMIT {K}`, one backend.",
+             "Library: the real clips (30 fps) but a held-out group (Bandai-2 style `normal`, HDM05 actor `dg`), and",
+             "variations of them (motion_variation: time warp, 1% noise, every other one mirrored; label kept);",
+             "`fill s` is the time to compute the variations' features. Queries: *new clips* are clips of the held-out",
+             "group (half Bandai-2, half HDM05), *library rows* are real clips of the library.", "",
+             "| rows | queries | fill s | index build s | index MB | table MB | index p50 / p95 ms | seq p50 / p95 ms | parallel seq p50 / p95 ms | exact evaluations index / seq | index entries | evaluations ratio | p50 latency ratio | identical answers |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results["runs"]:
-        i, s, p = r["index_scan"], r["sequential_scan"], r["parallel_sequential_scan"]
-        lines.append(f"| {r['rows']} | {r['fill_seconds']} | {r['index_build_seconds']} | {r['index_mb']} | {r['table_mb']} | {i['p50_ms']} / {i['p95_ms']} | "
-                     f"{s['p50_ms']} / {s['p95_ms']} | {p['p50_ms']} / {p['p95_ms']} | {i['exact_evaluations_per_query']} / "
-                     f"{s['exact_evaluations_per_query']} | {r['evaluation_ratio']} | {r['latency_ratio_p50']} | {r['identical_answers']} of {r['queries']} |")
-    (res / "index.md").write_text("\n".join(lines) + "\n")
+        for kind in ("new_clips", "library_rows"):
+            k = r[kind]
+            i, s, p = k["index_scan"], k["sequential_scan"], k["parallel_sequential_scan"]
+            lines.append(f"| {r['rows']} | {kind.replace('_', ' ')} | {r['fill_seconds']} | {r['index_build_seconds']} | {r['index_mb']} | {r['table_mb']} | "
+                         f"{i['p50_ms']} / {i['p95_ms']} | {s['p50_ms']} / {s['p95_ms']} | {p['p50_ms']} / {p['p95_ms']} | "
+                         f"{i['exact_evaluations_per_query']} / {s['exact_evaluations_per_query']} | {i['index_entries_per_query']} | "
+                         f"{k['evaluation_ratio']} | {k['latency_ratio_p50']} | {k['identical_answers']} of {k['queries']} |")
+    (res / f"{args.out}.md").write_text("\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":

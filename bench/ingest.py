@@ -4,9 +4,12 @@
     bash tools/setup.sh && eval "$(bash tools/cluster.sh env)"
     .venv/bin/python bench/ingest.py [--data ../shared/data]
 
-Loads each data set into a fresh table with tools/load_motions.py (batched COPY, parsing in the
-server, the ingest trigger computing the features) and reports clips/s and frames/s. Results:
-bench/results/ingest.json and bench/results/ingest.md.
+Loads each data set into a fresh table with the bulk loader (python/pg_motion/loader.py: batched
+inserts, parsing in the server, the ingest trigger computing the features) and reports clips/s and
+frames/s, and where the time went: the loader's own split (reading files in the background, the
+server's inserts) and, on the same files, what the server's stages cost alone: parsing the files
+(motion_joints_from_bvh / _amc) and computing features (motion_features). Frames are the source
+files' frames. Results: bench/results/ingest.json and bench/results/ingest.md.
 """
 
 import argparse
@@ -27,6 +30,33 @@ SETS = [
     ("bandai2", "BVH, 30 fps", ["clips.tsv"]),
     ("hdm05", "ASF/AMC, 120 fps", ["clips.tsv"]),
 ]
+
+
+def stages(conn, folder, table, name):
+    """Seconds the server takes to parse the set's files alone and to compute their features
+    alone (one backend, the same files)."""
+    files = {r[0]: r[1] for r in conn.execute(f"SELECT name, meta->>'file' FROM {table}")}
+    conn.execute("DROP TABLE IF EXISTS bench_ingest_texts, bench_ingest_parsed")
+    conn.execute("CREATE TABLE bench_ingest_texts (body text, asf text)")
+    conn.execute("ALTER TABLE bench_ingest_texts ALTER body SET STORAGE external")
+    asf = {p.name: p.read_text(encoding="latin-1") for p in folder.glob("*.asf")}
+    with conn.cursor() as cur, cur.copy("COPY bench_ingest_texts FROM STDIN") as copy:
+        for path in sorted(folder.iterdir()):
+            if path.name in files.values():
+                text = load_motions.read_text(path)[0]
+                skeleton = next((a for n, a in asf.items() if path.name.startswith(pathlib.Path(n).stem)), None)
+                copy.write_row([text, skeleton])
+    parse = ("CASE WHEN asf IS NULL THEN motion_joints_from_bvh(body)"
+             " ELSE motion_joints_from_amc(asf, body, 120.0) END")
+    started = time.monotonic()
+    conn.execute(f"CREATE TABLE bench_ingest_parsed AS SELECT (c).fps, (c).joints FROM"
+                 f" (SELECT {parse} AS c FROM bench_ingest_texts OFFSET 0) p")
+    parse_seconds = time.monotonic() - started
+    started = time.monotonic()
+    conn.execute("SELECT count(motion_features(joints, fps)) FROM bench_ingest_parsed").fetchone()
+    features_seconds = time.monotonic() - started
+    conn.execute("DROP TABLE bench_ingest_texts, bench_ingest_parsed")
+    return {"server_parse_seconds": round(parse_seconds, 2), "server_features_seconds": round(features_seconds, 2)}
 
 
 def main():
@@ -53,7 +83,9 @@ def main():
             row = {"set": name, "format": kind, "clips": s["loaded"], "failed": len(s["failed"]),
                    "frames": int(s["frames"]), "seconds": round(seconds, 2),
                    "clips_per_s": round(s["loaded"] / seconds, 1), "frames_per_s": round(s["frames"] / seconds),
+                   "read_seconds": round(s.get("read_seconds", float("nan")), 2), "server_seconds": round(s.get("server_seconds", float("nan")), 2),
                    "table_bytes": size[0], "features_bytes": int(size[1]), "joints_bytes": int(size[2])}
+            row.update(stages(conn, folder, table, name))
             results["sets"].append(row)
             print(json.dumps(row))
             conn.execute(f"DROP TABLE {table}")
@@ -61,11 +93,16 @@ def main():
     out.mkdir(parents=True, exist_ok=True)
     (out / "ingest.json").write_text(json.dumps(results, indent=2) + "\n")
     lines = ["# Ingest throughput", "", f"Command: `{results['command']}` ({results['machine']}, 2 cores).", "",
-             "| set | format | clips | frames | seconds | clips/s | frames/s | features MB | joints MB |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "Where the time went: `read s` is the loader's background reading (files read, decompressed, hashed),",
+             "`insert s` the time the loader waited on the server's inserts; `parse s` and `features s` are what",
+             "the server takes for the same files' parsing alone and their features alone (one backend each).", "",
+             "| set | format | clips | frames | seconds | clips/s | frames/s | read s | insert s | parse s | features s | features MB | joints MB |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results["sets"]:
         lines.append(f"| {r['set']} | {r['format']} | {r['clips']} | {r['frames']} | {r['seconds']} | "
-                     f"{r['clips_per_s']} | {r['frames_per_s']} | {r['features_bytes'] / 1e6:.1f} | {r['joints_bytes'] / 1e6:.1f} |")
+                     f"{r['clips_per_s']} | {r['frames_per_s']} | {r['read_seconds']} | {r['server_seconds']} | "
+                     f"{r['server_parse_seconds']} | {r['server_features_seconds']} | "
+                     f"{r['features_bytes'] / 1e6:.1f} | {r['joints_bytes'] / 1e6:.1f} |")
     (out / "ingest.md").write_text("\n".join(lines) + "\n")
 
 

@@ -14,6 +14,22 @@ CREATE FUNCTION motion_features(
 COMMENT ON FUNCTION motion_features(real[], real, real, real, real) IS
     'Features of a clip from world joint positions, real[frames][17][3] or real[frames][51] in motion_joint_names() order, Y up (NULL joints or fps give NULL). lambda_scale (default 1) multiplies every far-rule threshold, noise_epsilon (default 0.03) is the noise-run share (0 turns noise removal off), speed_threshold_scale (default 1) multiplies every speed threshold; NULL takes the default.';
 
+-- The same for double precision, numeric and integer arguments, which is what client libraries
+-- send (a Python float is double precision): converted to real, the precision features use.
+CREATE FUNCTION motion_features(
+    joints double precision[],
+    fps double precision,
+    lambda_scale double precision DEFAULT NULL,
+    noise_epsilon double precision DEFAULT NULL,
+    speed_threshold_scale double precision DEFAULT NULL
+) RETURNS motion_features
+    IMMUTABLE PARALLEL SAFE LANGUAGE sql
+    RETURN @extschema@.motion_features(joints::pg_catalog.float4[], fps::pg_catalog.float4,
+        lambda_scale::pg_catalog.float4, noise_epsilon::pg_catalog.float4,
+        speed_threshold_scale::pg_catalog.float4);
+COMMENT ON FUNCTION motion_features(double precision[], double precision, double precision, double precision, double precision) IS
+    'motion_features for double precision (and numeric or integer) arguments, as client libraries send them: converted to real (a value beyond real''s range is an error, 22003).';
+
 CREATE FUNCTION motion_joint_names() RETURNS text[]
     IMMUTABLE PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_joint_names_wrapper';
 COMMENT ON FUNCTION motion_joint_names() IS 'The 17 canonical joints in the order joint arrays use.';

@@ -1,24 +1,42 @@
 -- The GiST operator class: ORDER BY features <~> q LIMIT k through an index, exactly.
 
+-- The index's key type: bytes, read and written as bytea is, but stored uncompressed (a leaf's
+-- key is over the size at which Postgres would compress a bytea in an index, and decompressing
+-- it at every visit would cost more than it saves).
+CREATE TYPE motion_index_key;
+CREATE FUNCTION motion_index_key_in(cstring) RETURNS motion_index_key
+    IMMUTABLE STRICT PARALLEL SAFE LANGUAGE internal AS 'byteain';
+CREATE FUNCTION motion_index_key_out(motion_index_key) RETURNS cstring
+    IMMUTABLE STRICT PARALLEL SAFE LANGUAGE internal AS 'byteaout';
+CREATE TYPE motion_index_key (
+    INPUT = motion_index_key_in,
+    OUTPUT = motion_index_key_out,
+    INTERNALLENGTH = VARIABLE,
+    STORAGE = plain
+);
+COMMENT ON TYPE motion_index_key IS 'The key of a motion_features GiST index entry: a leaf''s trajectory or an inner entry''s box, stored uncompressed.';
+COMMENT ON FUNCTION motion_index_key_in(cstring) IS 'Input of motion_index_key (bytea''s hex form).';
+COMMENT ON FUNCTION motion_index_key_out(motion_index_key) IS 'Output of motion_index_key (bytea''s hex form), for index inspection.';
+
 CREATE FUNCTION motion_gist_compress(internal) RETURNS internal
     IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_gist_compress_wrapper';
-CREATE FUNCTION motion_gist_union(internal, internal) RETURNS bytea
+CREATE FUNCTION motion_gist_union(internal, internal) RETURNS motion_index_key
     IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_gist_union_wrapper';
 CREATE FUNCTION motion_gist_penalty(internal, internal, internal) RETURNS internal
     IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_gist_penalty_wrapper';
 CREATE FUNCTION motion_gist_picksplit(internal, internal) RETURNS internal
     IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_gist_picksplit_wrapper';
-CREATE FUNCTION motion_gist_same(bytea, bytea, internal) RETURNS internal
+CREATE FUNCTION motion_gist_same(motion_index_key, motion_index_key, internal) RETURNS internal
     IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_gist_same_wrapper';
 CREATE FUNCTION motion_gist_consistent(internal, motion_features, smallint, oid, internal) RETURNS boolean
     IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_gist_consistent_wrapper';
 CREATE FUNCTION motion_gist_distance(internal, motion_features, smallint, oid, internal) RETURNS double precision
     IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_gist_distance_wrapper';
-COMMENT ON FUNCTION motion_gist_compress(internal) IS 'GiST support: a motion_features value to its index key, a box around its trajectory.';
+COMMENT ON FUNCTION motion_gist_compress(internal) IS 'GiST support: a motion_features value to its leaf key, its trajectory.';
 COMMENT ON FUNCTION motion_gist_union(internal, internal) IS 'GiST support: the box covering a set of keys.';
 COMMENT ON FUNCTION motion_gist_penalty(internal, internal, internal) IS 'GiST support: how much a key would grow to take in a new one.';
 COMMENT ON FUNCTION motion_gist_picksplit(internal, internal) IS 'GiST support: quadratic split of a full page.';
-COMMENT ON FUNCTION motion_gist_same(bytea, bytea, internal) IS 'GiST support: key equality.';
+COMMENT ON FUNCTION motion_gist_same(motion_index_key, motion_index_key, internal) IS 'GiST support: key equality.';
 COMMENT ON FUNCTION motion_gist_consistent(internal, motion_features, smallint, oid, internal) IS 'GiST support: for <~|, whether an entry''s lower bound is below the radius; rows are rechecked.';
 COMMENT ON FUNCTION motion_gist_distance(internal, motion_features, smallint, oid, internal) IS 'GiST support: a lower bound of <~> for everything below an entry, under any model; leaf rows are rechecked.';
 
@@ -31,10 +49,10 @@ CREATE OPERATOR CLASS motion_features_ops
     FUNCTION 3 motion_gist_compress(internal),
     FUNCTION 5 motion_gist_penalty(internal, internal, internal),
     FUNCTION 6 motion_gist_picksplit(internal, internal),
-    FUNCTION 7 motion_gist_same(bytea, bytea, internal),
+    FUNCTION 7 motion_gist_same(motion_index_key, motion_index_key, internal),
     FUNCTION 8 motion_gist_distance(internal, motion_features, smallint, oid, internal),
-    STORAGE bytea;
+    STORAGE motion_index_key;
 COMMENT ON OPERATOR CLASS motion_features_ops USING gist IS
-    'Default GiST class for motion_features: keys are boxes around the values'' trajectories (independent of any model), the distance a lower bound of <~>, rows rechecked: ORDER BY features <~> q LIMIT k returns exactly what a sequential scan returns.';
+    'Default GiST class for motion_features: leaf keys are the values'' trajectories, inner keys boxes around them (independent of any model), the distance a lower bound of <~>, rows rechecked: ORDER BY features <~> q LIMIT k returns exactly what a sequential scan returns.';
 
 COMMENT ON OPERATOR FAMILY motion_features_ops USING gist IS 'The operator family of motion_features_ops.';

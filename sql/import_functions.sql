@@ -15,12 +15,36 @@ CREATE FUNCTION motion_joints_from_amc(asf text, amc text, fps real DEFAULT 120,
 COMMENT ON FUNCTION motion_joints_from_amc(text, text, real, jsonb) IS
     'World positions (metres) of the 17 canonical joints from an ASF skeleton and AMC motion (HDM05 and CMU conventions). AMC does not record its frame rate: fps gives it (HDM05 and CMU: 120). joint_map {"canonical": "bone"} names the bone that starts at a canonical joint.';
 
+-- The frame rate as client libraries send it (double precision, numeric or integer); it has no
+-- default here, so that a call without one is not ambiguous.
+CREATE FUNCTION motion_joints_from_amc(asf text, amc text, fps double precision, joint_map jsonb DEFAULT NULL)
+    RETURNS motion_clip
+    IMMUTABLE PARALLEL SAFE LANGUAGE sql
+    RETURN @extschema@.motion_joints_from_amc(asf, amc, fps::pg_catalog.float4, joint_map);
+COMMENT ON FUNCTION motion_joints_from_amc(text, text, double precision, jsonb) IS
+    'motion_joints_from_amc with the frame rate in double precision (or numeric or integer), as client libraries send it.';
+
 CREATE FUNCTION motion_resample(joints real[], from_fps real, to_fps real) RETURNS real[]
     IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_resample_wrapper';
 COMMENT ON FUNCTION motion_resample(real[], real, real) IS
     'A joint array resampled from from_fps to to_fps by linear interpolation, same duration and layout ([frames][17][3] or [frames][51]).';
 
+CREATE FUNCTION motion_resample(joints double precision[], from_fps double precision, to_fps double precision)
+    RETURNS real[]
+    IMMUTABLE STRICT PARALLEL SAFE LANGUAGE sql
+    RETURN @extschema@.motion_resample(joints::pg_catalog.float4[], from_fps::pg_catalog.float4,
+        to_fps::pg_catalog.float4);
+COMMENT ON FUNCTION motion_resample(double precision[], double precision, double precision) IS
+    'motion_resample for double precision (and numeric or integer) arguments, as client libraries send them: converted to real.';
+
 CREATE FUNCTION motion_variation(joints real[], seed bigint, mirror boolean DEFAULT false) RETURNS real[]
     IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_variation_wrapper';
 COMMENT ON FUNCTION motion_variation(real[], bigint, boolean) IS
     'A documented variation of a clip, label kept: a smooth time warp (the middle moves by up to a tenth of the clip), noise of 1% of the body scale, and a left/right mirror if asked. The same seed gives the same variation. For growing test and benchmark libraries.';
+
+CREATE FUNCTION motion_variation(joints double precision[], seed bigint, mirror boolean DEFAULT false)
+    RETURNS real[]
+    IMMUTABLE STRICT PARALLEL SAFE LANGUAGE sql
+    RETURN @extschema@.motion_variation(joints::pg_catalog.float4[], seed, mirror);
+COMMENT ON FUNCTION motion_variation(double precision[], bigint, boolean) IS
+    'motion_variation for a double precision (or numeric or integer) joint array, as client libraries send it: converted to real.';

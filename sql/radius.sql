@@ -11,7 +11,7 @@ COMMENT ON FUNCTION motion_within_radius(motion_features, motion_radius) IS
 
 CREATE OPERATOR <~| (
     LEFTARG = motion_features, RIGHTARG = motion_radius, FUNCTION = motion_within_radius,
-    RESTRICT = scalarltsel, JOIN = scalarltjoinsel
+    RESTRICT = contsel, JOIN = contjoinsel
 );
 COMMENT ON OPERATOR <~| (motion_features, motion_radius) IS
     'Within a radius: features <~| (q, r)::motion_radius is features <~> q < r, and an index on features can answer it.';

@@ -49,7 +49,7 @@ CREATE FUNCTION motion_tree_dot(model_id integer DEFAULT NULL) RETURNS text
 COMMENT ON FUNCTION motion_tree_dot(integer) IS
     'Graphviz text of a model''s tree (the active model''s by default): dot -Tpng to draw it.';
 
-CREATE FUNCTION motion_similarity_counters() RETURNS TABLE (evaluations bigint, index_bounds bigint)
-    VOLATILE PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_similarity_counters_wrapper';
+CREATE FUNCTION motion_similarity_counters() RETURNS TABLE (evaluations bigint, index_entries bigint)
+    VOLATILE PARALLEL RESTRICTED LANGUAGE c AS 'MODULE_PATHNAME', 'motion_similarity_counters_wrapper';
 COMMENT ON FUNCTION motion_similarity_counters() IS
-    'How many exact <~> evaluations and index lower bounds this backend has computed since it started (for benchmarks: take differences).';
+    'The work this backend has done since it started: exact <~> evaluations (the tree walked for a pair) and index entries whose lower bound it computed. Take the difference around a query to see its work; parallel workers count in their own backends.';

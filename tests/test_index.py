@@ -1,6 +1,7 @@
-"""The GiST index for ORDER BY features <~> q LIMIT k: the same answers as a sequential scan,
-through inserts, updates, deletes, VACUUM, REINDEX, CREATE INDEX CONCURRENTLY, a retrain and a
-crash; used by the planner, also under WHERE filters."""
+"""The GiST index for ORDER BY features <~> q LIMIT k: the same answers as a sequential scan, for
+queries drawn from the library and for new clips (of performers the library does not hold), through
+inserts, updates, deletes, VACUUM, REINDEX, CREATE INDEX CONCURRENTLY, a retrain (also one whose
+tree rejects the matches) and a crash; used by the planner, also under WHERE filters."""
 
 import subprocess
 
@@ -14,10 +15,13 @@ K = 10
 
 @pytest.fixture(scope="module")
 def library(database, tmp_path_factory):
-    """Generated clips plus variations (time warp, noise, mirror; label kept): about 360 rows."""
+    """Generated clips plus variations (time warp, noise, mirror; label kept): about 360 rows; and
+    new clips, `idx_new`, of other generated performers, neither they nor variations of them in
+    the library."""
     with psycopg.connect(dbname=database, autocommit=True) as c:
         c.execute("DROP TABLE IF EXISTS idx")
         load_generated(c, tmp_path_factory.mktemp("idx"), "idx_src", per_class=10, seed=23)
+        load_generated(c, tmp_path_factory.mktemp("idx_new"), "idx_new", per_class=3, seed=71)
         c.execute("CREATE TABLE idx (id bigserial PRIMARY KEY, label text, joints real[], fps real, features motion_features)")
         c.execute("CREATE TRIGGER fill BEFORE INSERT OR UPDATE ON idx FOR EACH ROW "
                   "EXECUTE FUNCTION motion_features_trigger('joints', 'fps', 'features')")
@@ -28,27 +32,27 @@ def library(database, tmp_path_factory):
         c.execute("ANALYZE idx")
     yield
     with psycopg.connect(dbname=database, autocommit=True) as c:
-        c.execute("DROP TABLE IF EXISTS idx_src, idx")
+        c.execute("DROP TABLE IF EXISTS idx_src, idx_new, idx")
         restore_default_model(c)
 
 
-QUERY = ("SELECT id, features <~> (SELECT features FROM idx_src WHERE id = %s) AS d FROM idx {where}"
+QUERY = ("SELECT id, features <~> (SELECT features FROM {source} WHERE id = %s) AS d FROM idx {where}"
          " ORDER BY d LIMIT %s")
 
 
-def nearest(conn, qid, index, where="", k=K):
+def nearest(conn, qid, index, where="", k=K, source="idx_src"):
     conn.execute(f"SET enable_indexscan = {'on' if index else 'off'}")
     conn.execute(f"SET enable_bitmapscan = {'on' if index else 'off'}")
     try:
-        return conn.execute(QUERY.format(where=where), (qid, k)).fetchall()
+        return conn.execute(QUERY.format(where=where, source=source), (qid, k)).fetchall()
     finally:
         conn.execute("RESET enable_indexscan")
         conn.execute("RESET enable_bitmapscan")
 
 
-def assert_same_answers(conn, queries, where=""):
+def assert_same_answers(conn, queries, where="", source="idx_src"):
     for qid in queries:
-        a, b = nearest(conn, qid, True, where), nearest(conn, qid, False, where)
+        a, b = nearest(conn, qid, True, where, source=source), nearest(conn, qid, False, where, source=source)
         assert [d for _, d in a] == [d for _, d in b], qid
         # Ties aside, the same ids in the same order.
         by_score = lambda rows: sorted((d, i) for i, d in rows)  # noqa: E731
@@ -61,29 +65,50 @@ def queries(conn, n=60):
     return [r[0] for r in conn.execute("SELECT id FROM idx_src ORDER BY md5(id::text) LIMIT %s", (n,))]
 
 
+def new_queries(conn, n=30):
+    return [r[0] for r in conn.execute("SELECT id FROM idx_new ORDER BY md5(id::text) LIMIT %s", (n,))]
+
+
+def assert_both_kinds_exact(conn, n=40):
+    """Library-row queries and new clips alike: the index answers as the scan does."""
+    assert_same_answers(conn, queries(conn, n))
+    assert_same_answers(conn, new_queries(conn, n), source="idx_new")
+
+
 def test_the_planner_uses_the_index_for_knn(conn, library):
-    plan = "\n".join(r[0] for r in conn.execute("EXPLAIN " + QUERY.format(where="") % (1, K)))
-    assert "Index Scan using idx_features" in plan and "Order By: (features <~> $0)" in plan, plan
+    for source in ("idx_src", "idx_new"):
+        plan = "\n".join(r[0] for r in conn.execute("EXPLAIN " + QUERY.format(where="", source=source) % (1, K)))
+        assert "Index Scan using idx_features" in plan and "Order By: (features <~> $0)" in plan, plan
 
 
 def test_index_answers_equal_a_sequential_scan(conn, library):
-    assert_same_answers(conn, queries(conn, 60))
+    assert_both_kinds_exact(conn, 60)
 
 
-def test_the_index_computes_fewer_exact_distances(conn, library):
+def work(conn, qids, source):
+    """Exact <~> evaluations and index entries bounded per query, as motion_similarity_counters()
+    reports them."""
+    counters = "SELECT evaluations, index_entries FROM motion_similarity_counters()"
+    before = conn.execute(counters).fetchone()
+    for qid in qids:
+        nearest(conn, qid, True, source=source)
+    after = conn.execute(counters).fetchone()
+    return [(a - b) / len(qids) for a, b in zip(after, before)]
+
+
+def test_the_index_computes_few_exact_distances_for_new_clips_too(conn, library):
     total = conn.execute("SELECT count(*) FROM idx").fetchone()[0]
-    before = conn.execute("SELECT evaluations FROM motion_similarity_counters()").fetchone()[0]
-    qs = queries(conn, 20)
-    for qid in qs:
-        nearest(conn, qid, True)
-    after = conn.execute("SELECT evaluations FROM motion_similarity_counters()").fetchone()[0]
-    per_query = (after - before) / len(qs)
-    assert per_query < total / 2, (per_query, total)
+    for qids, source in ((queries(conn, 20), "idx_src"), (new_queries(conn, 20), "idx_new")):
+        evaluations, entries = work(conn, qids, source)
+        # A leaf's bound is the exact trajectory distance, so the rows the executor rechecks are
+        # about the k it returns, whether the query is a row of the library or not.
+        assert evaluations < 3 * K, (source, evaluations, total)
+        assert K <= entries < total, (source, entries, total)
 
 
 def test_filters_still_return_k_rows(conn, library):
     # A filter that keeps most rows: the planner still takes the index.
-    plan = "\n".join(r[0] for r in conn.execute("EXPLAIN " + QUERY.format(where="WHERE label <> 'wave'") % (1, K)))
+    plan = "\n".join(r[0] for r in conn.execute("EXPLAIN " + QUERY.format(where="WHERE label <> 'wave'", source="idx_src") % (1, K)))
     assert "idx_features" in plan, plan
     assert_same_answers(conn, queries(conn, 20), "WHERE label <> 'wave'")
     # A selective one, through the index (forced): the scan goes on until k rows pass.
@@ -91,7 +116,7 @@ def test_filters_still_return_k_rows(conn, library):
     assert kicks >= K
     conn.execute("SET enable_seqscan = off")
     try:
-        plan = "\n".join(r[0] for r in conn.execute("EXPLAIN " + QUERY.format(where="WHERE label = 'kick'") % (1, K)))
+        plan = "\n".join(r[0] for r in conn.execute("EXPLAIN " + QUERY.format(where="WHERE label = 'kick'", source="idx_src") % (1, K)))
         assert "idx_features" in plan, plan
         for qid in queries(conn, 20):
             rows = nearest(conn, qid, True, "WHERE label = 'kick'")
@@ -107,26 +132,43 @@ def test_answers_stay_exact_through_updates_deletes_and_vacuum(conn, library):
     conn.execute("DELETE FROM idx WHERE id % 7 = 3")
     conn.execute("UPDATE idx SET joints = motion_variation(joints, id, false) WHERE id % 11 = 5")
     conn.execute("INSERT INTO idx (label, joints, fps) SELECT label, motion_variation(joints, 99, true), fps FROM idx_src LIMIT 30")
-    assert_same_answers(conn, queries(conn, 40))
+    assert_both_kinds_exact(conn)
     conn.execute("VACUUM idx")
-    assert_same_answers(conn, queries(conn, 40))
+    assert_both_kinds_exact(conn)
 
 
 def test_answers_stay_exact_after_reindex_and_a_concurrent_build(conn, library):
     conn.execute("REINDEX INDEX idx_features")
-    assert_same_answers(conn, queries(conn, 30))
+    assert_both_kinds_exact(conn, 30)
     conn.execute("DROP INDEX idx_features")
     conn.execute("CREATE INDEX CONCURRENTLY idx_features ON idx USING gist (features)")
     assert conn.execute("SELECT indisvalid FROM pg_index WHERE indexrelid = 'idx_features'::regclass").fetchone()[0]
-    assert_same_answers(conn, queries(conn, 30))
+    assert_both_kinds_exact(conn, 30)
 
 
 def test_answers_stay_exact_after_a_retrain(conn, library):
     conn.execute("CALL motion_retrain('idx', 'features', 'label', pairs => 800, min_leaf => 10, seed => 3)")
-    assert_same_answers(conn, queries(conn, 60))
+    assert_both_kinds_exact(conn, 60)
     # A retrain never touches the index: its keys hold no model.
-    plan = "\n".join(r[0] for r in conn.execute("EXPLAIN " + QUERY.format(where="") % (1, K)))
+    plan = "\n".join(r[0] for r in conn.execute("EXPLAIN " + QUERY.format(where="", source="idx_src") % (1, K)))
     assert "idx_features" in plan
+
+
+def test_answers_stay_exact_when_the_tree_rejects_the_matches(conn, library):
+    # A tree learnt on the library, then made to reject every pair: every leaf calls its pairs
+    # dissimilar. The answers are then rejected pairs, ranked by how sure their leaf is and how far
+    # their joints are, which the index's trajectory bound knows nothing of.
+    tree = conn.execute("SELECT motion.train_model(array_agg(features ORDER BY id), array_agg(label ORDER BY id),"
+                        " 2, 400, 10, 4, 0.2, 1.1, 5) FROM idx").fetchone()[0]
+    for node in tree["nodes"]:
+        if node["joint"] is None:
+            node["calls_similar"] = False
+    conn.execute("SELECT motion.store_model(%s, 'every leaf rejects', '{}', true)", (psycopg.types.json.Jsonb(tree),))
+    qids = new_queries(conn, 30)
+    answers = [nearest(conn, qid, True, source="idx_new") for qid in qids]
+    assert len(qids) >= 15 and all(len(rows) == K and all(d >= 1 for _, d in rows) for rows in answers)
+    assert_both_kinds_exact(conn, 30)
+    restore_default_model(conn)
 
 
 def test_answers_stay_exact_after_a_crash(database, library):
@@ -136,7 +178,7 @@ def test_answers_stay_exact_after_a_crash(database, library):
     subprocess.run(["bash", str(ROOT / "tools" / "cluster.sh"), "crash"], check=True, capture_output=True)
     with psycopg.connect(dbname=database, autocommit=True) as c:
         assert c.execute("SELECT count(*) FROM idx").fetchone()[0] > 0
-        assert_same_answers(c, queries(c, 40))
+        assert_both_kinds_exact(c)
 
 
 def within(conn, qid, radius, index):

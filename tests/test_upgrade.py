@@ -1,7 +1,7 @@
-"""Upgrades keep users' data: a database made with release 0.1.0 (stored motions, a GiST index, a
-trained and active model) is updated in place with ALTER EXTENSION pg_motion UPDATE; every value
-still reads, queries give the same answers, the model is still active, and the extension's objects
-are exactly those of a fresh install."""
+"""Upgrades keep users' data: a database made with each earlier release (stored motions, a GiST
+index, a trained and active model) is updated in place with ALTER EXTENSION pg_motion UPDATE; every
+value still reads, queries give the same answers through the (rebuilt) index and a scan, the model
+is still active, and the extension's objects are exactly those of a fresh install."""
 
 import os
 import pathlib
@@ -13,7 +13,8 @@ import pytest
 
 from conftest import ROOT, by_index_and_by_scan, load_generated
 
-RELEASE_0_1_0 = "a29981e"
+# Every earlier release, by the commit it was built from.
+RELEASES = {"0.1.0": "a29981e", "0.2.0": "33ab98a"}
 PG_CONFIG = os.environ.get("PG_CONFIG", "/usr/lib/postgresql/15/bin/pg_config")
 
 
@@ -21,19 +22,21 @@ def pg_config(flag):
     return pathlib.Path(subprocess.run([PG_CONFIG, flag], check=True, capture_output=True, text=True).stdout.strip())
 
 
-@pytest.fixture(scope="module")
-def release_0_1_0():
-    """Release 0.1.0 built from its commit (tools/package_commit.sh; cached in target/)."""
-    has_commit = subprocess.run(["git", "-C", str(ROOT), "cat-file", "-e", f"{RELEASE_0_1_0}^{{commit}}"],
+@pytest.fixture(scope="module", params=sorted(RELEASES))
+def release(request):
+    """An earlier release built from its commit (tools/package_commit.sh; cached in target/)."""
+    version = request.param
+    commit = RELEASES[version]
+    has_commit = subprocess.run(["git", "-C", str(ROOT), "cat-file", "-e", f"{commit}^{{commit}}"],
                                 capture_output=True).returncode == 0
     if not has_commit:
-        pytest.skip(f"this clone lacks commit {RELEASE_0_1_0} (release 0.1.0): clone with its history")
+        pytest.skip(f"this clone lacks commit {commit} (release {version}): clone with its history")
     libdir, extdir = pg_config("--pkglibdir"), pg_config("--sharedir") / "extension"
     if not os.access(libdir, os.W_OK) or not os.access(extdir, os.W_OK):
-        pytest.skip(f"installing release 0.1.0 beside this build needs write access to {libdir} and {extdir}")
-    out = ROOT / "target" / f"release-{RELEASE_0_1_0}"
-    subprocess.run(["bash", str(ROOT / "tools" / "package_commit.sh"), RELEASE_0_1_0, str(out)], check=True)
-    return out, libdir, extdir
+        pytest.skip(f"installing release {version} beside this build needs write access to {libdir} and {extdir}")
+    out = ROOT / "target" / f"release-{commit}"
+    subprocess.run(["bash", str(ROOT / "tools" / "package_commit.sh"), commit, str(out)], check=True)
+    return version, out, libdir, extdir
 
 
 def replace_file(source, target):
@@ -79,21 +82,23 @@ def drop_database(name):
         admin.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
 
 
-def test_a_database_of_release_0_1_0_updates_in_place_and_keeps_its_data(database, release_0_1_0, tmp_path):
-    old, libdir, extdir = release_0_1_0
-    upgraded, fresh = f"{database}_from_0_1_0", f"{database}_fresh"
+def test_a_database_of_an_earlier_release_updates_in_place_and_keeps_its_data(database, release, tmp_path):
+    version, old, libdir, extdir = release
+    tag = version.replace(".", "_")
+    upgraded, fresh = f"{database}_from_{tag}", f"{database}_fresh"
     current_library = tmp_path / "pg_motion.so"
     shutil.copyfile(libdir / "pg_motion.so", current_library)
-    old_script = extdir / "pg_motion--0.1.0.sql"
+    old_script = extdir / f"pg_motion--{version}.sql"
     fresh_database(upgraded)
     try:
-        # Release 0.1.0's library and script, for the backends that start now.
+        # The release's library and script, for the backends that start now.
         replace_file(old / "lib" / "pg_motion.so", libdir / "pg_motion.so")
-        shutil.copyfile(old / "extension" / "pg_motion--0.1.0.sql", old_script)
+        shutil.copyfile(old / "extension" / f"pg_motion--{version}.sql", old_script)
         with psycopg.connect(dbname=upgraded, autocommit=True) as c:
-            c.execute("CREATE EXTENSION pg_motion VERSION '0.1.0'")
+            c.execute(f"CREATE EXTENSION pg_motion VERSION '{version}'")
             load_generated(c, tmp_path / "clips", "up", per_class=5, seed=17)
             c.execute("CREATE INDEX up_features ON up USING gist (features)")
+            c.execute("COMMENT ON INDEX up_features IS 'kept by upgrades'")
             c.execute("CALL motion_retrain('up', 'features', 'label', pairs => 300, min_leaf => 3, seed => 4)")
             before = {
                 "values": c.execute("SELECT id, motion_features_send(features), features::text FROM up ORDER BY id").fetchall(),
@@ -107,14 +112,18 @@ def test_a_database_of_release_0_1_0_updates_in_place_and_keeps_its_data(databas
     try:
         with psycopg.connect(dbname=upgraded, autocommit=True) as c:
             c.execute("ALTER EXTENSION pg_motion UPDATE")
-            version = c.execute("SELECT extversion FROM pg_extension WHERE extname = 'pg_motion'").fetchone()[0]
             default = c.execute("SELECT default_version FROM pg_available_extensions WHERE name = 'pg_motion'").fetchone()[0]
-            assert version == default != "0.1.0"
+            now = c.execute("SELECT extversion FROM pg_extension WHERE extname = 'pg_motion'").fetchone()[0]
+            assert now == default != version
             assert c.execute("SELECT id, motion_features_send(features), features::text FROM up ORDER BY id").fetchall() \
                 == before["values"]
             assert c.execute("SELECT model_id, created_at FROM motion.models WHERE is_active").fetchall() == before["active"]
             assert c.execute("SELECT * FROM motion.model_nodes ORDER BY model_id, node_id").fetchall() == before["nodes"]
             assert by_index_and_by_scan(c, ANSWERS) == (before["answers"], before["answers"])
+            # The index is still there, under its name and comment, and holds this release's keys.
+            assert c.execute("SELECT obj_description('up_features'::regclass, 'pg_class'),"
+                             " (SELECT atttypid::regtype::text FROM pg_attribute WHERE attrelid = 'up_features'::regclass)"
+                             ).fetchone() == ("kept by upgrades", "motion_index_key")
             upgraded_catalog = c.execute(CATALOG).fetchall()
         fresh_database(fresh)
         with psycopg.connect(dbname=fresh, autocommit=True) as c:

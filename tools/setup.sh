@@ -46,8 +46,15 @@ if [ ! -x "$PGM_VENV/bin/python" ]; then
   say "creating the Python environment in $PGM_VENV"
   python3 -m venv "$PGM_VENV"
 fi
-if ! "$PGM_VENV/bin/python" -c 'import pytest, psycopg' 2>/dev/null; then
+if ! "$PGM_VENV/bin/python" -c 'import pytest, psycopg, numpy' 2>/dev/null; then
   "$PGM_VENV/bin/pip" install -q --disable-pip-version-check -r "$PGM_REPO/tests/requirements.txt"
+fi
+# The Python client (python/), installed from the checkout as a user would, editable so that the
+# tests run the checkout's code; again only when its version changes.
+want="$(sed -n 's/^version = "\(.*\)"/\1/p' "$PGM_REPO/python/pyproject.toml")"
+have="$("$PGM_VENV/bin/python" -c 'import importlib.metadata as m; print(m.version("pg_motion"))' 2>/dev/null || true)"
+if [ "$have" != "$want" ]; then
+  "$PGM_VENV/bin/pip" install -q --disable-pip-version-check -e "$PGM_REPO/python"
 fi
 
 # A server started before this install keeps the old library loaded: restart it.

@@ -1,36 +1,83 @@
-//! The key of the GiST index over `motion_features`: a box around the trajectories below an index
-//! entry, per trajectory sample and coordinate (min and max), and the lower bound of `<~>` that
-//! the box gives.
+//! The keys of the GiST index over `motion_features`, and the lower bound of `<~>` each gives.
 //!
-//! The key depends on no model, so a retrain never invalidates an index. Its bound holds under
-//! every tree: a pair the tree accepts scores `T / (1 + T)` with `T` the trajectory DTW, a pair it
-//! rejects scores at least 1 (see `cascade`), so `min(f(LB_T), 1)` is a lower bound of the score
-//! for every value inside the box, where `LB_T` bounds `T` from below: along any warping path each
-//! query sample `i` meets some sample `j` of the candidate with `|i - j| <= band`, at a cost of at
-//! least the squared distance from the query sample to the box of `j`'s pool. And a path that
-//! strays `|i - j|` from the diagonal has taken at least that many horizontal and as many vertical
-//! steps, each paying the warping penalty `P`: with `h` such steps each way, every row strays at
-//! most `h`, so charging each row `2P |i - j| / n` never charges more than the `2hP` paid. Per row
-//! the bound takes the cheapest pool within the band, gap plus charge.
+//! A leaf entry keeps its value's own trajectory, so its bound is the exact trajectory DTW `T`
+//! the score would pay. An inner entry keeps a box around the trajectories below it, per
+//! trajectory sample and coordinate (min and max), and its bound is the same DTW with each cell's
+//! cost the least any value in the box could pay (`joint_distance::box_distance_widened`).
 //!
-//! Time is pooled: each box covers `POOL` consecutive trajectory samples, which keeps a key under
-//! the 512 bytes past which Postgres compresses index tuples (a key decompressed at every visit
-//! cost more than the looser bound).
+//! Keys depend on no model, so a retrain never invalidates an index. Their bound holds under
+//! every tree: a pair the tree accepts scores `T / (1 + T)`, a pair it rejects scores at least 1
+//! (see `cascade`), so `min(f(LB_T), 1)` is a lower bound of the score for every value below an
+//! entry, where `LB_T <= T` is the key's trajectory bound.
 //!
-//! Layout (little-endian): u16 key version (1), u16 pooled samples S, u16 coordinates W, u16
-//! samples per pool P, then S x W minima (i8) and S x W maxima (i8). A key with S = 0 covers
-//! everything.
+//! Layout (little-endian): u16 key version (2), u16 samples S, u16 coordinates W, u16 kind; a
+//! leaf key (kind 0) then holds S x W trajectory bytes (i8), a box (kind 1) S x W minima and
+//! S x W maxima (i8). A key with S = 0 covers everything. Keys are stored uncompressed (the key
+//! type's storage is `plain`): a key decompressed at every visit would cost more than its bound
+//! saves.
 
 use super::features_view::FeaturesView;
-use super::joint_distance::{trajectory_band, warp_step_penalty};
+use super::format::TRAJECTORY_SAMPLES;
+use super::joint_distance::{
+    box_distance_widened, trajectory_distance_widened, widen, widen_sample, WideSample, LANES,
+};
 use super::trajectory::{QUANTUM, SAMPLE_WIDTH};
 
-pub const KEY_VERSION: u16 = 1;
+pub const KEY_VERSION: u16 = 2;
 const HEADER: usize = 8;
-/// Trajectory samples a box covers: 16 samples pool into 4 boxes, 416 bytes a key.
-pub const POOL: usize = 4;
+/// The kind field of a leaf key (one value's trajectory) and of a box.
+const LEAF: usize = 0;
+const BOX: usize = 1;
 
-/// A decoded key.
+/// A key's header fields, read without copying its body.
+struct Header {
+    samples: usize,
+    kind: usize,
+}
+
+impl Header {
+    /// The header of a well-formed key of this build, or `None` (a key that covers everything).
+    fn read(bytes: &[u8]) -> Option<Header> {
+        if bytes.len() < HEADER {
+            return None;
+        }
+        let u16_at = |o: usize| u16::from_le_bytes([bytes[o], bytes[o + 1]]) as usize;
+        let (samples, width, kind) = (u16_at(2), u16_at(4), u16_at(6));
+        let body = samples * SAMPLE_WIDTH * if kind == LEAF { 1 } else { 2 };
+        (u16_at(0) == KEY_VERSION as usize
+            && width == SAMPLE_WIDTH
+            && (kind == LEAF || kind == BOX)
+            && (1..=TRAJECTORY_SAMPLES).contains(&samples)
+            && bytes.len() == HEADER + body)
+            .then_some(Header { samples, kind })
+    }
+}
+
+fn header(samples: usize, kind: usize) -> Vec<u8> {
+    let mut out = Vec::with_capacity(HEADER + 2 * samples * SAMPLE_WIDTH);
+    out.extend_from_slice(&KEY_VERSION.to_le_bytes());
+    out.extend_from_slice(&(samples as u16).to_le_bytes());
+    out.extend_from_slice(&(SAMPLE_WIDTH as u16).to_le_bytes());
+    out.extend_from_slice(&(kind as u16).to_le_bytes());
+    out
+}
+
+/// Bytes read as the i8 they store.
+fn as_i8(bytes: &[u8]) -> &[i8] {
+    // SAFETY: i8 and u8 have the same size and alignment, and every bit pattern is valid.
+    unsafe { std::slice::from_raw_parts(bytes.as_ptr() as *const i8, bytes.len()) }
+}
+
+/// The key a leaf entry keeps for one value: its trajectory.
+pub fn leaf_key(value: &FeaturesView) -> Vec<u8> {
+    let t = value.trajectory();
+    let mut out = header(t.len() / SAMPLE_WIDTH, LEAF);
+    out.extend(t.iter().map(|&v| v as u8));
+    out
+}
+
+/// A box key, decoded: what union, penalty and picksplit work on (a leaf key reads as the box of
+/// zero size around its trajectory).
 #[derive(Clone, Debug, PartialEq)]
 pub struct IndexKey {
     pub samples: usize,
@@ -48,24 +95,13 @@ impl IndexKey {
         }
     }
 
-    /// The key of one value: a box of zero size around its trajectory.
+    /// The box of zero size around one value's trajectory.
     pub fn of(value: &FeaturesView) -> Self {
         let t = value.trajectory();
-        let n = t.len() / SAMPLE_WIDTH;
-        let pooled = n.div_ceil(POOL);
-        let mut min = vec![i8::MAX; pooled * SAMPLE_WIDTH];
-        let mut max = vec![i8::MIN; pooled * SAMPLE_WIDTH];
-        for i in 0..n {
-            for k in 0..SAMPLE_WIDTH {
-                let (p, v) = ((i / POOL) * SAMPLE_WIDTH + k, t[i * SAMPLE_WIDTH + k]);
-                min[p] = min[p].min(v);
-                max[p] = max[p].max(v);
-            }
-        }
         IndexKey {
-            samples: pooled,
-            min,
-            max,
+            samples: t.len() / SAMPLE_WIDTH,
+            min: t.to_vec(),
+            max: t.to_vec(),
         }
     }
 
@@ -74,37 +110,29 @@ impl IndexKey {
     }
 
     pub fn encode(&self) -> Vec<u8> {
-        let mut out = Vec::with_capacity(HEADER + 2 * self.min.len());
-        out.extend_from_slice(&KEY_VERSION.to_le_bytes());
-        out.extend_from_slice(&(self.samples as u16).to_le_bytes());
-        out.extend_from_slice(&(SAMPLE_WIDTH as u16).to_le_bytes());
-        out.extend_from_slice(&(POOL as u16).to_le_bytes());
+        let mut out = header(self.samples, BOX);
         out.extend(self.min.iter().map(|&v| v as u8));
         out.extend(self.max.iter().map(|&v| v as u8));
         out
     }
 
-    /// Decodes a key; anything malformed reads as the key that covers everything, which keeps
-    /// every answer correct (only slower).
+    /// Decodes a key (a leaf key as its box); anything malformed reads as the key that covers
+    /// everything, which keeps every answer correct (only slower).
     pub fn decode(bytes: &[u8]) -> Self {
-        let u16_at = |o: usize| u16::from_le_bytes([bytes[o], bytes[o + 1]]) as usize;
-        if bytes.len() < HEADER
-            || u16_at(0) != KEY_VERSION as usize
-            || u16_at(4) != SAMPLE_WIDTH
-            || u16_at(6) != POOL
-        {
+        let Some(h) = Header::read(bytes) else {
             return Self::everything();
-        }
-        let samples = u16_at(2);
-        let n = samples * SAMPLE_WIDTH;
-        if samples == 0 || bytes.len() != HEADER + 2 * n {
-            return Self::everything();
-        }
-        let as_i8 = |s: &[u8]| s.iter().map(|&b| b as i8).collect::<Vec<i8>>();
+        };
+        let body = as_i8(&bytes[HEADER..]);
+        let n = h.samples * SAMPLE_WIDTH;
+        let (min, max) = if h.kind == LEAF {
+            (body, body)
+        } else {
+            (&body[..n], &body[n..])
+        };
         IndexKey {
-            samples,
-            min: as_i8(&bytes[HEADER..HEADER + n]),
-            max: as_i8(&bytes[HEADER + n..]),
+            samples: h.samples,
+            min: min.to_vec(),
+            max: max.to_vec(),
         }
     }
 
@@ -153,47 +181,52 @@ impl IndexKey {
         }
         grown.spread() - self.spread()
     }
+}
 
-    /// A lower bound of the (penalised, banded) trajectory DTW between `query` and any value
-    /// inside the key, in body scales (0 where nothing can be bounded).
-    pub fn trajectory_lower_bound(&self, query: &FeaturesView) -> f64 {
-        let t = query.trajectory();
-        let n = t.len() / SAMPLE_WIDTH;
-        if self.covers_everything() || n == 0 || n.div_ceil(POOL) != self.samples {
-            return 0.0;
+/// A query made ready for bounding many keys: its trajectory widened once (an index scan bounds
+/// thousands of entries with the same query).
+#[derive(Clone, Debug)]
+pub struct PreparedQuery {
+    samples: Vec<WideSample>,
+}
+
+impl PreparedQuery {
+    pub fn new(query: &FeaturesView) -> Self {
+        PreparedQuery {
+            samples: widen(query.trajectory()),
         }
-        let (w, penalty) = (trajectory_band(n), warp_step_penalty(QUANTUM) as u64);
-        let mut total = 0u64;
-        for i in 0..n {
-            let sample = &t[i * SAMPLE_WIDTH..(i + 1) * SAMPLE_WIDTH];
-            let (lo, hi) = (i.saturating_sub(w), (i + w).min(n - 1));
-            let mut row_best = u64::MAX;
-            for pool in lo / POOL..=hi / POOL {
-                // The pool's samples within the band, and how far the nearest strays from i.
-                let (first, last) = ((pool * POOL).max(lo), (pool * POOL + POOL - 1).min(hi));
-                let stray = first.saturating_sub(i) + i.saturating_sub(last);
-                // Rounded down, so the charge never exceeds the exact 2P * stray / n.
-                let mut cost = 2 * penalty * stray as u64 / n as u64;
-                let (mn, mx) = (
-                    &self.min[pool * SAMPLE_WIDTH..(pool + 1) * SAMPLE_WIDTH],
-                    &self.max[pool * SAMPLE_WIDTH..(pool + 1) * SAMPLE_WIDTH],
-                );
-                for k in 0..SAMPLE_WIDTH {
-                    let q = sample[k] as i32;
-                    let gap = (mn[k] as i32 - q).max(q - mx[k] as i32).max(0);
-                    cost += (gap * gap) as u64;
-                }
-                row_best = row_best.min(cost);
-            }
-            total += row_best;
-        }
-        (total as f64 / n as f64).sqrt() * QUANTUM as f64
     }
 
-    /// A lower bound of `query <~> v` for every value `v` inside the key, under any model: the
+    /// A lower bound of the (penalised, banded) trajectory DTW between the query and any value
+    /// below the key, in body scales: that DTW itself for a leaf key, 0 where nothing can be
+    /// bounded (a damaged key, or one of another layout).
+    pub fn trajectory_lower_bound(&self, key: &[u8]) -> f64 {
+        let n = self.samples.len();
+        let Some(h) = Header::read(key).filter(|h| h.samples == n) else {
+            return 0.0;
+        };
+        let body = as_i8(&key[HEADER..]);
+        if h.kind == LEAF {
+            return trajectory_distance_widened(&self.samples, body, QUANTUM);
+        }
+        let mut min = [[0i16; LANES]; TRAJECTORY_SAMPLES];
+        let mut max = [[0i16; LANES]; TRAJECTORY_SAMPLES];
+        let (lows, highs) = body.split_at(n * SAMPLE_WIDTH);
+        for (j, (lo, hi)) in lows
+            .chunks_exact(SAMPLE_WIDTH)
+            .zip(highs.chunks_exact(SAMPLE_WIDTH))
+            .enumerate()
+        {
+            min[j] = widen_sample(lo);
+            max[j] = widen_sample(hi);
+        }
+        box_distance_widened(&self.samples, &min[..n], &max[..n], QUANTUM)
+    }
+
+    /// A lower bound of `query <~> v` for every value `v` below the key, under any model: the
     /// cascade's own bound of its score, of this key's trajectory bound.
-    pub fn score_lower_bound(&self, query: &FeaturesView) -> f64 {
-        super::cascade::score_lower_bound(self.trajectory_lower_bound(query))
+    pub fn score_lower_bound(&self, key: &[u8]) -> f64 {
+        super::cascade::score_lower_bound(self.trajectory_lower_bound(key))
     }
 }
 
@@ -263,34 +296,54 @@ mod tests {
         for q in &values {
             for (v, k) in values.iter().zip(&keys) {
                 let t = trajectory_distance(q.trajectory(), v.trajectory(), QUANTUM);
-                assert!(k.trajectory_lower_bound(q) <= t + 1e-9);
-                assert!(all.trajectory_lower_bound(q) <= t + 1e-9);
+                let prepared = PreparedQuery::new(q);
+                assert!(prepared.trajectory_lower_bound(&k.encode()) <= t + 1e-9);
+                assert!(prepared.trajectory_lower_bound(&all.encode()) <= t + 1e-9);
+                // A leaf's bound is the distance itself, to the last bit, and so is that of a box
+                // of zero size.
+                assert_eq!(prepared.trajectory_lower_bound(&leaf_key(v)), t);
+                assert_eq!(prepared.trajectory_lower_bound(&k.encode()), t);
             }
             // A value's own key bounds its distance to itself by 0.
-            assert_eq!(IndexKey::of(q).trajectory_lower_bound(q), 0.0);
+            assert_eq!(
+                PreparedQuery::new(q).trajectory_lower_bound(&IndexKey::of(q).encode()),
+                0.0
+            );
         }
         // And the bound is worth having: it separates walks of different lengths and seeds.
         let positive = values
             .iter()
-            .flat_map(|q| keys.iter().map(move |k| k.trajectory_lower_bound(q)))
+            .flat_map(|q| {
+                let prepared = PreparedQuery::new(q);
+                keys.iter()
+                    .map(move |k| prepared.trajectory_lower_bound(&k.encode()))
+            })
             .filter(|&lb| lb > 0.0)
             .count();
         assert!(positive > values.len() * values.len() / 2, "{positive}");
-        assert_eq!(keys[0].samples, 16usize.div_ceil(POOL));
-        assert!(
-            keys[0].encode().len() < 512,
-            "keys stay under Postgres' index compression threshold"
-        );
+        assert_eq!(keys[0].samples, 16);
+        assert_eq!(keys[0].encode().len(), 8 + 2 * 16 * SAMPLE_WIDTH);
+        assert_eq!(leaf_key(&values[0]).len(), 8 + 16 * SAMPLE_WIDTH);
     }
 
     #[test]
     fn keys_round_trip_and_damage_covers_everything() {
-        let k = IndexKey::of(&view(1, 50));
+        let v = view(1, 50);
+        let k = IndexKey::of(&v);
         assert_eq!(IndexKey::decode(&k.encode()), k);
+        // A leaf key reads as its value's box where boxes are needed.
+        assert_eq!(IndexKey::decode(&leaf_key(&v)), k);
         assert!(IndexKey::decode(&[1, 2, 3]).covers_everything());
-        let mut bytes = k.encode();
-        bytes.pop();
-        assert!(IndexKey::decode(&bytes).covers_everything());
+        let prepared = PreparedQuery::new(&view(2, 70));
+        for mut bytes in [k.encode(), leaf_key(&v)] {
+            bytes.pop();
+            assert!(IndexKey::decode(&bytes).covers_everything());
+            assert_eq!(prepared.trajectory_lower_bound(&bytes), 0.0);
+        }
+        // Keys of another layout version bound nothing (an index to rebuild, never a wrong answer).
+        let mut old = leaf_key(&v);
+        old[0] = 1;
+        assert_eq!(prepared.trajectory_lower_bound(&old), 0.0);
     }
 
     #[test]

@@ -14,6 +14,7 @@
 //! The measurements behind the constants are in bench/results/tuning.md.
 
 use super::features_view::FeaturesView;
+use super::format::TRAJECTORY_SAMPLES;
 use super::relations::CODE_BITS;
 use super::skeleton::CODED_JOINT_COUNT;
 use super::trajectory::{QUANTUM, SAMPLE_WIDTH};
@@ -264,25 +265,30 @@ pub fn joint_trajectory_distance(a: &[i8], b: &[i8], slot: usize, quantum: f32) 
 
 /// Lanes of a widened trajectory sample: 51 coordinates padded to 64, so the squared distance is
 /// four 16-lane integer multiply-adds.
-const LANES: usize = 64;
+pub const LANES: usize = 64;
 
-/// A trajectory's samples widened to `LANES` i16 lanes each (the padding lanes zero).
+/// One trajectory sample widened to `LANES` i16 lanes (the padding lanes zero).
+pub type WideSample = [i16; LANES];
+
+/// A trajectory's samples widened to `LANES` i16 lanes each, for comparing one trajectory with
+/// many: the index keeps its query's this way.
 #[inline(always)]
-fn widen(t: &[i8]) -> Vec<[i16; LANES]> {
-    t.chunks_exact(SAMPLE_WIDTH)
-        .map(|sample| {
-            let mut row = [0i16; LANES];
-            for (lane, v) in row.iter_mut().zip(sample) {
-                *lane = *v as i16;
-            }
-            row
-        })
-        .collect()
+pub fn widen(t: &[i8]) -> Vec<WideSample> {
+    t.chunks_exact(SAMPLE_WIDTH).map(widen_sample).collect()
+}
+
+#[inline(always)]
+pub fn widen_sample(sample: &[i8]) -> WideSample {
+    let mut row = [0i16; LANES];
+    for (lane, v) in row.iter_mut().zip(sample) {
+        *lane = *v as i16;
+    }
+    row
 }
 
 /// Squared Euclidean distance between two widened samples.
 #[inline(always)]
-fn sample_cost(a: &[i16; LANES], b: &[i16; LANES]) -> u32 {
+fn sample_cost(a: &WideSample, b: &WideSample) -> u32 {
     let mut sum = 0i32;
     for k in 0..LANES {
         let d = (a[k] - b[k]) as i32;
@@ -317,6 +323,12 @@ pub fn warp_step_penalty(quantum: f32) -> u32 {
 /// costing `WARP_STEP_PENALTY`; returns the root mean squared distance along the best path, in
 /// body scales: `sqrt(sum / samples) * quantum`.
 pub fn trajectory_distance(a: &[i8], b: &[i8], quantum: f32) -> f64 {
+    trajectory_distance_widened(&widen(a), b, quantum)
+}
+
+/// `trajectory_distance` with the first trajectory already widened (`widen`): the same sums in
+/// the same order, so the same value to the last bit.
+pub fn trajectory_distance_widened(a: &[WideSample], b: &[i8], quantum: f32) -> f64 {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2, checked just above (the check is cached after the first).
@@ -332,23 +344,99 @@ pub fn trajectory_distance(a: &[i8], b: &[i8], quantum: f32) -> f64 {
 /// The CPU must have AVX2 (`is_x86_feature_detected!("avx2")`).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn trajectory_distance_avx2(a: &[i8], b: &[i8], quantum: f32) -> f64 {
+unsafe fn trajectory_distance_avx2(a: &[WideSample], b: &[i8], quantum: f32) -> f64 {
     trajectory_distance_portable(a, b, quantum)
 }
 
 #[inline(always)]
-fn trajectory_distance_portable(a: &[i8], b: &[i8], quantum: f32) -> f64 {
-    let n = a.len() / SAMPLE_WIDTH;
-    debug_assert_eq!(a.len(), b.len());
-    let (wa, wb) = (widen(a), widen(b));
+fn trajectory_distance_portable(a: &[WideSample], b: &[i8], quantum: f32) -> f64 {
+    let n = a.len();
+    debug_assert_eq!(n * SAMPLE_WIDTH, b.len());
+    // The second trajectory widened on the stack when it has a stored value's length: no
+    // allocation per comparison.
+    let mut stack = [[0i16; LANES]; TRAJECTORY_SAMPLES];
+    let heap: Vec<WideSample>;
+    let wb: &[WideSample] = if n <= TRAJECTORY_SAMPLES {
+        for (row, sample) in stack.iter_mut().zip(b.chunks_exact(SAMPLE_WIDTH)) {
+            *row = widen_sample(sample);
+        }
+        &stack[..n]
+    } else {
+        heap = widen(b);
+        &heap
+    };
     let sum = banded_dtw(
         n,
         trajectory_band(n),
         warp_step_penalty(quantum),
         u32::MAX,
-        |i, j| sample_cost(&wa[i], &wb[j]),
+        |i, j| sample_cost(&a[i], &wb[j]),
     );
     (sum as f64 / n as f64).sqrt() * quantum as f64
+}
+
+/// A lower bound of `trajectory_distance(query, c)` for every trajectory `c` inside a box (per
+/// sample `j` and coordinate, `min[j] <= c[j] <= max[j]`): the same banded, penalised DTW with
+/// each cell's cost the least any value in the box could pay there, the squared distance from
+/// the query's sample to the box. Every path costs at least as much for `c` as for the box, so
+/// the best path does too.
+pub fn box_distance_widened(
+    query: &[WideSample],
+    min: &[WideSample],
+    max: &[WideSample],
+    quantum: f32,
+) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        return unsafe { box_distance_avx2(query, min, max, quantum) };
+    }
+    box_distance_portable(query, min, max, quantum)
+}
+
+/// The same code compiled for AVX2 (the box bound is what an index scan computes most).
+///
+/// # Safety
+/// The CPU must have AVX2 (`is_x86_feature_detected!("avx2")`).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn box_distance_avx2(
+    query: &[WideSample],
+    min: &[WideSample],
+    max: &[WideSample],
+    quantum: f32,
+) -> f64 {
+    box_distance_portable(query, min, max, quantum)
+}
+
+#[inline(always)]
+fn box_distance_portable(
+    query: &[WideSample],
+    min: &[WideSample],
+    max: &[WideSample],
+    quantum: f32,
+) -> f64 {
+    let n = query.len();
+    debug_assert!(min.len() == n && max.len() == n);
+    let sum = banded_dtw(
+        n,
+        trajectory_band(n),
+        warp_step_penalty(quantum),
+        u32::MAX,
+        |i, j| box_cost(&query[i], &min[j], &max[j]),
+    );
+    (sum as f64 / n as f64).sqrt() * quantum as f64
+}
+
+/// Squared distance from a widened sample to a widened box (0 on the padding lanes).
+#[inline(always)]
+fn box_cost(q: &WideSample, min: &WideSample, max: &WideSample) -> u32 {
+    let mut sum = 0i32;
+    for k in 0..LANES {
+        let gap = (min[k] - q[k]).max(q[k] - max[k]).max(0) as i32;
+        sum += gap * gap;
+    }
+    sum as u32
 }
 
 #[cfg(test)]

@@ -344,7 +344,7 @@ fn every_value_input_accepts_compares_symmetrically_and_round_trips() {
     use super::cascade::score;
     use super::features_text::{from_text, to_text};
     use super::features_view::FeaturesView;
-    use super::index_key::IndexKey;
+    use super::index_key::{leaf_key, IndexKey, PreparedQuery};
     use super::tree::{Model, Node};
     use crate::error::ErrorKind::InvalidBinary;
 
@@ -410,12 +410,14 @@ fn every_value_input_accepts_compares_symmetrically_and_round_trips() {
         .map(|b| FeaturesView::parse(b).unwrap())
         .collect();
     for (i, a) in views.iter().enumerate().step_by(7) {
-        let key = IndexKey::of(a);
+        let (key, leaf) = (IndexKey::of(a).encode(), leaf_key(a));
         for b in views.iter().step_by(5) {
             let ab = score(&model, a, b).unwrap();
             let ba = score(&model, b, a).unwrap();
             assert_eq!(ab.to_bits(), ba.to_bits(), "value {i}: {ab} against {ba}");
-            assert!(key.score_lower_bound(b) <= ab + 1e-12, "value {i}");
+            let prepared = PreparedQuery::new(b);
+            assert!(prepared.score_lower_bound(&key) <= ab, "value {i}");
+            assert!(prepared.score_lower_bound(&leaf) <= ab, "value {i}");
         }
     }
 }
@@ -501,7 +503,7 @@ fn inputs_the_fuzzers_found_are_refused_or_round_trip() {
 fn the_index_bound_follows_the_score_the_cascade_gives() {
     use super::cascade::{score, score_lower_bound, PATH_WEIGHT};
     use super::features_view::FeaturesView;
-    use super::index_key::IndexKey;
+    use super::index_key::{leaf_key, IndexKey, PreparedQuery};
     use super::joint_distance::trajectory_distance;
     use super::trajectory::QUANTUM;
     use super::tree::{Model, Node};
@@ -534,18 +536,24 @@ fn the_index_bound_follows_the_score_the_cascade_gives() {
         .map(|s| features(&walk_clip(30 + 6 * s as usize, 30.0, s)))
         .collect();
     let views: Vec<FeaturesView> = values.iter().cloned().map(FeaturesView::owned).collect();
-    let keys: Vec<IndexKey> = views.iter().map(IndexKey::of).collect();
+    let keys: Vec<Vec<u8>> = views.iter().map(|v| IndexKey::of(v).encode()).collect();
+    let leaves: Vec<Vec<u8>> = views.iter().map(leaf_key).collect();
     for (i, a) in views.iter().enumerate() {
+        let prepared = PreparedQuery::new(a);
         for (j, b) in views.iter().enumerate() {
             let t = trajectory_distance(a.trajectory(), b.trajectory(), QUANTUM);
+            // Never above the score, not by a rounding: the executor refuses an index whose
+            // bound exceeds the value it rechecks.
             for model in &models {
                 let s = score(model, a, b).unwrap();
-                assert!(score_lower_bound(t) <= s + 1e-12, "{i} {j}");
-                assert!(keys[j].score_lower_bound(a) <= s + 1e-12, "{i} {j}");
+                assert!(score_lower_bound(t) <= s, "{i} {j}");
+                assert!(prepared.score_lower_bound(&keys[j]) <= s, "{i} {j}");
+                assert!(prepared.score_lower_bound(&leaves[j]) <= s, "{i} {j}");
             }
+            // And without a path term, a leaf's bound is an accepted pair's score itself.
             if PATH_WEIGHT == 0.0 {
                 let s = score(&accept_all, a, b).unwrap();
-                assert!((s - score_lower_bound(t)).abs() < 1e-12, "{i} {j}: {s}");
+                assert_eq!(prepared.score_lower_bound(&leaves[j]), s, "{i} {j}");
             }
         }
     }

@@ -1,6 +1,7 @@
 //! The GiST operator class `motion_features_ops`: support functions over `method::index_key`
-//! boxes. The distance of an entry is a lower bound of `<~>` for everything below it, and leaf
-//! entries ask for a recheck, so `ORDER BY features <~> q LIMIT k` through the index returns what a
+//! keys (a leaf keeps its value's trajectory, an inner entry a box around those below it). The
+//! distance of an entry is a lower bound of `<~>` for everything below it, and leaf entries ask
+//! for a recheck, so `ORDER BY features <~> q LIMIT k` through the index returns what a
 //! sequential scan returns.
 //!
 //! Each function opens with the contract GiST holds it to (src/backend/access/gist/README and
@@ -8,26 +9,74 @@
 //! that turn them into references.
 
 use pgrx::prelude::*;
-use pgrx::{FromDatum, Internal, IntoDatum};
+use pgrx::{FromDatum, Internal, IntoDatum, PgMemoryContexts};
 
 use super::errors::OrRaise;
 use crate::method::features_view::FeaturesView;
-use crate::method::index_key::{pick_split, IndexKey};
+use crate::method::index_key::{leaf_key, pick_split, IndexKey, PreparedQuery};
 
 /// The strategy of the radius operator `<~|` (strategy 1, `<~>`, is the ordering operator).
 const WITHIN_RADIUS: i16 = 2;
 
-/// The key of an index entry's datum; a key that does not decode covers everything (so a damaged
-/// key can cost time, never answers).
+/// The bytes of an index entry's key.
 ///
 /// # Safety
-/// `datum` must be a non-null varlena datum of the index's storage type (`bytea`): short,
-/// compressed or toasted forms are fine, `from_datum` detoasts.
+/// `datum` must be a non-null varlena datum of the index's storage type (`motion_index_key`),
+/// valid for `'a`: short, compressed or toasted forms are fine, `from_datum` detoasts.
+unsafe fn key_bytes<'a>(datum: pg_sys::Datum) -> &'a [u8] {
+    // SAFETY: the caller's contract.
+    unsafe { <&[u8]>::from_datum(datum, false) }.unwrap_or(&[])
+}
+
+/// The box of an index entry's key (a leaf key reads as its value's box); a key that does not
+/// decode covers everything (so a damaged key can cost time, never answers).
+///
+/// # Safety
+/// As for `key_bytes`.
 unsafe fn key_of(datum: pg_sys::Datum) -> IndexKey {
     // SAFETY: the caller's contract.
-    match unsafe { <&[u8]>::from_datum(datum, false) } {
-        Some(bytes) => IndexKey::decode(bytes),
-        None => IndexKey::everything(),
+    IndexKey::decode(unsafe { key_bytes(datum) })
+}
+
+/// A scan's query, made ready once, with the bytes it was made from.
+struct CachedQuery {
+    bytes: Vec<u8>,
+    prepared: PreparedQuery,
+}
+
+/// The prepared form of `query` for this call site. GiST calls distance (or consistent) for every
+/// entry it looks at with the same query, so the query is parsed and widened once and kept in the
+/// function's `fn_extra`, keyed by its bytes (as pg_trgm's GiST distance keys its query), and
+/// freed with the function's memory context. Comparing 1.5 kB of bytes costs a small fraction of
+/// one bound.
+///
+/// # Safety
+/// `fcinfo` must be the call's `FunctionCallInfo`; its `flinfo` (when set) lives as long as its
+/// `fn_mcxt`, and nothing but this function stores into this support function's `fn_extra`.
+/// The reference is valid until the next call of this function on the same `flinfo`.
+unsafe fn prepared_query<'a>(fcinfo: pg_sys::FunctionCallInfo, query: &[u8]) -> &'a PreparedQuery {
+    let fresh = || CachedQuery {
+        bytes: query.to_vec(),
+        prepared: PreparedQuery::new(&FeaturesView::parse(query).or_raise()),
+    };
+    // SAFETY: the caller's contract; the slot, when set, was made below by
+    // leak_and_drop_on_delete in fn_mcxt and is dropped only when that context goes.
+    unsafe {
+        let flinfo = (*fcinfo).flinfo;
+        if flinfo.is_null() {
+            let leaked = PgMemoryContexts::CurrentMemoryContext.leak_and_drop_on_delete(fresh());
+            return &(*leaked).prepared;
+        }
+        let slot = (*flinfo).fn_extra as *mut CachedQuery;
+        if !slot.is_null() {
+            if (*slot).bytes != query {
+                *slot = fresh();
+            }
+            return &(*slot).prepared;
+        }
+        let leaked = PgMemoryContexts::For((*flinfo).fn_mcxt).leak_and_drop_on_delete(fresh());
+        (*flinfo).fn_extra = leaked as *mut std::ffi::c_void;
+        &(*leaked).prepared
     }
 }
 
@@ -70,8 +119,8 @@ unsafe fn set<T>(out: &mut Internal, value: T) {
 }
 
 /// compress(GISTENTRY *entry) -> GISTENTRY *: a leaf entry carries a heap value, which becomes its
-/// key (a box of zero size around its trajectory); other entries already hold keys and pass
-/// through. The new entry is palloc'd in the caller's memory context.
+/// key (its trajectory); other entries already hold keys and pass through. The new entry is
+/// palloc'd in the caller's memory context.
 #[pg_extern(sql = false)]
 fn motion_gist_compress(entry_in: Internal) -> Internal {
     // SAFETY: GiST passes a GISTENTRY.
@@ -81,9 +130,9 @@ fn motion_gist_compress(entry_in: Internal) -> Internal {
     }
     // SAFETY: a leaf entry's key is the indexed column's value, a motion_features varlena.
     let bytes = unsafe { <&[u8]>::from_datum(e.key, false) }.expect("a leaf holds a value");
-    let key = IndexKey::of(&FeaturesView::parse(bytes).or_raise());
+    let key = leaf_key(&FeaturesView::parse(bytes).or_raise());
     let out = pg_sys::GISTENTRY {
-        key: key.encode().into_datum().expect("a key datum"),
+        key: key.into_datum().expect("a key datum"),
         rel: e.rel,
         page: e.page,
         offset: e.offset,
@@ -192,20 +241,22 @@ fn motion_gist_consistent(
     strategy: i16,
     _subtype: pg_sys::Oid,
     mut recheck: Internal,
+    fcinfo: pg_sys::FunctionCallInfo,
 ) -> bool {
     // SAFETY: GiST passes a bool * for the recheck flag.
     unsafe { set(&mut recheck, true) };
     if strategy != WITHIN_RADIUS {
         return true;
     }
+    super::similarity::count_index_entry();
     // SAFETY: for strategy 2 the query is the operator's right argument, a non-null
-    // motion_radius; the entry is a GISTENTRY holding a key of this class.
-    let (features, radius, key) = unsafe {
+    // motion_radius; the entry is a GISTENTRY holding a key of this class; fcinfo is the call's.
+    unsafe {
         let (features, radius) =
             super::radius::radius_query(query.unwrap().expect("a radius query"));
-        (features, radius, key_of(entry(&entry_in).key))
-    };
-    key.score_lower_bound(&FeaturesView::parse(&features).or_raise()) < radius
+        let key = key_bytes(entry(&entry_in).key);
+        prepared_query(fcinfo, &features).score_lower_bound(key) < radius
+    }
 }
 
 /// distance(GISTENTRY *entry, query, strategy, subtype, bool *recheck) -> float8: a lower bound of
@@ -219,12 +270,14 @@ fn motion_gist_distance(
     _strategy: i16,
     _subtype: pg_sys::Oid,
     mut recheck: Internal,
+    fcinfo: pg_sys::FunctionCallInfo,
 ) -> f64 {
-    super::similarity::count_bound();
-    // SAFETY: GiST passes a GISTENTRY holding a key of this class, and a bool *.
-    let key = unsafe {
+    super::similarity::count_index_entry();
+    // SAFETY: GiST passes a GISTENTRY holding a key of this class, and a bool *; fcinfo is the
+    // call's.
+    unsafe {
         set(&mut recheck, true);
-        key_of(entry(&entry_in).key)
-    };
-    key.score_lower_bound(&FeaturesView::parse(query).or_raise())
+        let key = key_bytes(entry(&entry_in).key);
+        prepared_query(fcinfo, query).score_lower_bound(key)
+    }
 }

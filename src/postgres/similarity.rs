@@ -14,17 +14,18 @@ use crate::method::joint_distance::{joint_distance, joint_lower_bound};
 use crate::method::skeleton::{coded_joint, CODED_JOINT_COUNT, JOINT_NAMES};
 
 thread_local! {
-    /// Exact `<~>` evaluations and index bounds computed by this backend (for benchmarks).
+    /// Exact `<~>` evaluations and index entries bounded by this backend since it started.
     static COUNTS: std::cell::Cell<(i64, i64)> = const { std::cell::Cell::new((0, 0)) };
 }
 
-pub fn count_bound() {
+/// Counts one index entry whose bound was computed.
+pub fn count_index_entry() {
     COUNTS.with(|c| c.set((c.get().0, c.get().1 + 1)));
 }
 
 #[pg_extern(sql = false)]
 fn motion_similarity_counters(
-) -> TableIterator<'static, (name!(evaluations, i64), name!(index_bounds, i64))> {
+) -> TableIterator<'static, (name!(evaluations, i64), name!(index_entries, i64))> {
     TableIterator::once(COUNTS.with(|c| c.get()))
 }
 

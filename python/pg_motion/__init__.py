@@ -1,0 +1,20 @@
+"""pg_motion for Python: psycopg adapters and the bulk loader of the pg_motion PostgreSQL extension.
+
+    import numpy as np, psycopg, pg_motion
+    conn = psycopg.connect()
+    pg_motion.register(conn)                    # numpy joint arrays in, motion_features out
+    clip = np.zeros((60, 17, 3), np.float32)    # frames x the 17 joints of motion_joint_names()
+    f = conn.execute("SELECT motion_features(%s, %s)", (clip, 30)).fetchone()[0]
+    f.frames, f.fps, f.codes["lwrist"], f.runs("lwrist")
+
+`register` makes numpy arrays go to the server as real[] in binary, and motion_features values
+come back as `MotionFeatures` objects (decoded from the binary form the server sends, or from its
+text form). `load_motions` loads folders of BVH and ASF/AMC files into a table.
+"""
+
+from .adapters import register
+from .features import MotionFeatures
+from .loader import load as load_motions
+
+__all__ = ["register", "MotionFeatures", "load_motions"]
+__version__ = "0.3.0"

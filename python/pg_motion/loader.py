@@ -1,0 +1,316 @@
+"""Bulk loader: a folder of mocap files into a table whose motion_features column fills itself.
+
+    pg_motion.load_motions(conn, ["clips/"], table="motions", labels=["clips/clips.tsv"])
+    python3 tools/load_motions.py FOLDER [FOLDER ...] [--table motions]
+        [--labels clips.tsv | --label-pattern REGEX] [--fps 30] [--batch 200]
+
+- Reads .bvh, .amc and their .gz. An .amc takes its skeleton from the TSV's `skeleton` column,
+  else from the .asf in its folder whose name starts its own (HDM_bd.asf for HDM_bd_*.amc), else
+  from the folder's only .asf.
+- Labels: from a TSV whose first column is the file name (a `class` or `label` column gives the
+  label; every column also lands in `meta`), or from the file name by a regular expression with a
+  group named `label`; by default the file name up to its first digit or `_NNN`.
+- Loads in batches: one INSERT ... SELECT a batch, its files sent as binary text[] parameters and
+  parsed in the server (motion_joints_from_bvh / _amc, once a file); the table's trigger computes
+  the features. Files are read, decompressed and hashed in a background thread while the server
+  works on the batch before. Each batch is its own transaction; when one fails, its files are
+  retried one by one: a file that fails is reported with its reason and skipped, the rest load.
+- A rerun skips files whose content (SHA-256 of the uncompressed bytes) is already in the table.
+- Connects with the usual PG* variables (tools/cluster.sh env) or --dsn.
+"""
+
+import argparse
+import collections
+import gzip
+import hashlib
+import json
+import os
+import pathlib
+import re
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import psycopg
+from psycopg import sql
+
+SUFFIXES = (".bvh", ".amc", ".bvh.gz", ".amc.gz")
+# Files read ahead of the server: two batches' worth at the default batch size.
+READ_AHEAD = 400
+
+TABLE_DDL = """
+CREATE TABLE IF NOT EXISTS {table} (
+    id          bigserial PRIMARY KEY,
+    name        text NOT NULL,
+    label       text,
+    meta        jsonb NOT NULL DEFAULT '{{}}',
+    source_sha256 text UNIQUE,
+    fps         real NOT NULL,
+    joints      real[] NOT NULL,
+    features    motion_features,
+    loaded_at   timestamptz NOT NULL DEFAULT now()
+);
+DO $$ BEGIN
+    IF NOT EXISTS (SELECT 1 FROM pg_trigger WHERE tgrelid = {table_literal}::regclass
+                   AND tgname = 'motion_features_fill') THEN
+        CREATE TRIGGER motion_features_fill BEFORE INSERT OR UPDATE ON {table}
+            FOR EACH ROW EXECUTE FUNCTION motion_features_trigger('joints', 'fps', 'features');
+    END IF;
+END $$;
+"""
+
+
+def file_kind(path):
+    name = path.name.lower()
+    return "amc" if name.endswith((".amc", ".amc.gz")) else "bvh"
+
+
+def stem(path):
+    name = path.name
+    for suffix in (".gz", ".bvh", ".amc"):
+        if name.lower().endswith(suffix):
+            name = name[: -len(suffix)]
+    return name
+
+
+def read_text(path):
+    data = path.read_bytes()
+    if path.name.lower().endswith(".gz"):
+        data = gzip.decompress(data)
+    if b"\x00" in data:
+        raise ValueError("the file contains a NUL byte: not a text mocap file")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        # HDM05's AMC headers carry a Latin-1 path in a comment.
+        text = data.decode("latin-1")
+    return text, hashlib.sha256(data).hexdigest()
+
+
+def read_tsv(path):
+    rows = {}
+    lines = pathlib.Path(path).read_text().splitlines()
+    header = lines[0].split("\t")
+    for line in lines[1:]:
+        if line.strip():
+            cells = line.split("\t")
+            rows[cells[0]] = dict(zip(header, cells))
+    return rows
+
+
+def default_label(path):
+    m = re.match(r"(.+?)(?:_\d+|\d+)?$", stem(path))
+    return m.group(1) if m else stem(path)
+
+
+class Progress:
+    def __init__(self, total, stream=sys.stderr):
+        self.total, self.done, self.start, self.stream = total, 0, time.monotonic(), stream
+        self.tty = stream.isatty()
+        self.last = 0.0
+        self.finished = False
+
+    def step(self, n=1):
+        self.done += n
+        now = time.monotonic()
+        if self.finished or (now - self.last < (0.2 if self.tty else 5.0) and self.done < self.total):
+            return
+        self.finished = self.done >= self.total
+        self.last = now
+        rate = self.done / max(now - self.start, 1e-9)
+        width = 30
+        filled = int(width * self.done / max(self.total, 1))
+        bar = "#" * filled + "." * (width - filled)
+        line = f"[{bar}] {self.done}/{self.total} files, {rate:.1f} clips/s"
+        if self.tty:
+            self.stream.write("\r" + line)
+            if self.done >= self.total:
+                self.stream.write("\n")
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+
+def find_skeleton(path, row, asf_cache):
+    folder = path.parent
+    if row and row.get("skeleton"):
+        candidate = folder / row["skeleton"]
+    else:
+        asfs = sorted(folder.glob("*.asf"))
+        matches = [a for a in asfs if path.name.startswith(a.stem)]
+        candidate = matches[0] if matches else (asfs[0] if len(asfs) == 1 else None)
+    if candidate is None or not candidate.exists():
+        raise ValueError("no ASF skeleton found for this AMC (give a TSV with a skeleton column)")
+    if candidate not in asf_cache:
+        asf_cache[candidate] = read_text(candidate)[0]
+    return asf_cache[candidate]
+
+
+def collect(folders):
+    files = []
+    for folder in folders:
+        folder = pathlib.Path(folder)
+        if folder.is_file():
+            files.append(folder)
+            continue
+        for path in sorted(folder.rglob("*")):
+            if path.is_file() and path.name.lower().endswith(SUFFIXES):
+                files.append(path)
+    return files
+
+
+def insert_sql(table, target_fps):
+    joints = "(c).joints" if target_fps is None else "motion_resample((c).joints, (c).fps, {fps})"
+    fps = "(c).fps" if target_fps is None else "{fps}"
+    # OFFSET 0 keeps the parsing subquery from being folded into the outer query, which would
+    # parse each file once for every reference to its result.
+    return sql.SQL(
+        "INSERT INTO {table} (name, label, meta, source_sha256, fps, joints) "
+        "SELECT name, label, meta::jsonb, sha, " + fps + ", " + joints + " FROM ("
+        "  SELECT s.name, s.label, s.meta, s.sha, CASE s.kind WHEN 'bvh' THEN motion_joints_from_bvh(s.body)"
+        "         ELSE motion_joints_from_amc(s.asf, s.body, s.source_fps) END AS c"
+        "  FROM unnest(%b::text[], %b::text[], %b::text[], %b::text[], %b::text[], %b::text[], %b::text[],"
+        "              %b::real[]) AS s(name, label, meta, sha, kind, body, asf, source_fps)"
+        "  OFFSET 0) parsed"
+        " ON CONFLICT (source_sha256) DO NOTHING"
+    ).format(table=sql.Identifier(*table.split(".")), fps=sql.Literal(target_fps))
+
+
+def read_all(paths, timing, workers=1):
+    """(path, text, sha or the error) for each path, in order, read ahead in a background thread
+    (zlib and hashing release the GIL, so reading overlaps the server's work). Adds the reading
+    time to `timing["read_seconds"]`."""
+    def read(path):
+        started = time.monotonic()
+        try:
+            return path, *read_text(path)
+        except (OSError, ValueError, EOFError, gzip.BadGzipFile) as e:
+            return path, None, e
+        finally:
+            timing["read_seconds"] += time.monotonic() - started
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        pending = collections.deque()
+        for path in paths:
+            pending.append(pool.submit(read, path))
+            # A bounded read-ahead: memory holds a few batches, not the whole folder.
+            if len(pending) >= READ_AHEAD:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
+
+
+def load(conn, folders, table="motions", labels=None, label_pattern=None, target_fps=None,
+         batch=200, amc_fps=120.0, out=sys.stderr):
+    """Loads the files below `folders` into `table` (made with its ingest trigger if absent);
+    returns a summary dict: files, loaded, already_loaded, failed [(path, reason)], frames (in the
+    table), seconds, and where they went: read_seconds (reading, decompressing and hashing files,
+    in the background) and server_seconds (the inserts: parsing, features, storing)."""
+    started = time.monotonic()
+    ident = sql.Identifier(*table.split("."))
+    with conn.transaction():
+        conn.execute(sql.SQL(TABLE_DDL).format(table=ident, table_literal=sql.Literal(table)))
+    known = {r[0] for r in conn.execute(sql.SQL("SELECT source_sha256 FROM {t} WHERE source_sha256 IS NOT NULL").format(t=ident))}
+    tsv = {}
+    for path in labels or []:
+        tsv.update(read_tsv(path))
+    pattern = re.compile(label_pattern) if label_pattern else None
+    files = collect(folders)
+    progress = Progress(len(files), out)
+    summary = {"files": len(files), "loaded": 0, "already_loaded": 0, "failed": [], "frames": 0,
+               "read_seconds": 0.0, "server_seconds": 0.0}
+    asf_cache = {}
+    statement = insert_sql(table, target_fps)
+    pending = []
+
+    def insert(cur, rows):
+        columns = list(zip(*(row[1:] for row in rows)))
+        started = time.monotonic()
+        try:
+            cur.execute(statement, [list(c) for c in columns])
+        finally:
+            summary["server_seconds"] += time.monotonic() - started
+        summary["loaded"] += cur.rowcount
+
+    def flush():
+        if not pending:
+            return
+        with conn.cursor() as cur:
+            try:
+                with conn.transaction():
+                    insert(cur, pending)
+            except psycopg.Error:
+                # One by one, to load the good files and name the broken ones.
+                for row in pending:
+                    try:
+                        with conn.transaction():
+                            insert(cur, [row])
+                    except psycopg.Error as e:
+                        reason = e.diag.message_primary or str(e)
+                        summary["failed"].append((str(row[0]), f"{e.sqlstate}: {reason}"))
+        progress.step(len(pending))
+        pending.clear()
+
+    for path, text, sha in read_all(files, summary):
+        if text is None:
+            summary["failed"].append((str(path), str(sha)))
+            progress.step()
+            continue
+        if sha in known:
+            summary["already_loaded"] += 1
+            progress.step()
+            continue
+        known.add(sha)
+        row = tsv.get(path.name) or tsv.get(stem(path))
+        if row and (row.get("class") or row.get("label")):
+            label = row.get("class") or row.get("label")
+        elif pattern:
+            m = pattern.search(path.name)
+            label = m.group("label") if m and "label" in pattern.groupindex else (m.group(1) if m else None)
+        else:
+            label = default_label(path)
+        kind = file_kind(path)
+        asf = None
+        if kind == "amc":
+            try:
+                asf = find_skeleton(path, row, asf_cache)
+            except ValueError as e:
+                summary["failed"].append((str(path), str(e)))
+                progress.step()
+                continue
+        meta = dict(row or {})
+        meta.setdefault("file", path.name)
+        meta.setdefault("folder", path.parent.name)
+        pending.append([path, stem(path), label, json.dumps(meta), sha, kind, text, asf, amc_fps])
+        if len(pending) >= batch:
+            flush()
+    flush()
+    summary["seconds"] = time.monotonic() - started
+    summary["frames"] = conn.execute(
+        sql.SQL("SELECT coalesce(sum(motion_frame_count(features)), 0) FROM {t}").format(t=ident)).fetchone()[0]
+    return summary
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("folders", nargs="+")
+    ap.add_argument("--table", default="motions")
+    ap.add_argument("--labels", action="append", help="TSV: file name first, a class or label column")
+    ap.add_argument("--label-pattern", help="regex on the file name with a group named label")
+    ap.add_argument("--fps", type=float, help="resample every clip to this frame rate")
+    ap.add_argument("--amc-fps", type=float, default=120.0, help="frame rate of AMC files (default 120)")
+    ap.add_argument("--batch", type=int, default=200)
+    ap.add_argument("--dsn", default=os.environ.get("PGM_DSN", ""))
+    ap.add_argument("--fail-on-error", action="store_true", help="exit 1 when a file failed")
+    args = ap.parse_args()
+    with psycopg.connect(args.dsn, autocommit=True) as conn:
+        s = load(conn, args.folders, args.table, args.labels, args.label_pattern, args.fps, args.batch, args.amc_fps)
+    print(f"{s['files']} files: {s['loaded']} loaded, {s['already_loaded']} already loaded, "
+          f"{len(s['failed'])} failed, in {s['seconds']:.1f} s "
+          f"({s['loaded'] / max(s['seconds'], 1e-9):.1f} clips/s); table {args.table} holds {s['frames']} frames")
+    for path, reason in s["failed"]:
+        print(f"  failed: {path}: {reason}")
+    sys.exit(1 if args.fail_on_error and s["failed"] else 0)
+
+
+if __name__ == "__main__":
+    main()
