@@ -23,8 +23,7 @@ import time
 import psycopg
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "tools"))
-import load_motions  # noqa: E402
+from pg_motion import loader  # noqa: E402  (python/, installed by tools/setup.sh)
 
 SETS = [
     ("bandai2", "BVH, 30 fps", ["clips.tsv"]),
@@ -43,7 +42,7 @@ def stages(conn, folder, table, name):
     with conn.cursor() as cur, cur.copy("COPY bench_ingest_texts FROM STDIN") as copy:
         for path in sorted(folder.iterdir()):
             if path.name in files.values():
-                text = load_motions.read_text(path)[0]
+                text = loader.read_text(path)[0]
                 skeleton = next((a for n, a in asf.items() if path.name.startswith(pathlib.Path(n).stem)), None)
                 copy.write_row([text, skeleton])
     parse = ("CASE WHEN asf IS NULL THEN motion_joints_from_bvh(body)"
@@ -63,9 +62,10 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
     ap.add_argument("--batch", type=int, default=200)
+    ap.add_argument("--workers", type=int, default=1)
     args = ap.parse_args()
     data = pathlib.Path(args.data)
-    results = {"command": "python bench/ingest.py", "machine": platform.platform(), "sets": []}
+    results = {"command": f"python bench/ingest.py --workers {args.workers}", "machine": platform.platform(), "sets": []}
     with psycopg.connect(autocommit=True) as conn:
         for name, kind, tsvs in SETS:
             folder = data / name
@@ -75,8 +75,8 @@ def main():
             table = f"bench_ingest_{name}"
             conn.execute(f"DROP TABLE IF EXISTS {table}")
             started = time.monotonic()
-            s = load_motions.load(conn, [folder], table=table, labels=[folder / t for t in tsvs],
-                                  batch=args.batch, out=io.StringIO())
+            s = loader.load(conn, [folder], table=table, labels=[folder / t for t in tsvs],
+                                  batch=args.batch, workers=args.workers, out=io.StringIO())
             seconds = time.monotonic() - started
             size = conn.execute(f"SELECT pg_total_relation_size('{table}'),"
                                 f" sum(pg_column_size(features)), sum(pg_column_size(joints)) FROM {table}").fetchone()

@@ -26,13 +26,17 @@ import hashlib
 import json
 import os
 import pathlib
+import queue
 import re
 import sys
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 
 import psycopg
-from psycopg import sql
+from psycopg import postgres, sql
+from psycopg.adapt import Dumper
+from psycopg.pq import Format
 
 SUFFIXES = (".bvh", ".amc", ".bvh.gz", ".amc.gz")
 # Files read ahead of the server: two batches' worth at the default batch size.
@@ -73,18 +77,41 @@ def stem(path):
     return name
 
 
-def read_text(path):
+class Utf8(bytes):
+    """Text kept as the UTF-8 bytes it was read as: sent to the server as `text` without being
+    decoded and encoded again on the client (the server checks the encoding)."""
+
+
+class Utf8Dumper(Dumper):
+    format = Format.BINARY
+    oid = postgres.types["text"].oid
+
+    def dump(self, obj):
+        return obj
+
+
+def read_file(path):
+    """A mocap file's text as UTF-8 bytes, and the SHA-256 of its uncompressed bytes."""
     data = path.read_bytes()
     if path.name.lower().endswith(".gz"):
         data = gzip.decompress(data)
     if b"\x00" in data:
         raise ValueError("the file contains a NUL byte: not a text mocap file")
+    sha = hashlib.sha256(data).hexdigest()
+    if data.isascii():
+        return Utf8(data), sha
     try:
-        text = data.decode("utf-8")
+        data.decode("utf-8")
+        return Utf8(data), sha
     except UnicodeDecodeError:
         # HDM05's AMC headers carry a Latin-1 path in a comment.
-        text = data.decode("latin-1")
-    return text, hashlib.sha256(data).hexdigest()
+        return Utf8(data.decode("latin-1").encode("utf-8")), sha
+
+
+def read_text(path):
+    """A mocap file's text, and the SHA-256 of its uncompressed bytes."""
+    data, sha = read_file(path)
+    return data.decode("utf-8"), sha
 
 
 def read_tsv(path):
@@ -183,7 +210,7 @@ def read_all(paths, timing, workers=1):
     def read(path):
         started = time.monotonic()
         try:
-            return path, *read_text(path)
+            return path, *read_file(path)
         except (OSError, ValueError, EOFError, gzip.BadGzipFile) as e:
             return path, None, e
         finally:
@@ -199,16 +226,31 @@ def read_all(paths, timing, workers=1):
             yield pending.popleft().result()
 
 
+def same_server(conn):
+    """Another connection to the database `conn` is connected to, as the same user."""
+    params = conn.info.get_parameters()
+    if conn.info.password:
+        params["password"] = conn.info.password
+    return psycopg.connect(**params, autocommit=True)
+
+
 def load(conn, folders, table="motions", labels=None, label_pattern=None, target_fps=None,
-         batch=200, amc_fps=120.0, out=sys.stderr):
+         batch=200, amc_fps=120.0, workers=1, out=sys.stderr):
     """Loads the files below `folders` into `table` (made with its ingest trigger if absent);
     returns a summary dict: files, loaded, already_loaded, failed [(path, reason)], frames (in the
     table), seconds, and where they went: read_seconds (reading, decompressing and hashing files,
-    in the background) and server_seconds (the inserts: parsing, features, storing)."""
+    in the background) and server_seconds (the inserts: parsing, features, storing, summed over
+    the workers). With `workers` > 1, that many connections (`conn` and others to the same
+    database as the same user) insert batches side by side, each batch its own transaction."""
     started = time.monotonic()
     ident = sql.Identifier(*table.split("."))
     with conn.transaction():
+        created = conn.execute("SELECT to_regclass(%s) IS NULL", (table,)).fetchone()[0]
         conn.execute(sql.SQL(TABLE_DDL).format(table=ident, table_literal=sql.Literal(table)))
+        if created:
+            # Positions do not compress (pglz saved nothing on 78 MB of them and cost a tenth of
+            # the ingest time, perf): keep them out of line, uncompressed.
+            conn.execute(sql.SQL("ALTER TABLE {t} ALTER COLUMN joints SET STORAGE EXTERNAL").format(t=ident))
     known = {r[0] for r in conn.execute(sql.SQL("SELECT source_sha256 FROM {t} WHERE source_sha256 IS NOT NULL").format(t=ident))}
     tsv = {}
     for path in labels or []:
@@ -221,6 +263,9 @@ def load(conn, folders, table="motions", labels=None, label_pattern=None, target
     asf_cache = {}
     statement = insert_sql(table, target_fps)
     pending = []
+    lock = threading.Lock()
+    batches = queue.Queue(maxsize=max(1, workers))
+    failures = []
 
     def insert(cur, rows):
         columns = list(zip(*(row[1:] for row in rows)))
@@ -228,27 +273,47 @@ def load(conn, folders, table="motions", labels=None, label_pattern=None, target
         try:
             cur.execute(statement, [list(c) for c in columns])
         finally:
-            summary["server_seconds"] += time.monotonic() - started
-        summary["loaded"] += cur.rowcount
+            with lock:
+                summary["server_seconds"] += time.monotonic() - started
+        with lock:
+            summary["loaded"] += cur.rowcount
 
-    def flush():
-        if not pending:
-            return
-        with conn.cursor() as cur:
+    def insert_batch(c, rows):
+        with c.cursor() as cur:
+            cur.adapters.register_dumper(Utf8, Utf8Dumper)
             try:
-                with conn.transaction():
-                    insert(cur, pending)
+                with c.transaction():
+                    insert(cur, rows)
             except psycopg.Error:
                 # One by one, to load the good files and name the broken ones.
-                for row in pending:
+                for row in rows:
                     try:
-                        with conn.transaction():
+                        with c.transaction():
                             insert(cur, [row])
                     except psycopg.Error as e:
                         reason = e.diag.message_primary or str(e)
-                        summary["failed"].append((str(row[0]), f"{e.sqlstate}: {reason}"))
-        progress.step(len(pending))
-        pending.clear()
+                        with lock:
+                            summary["failed"].append((str(row[0]), f"{e.sqlstate}: {reason}"))
+        with lock:
+            progress.step(len(rows))
+
+    def work(c):
+        while (rows := batches.get()) is not None:
+            try:
+                if not failures:
+                    insert_batch(c, rows)
+            except BaseException as e:  # a lost connection: stop, and say so after the others
+                failures.append(e)
+
+    connections = [conn] + [same_server(conn) for _ in range(max(1, workers) - 1)]
+    threads = [threading.Thread(target=work, args=(c,), daemon=True) for c in connections]
+    for t in threads:
+        t.start()
+
+    def flush():
+        if pending:
+            batches.put(list(pending))
+            pending.clear()
 
     for path, text, sha in read_all(files, summary):
         if text is None:
@@ -284,6 +349,14 @@ def load(conn, folders, table="motions", labels=None, label_pattern=None, target
         if len(pending) >= batch:
             flush()
     flush()
+    for _ in threads:
+        batches.put(None)
+    for t in threads:
+        t.join()
+    for c in connections[1:]:
+        c.close()
+    if failures:
+        raise failures[0]
     summary["seconds"] = time.monotonic() - started
     summary["frames"] = conn.execute(
         sql.SQL("SELECT coalesce(sum(motion_frame_count(features)), 0) FROM {t}").format(t=ident)).fetchone()[0]
@@ -299,11 +372,13 @@ def main():
     ap.add_argument("--fps", type=float, help="resample every clip to this frame rate")
     ap.add_argument("--amc-fps", type=float, default=120.0, help="frame rate of AMC files (default 120)")
     ap.add_argument("--batch", type=int, default=200)
+    ap.add_argument("--workers", type=int, default=1, help="connections inserting side by side (default 1: on 2 cores a second one slowed loading, bench/results/ingest.md)")
     ap.add_argument("--dsn", default=os.environ.get("PGM_DSN", ""))
     ap.add_argument("--fail-on-error", action="store_true", help="exit 1 when a file failed")
     args = ap.parse_args()
     with psycopg.connect(args.dsn, autocommit=True) as conn:
-        s = load(conn, args.folders, args.table, args.labels, args.label_pattern, args.fps, args.batch, args.amc_fps)
+        s = load(conn, args.folders, args.table, args.labels, args.label_pattern, args.fps, args.batch, args.amc_fps,
+                 args.workers)
     print(f"{s['files']} files: {s['loaded']} loaded, {s['already_loaded']} already loaded, "
           f"{len(s['failed'])} failed, in {s['seconds']:.1f} s "
           f"({s['loaded'] / max(s['seconds'], 1e-9):.1f} clips/s); table {args.table} holds {s['frames']} frames")

@@ -128,7 +128,7 @@ impl Asf {
                     l.split('#')
                         .next()
                         .unwrap_or("")
-                        .split_whitespace()
+                        .split_ascii_whitespace()
                         .collect::<Vec<_>>(),
                 )
             })
@@ -522,7 +522,7 @@ fn read_amc(asf: &Asf, chosen: &[usize; JOINT_COUNT], text: &str) -> Result<Vec<
             continue;
         }
         toks.clear();
-        toks.extend(raw.split_whitespace());
+        toks.extend(raw.split_ascii_whitespace());
         if toks.len() == 1 && toks[0].chars().all(|c| c.is_ascii_digit()) {
             if let Some(at) = current {
                 close(&mut pose, &row, &seen_in, frames, at)?;

@@ -50,7 +50,7 @@ type Lines<'a> = std::iter::Enumerate<std::str::Lines<'a>>;
 /// the file.
 struct Tokens<'a, 'l> {
     lines: &'l mut Lines<'a>,
-    current: std::str::SplitWhitespace<'a>,
+    current: std::str::SplitAsciiWhitespace<'a>,
     line: usize,
     /// The line number of `MOTION`, once it was reached.
     motion_at: Option<usize>,
@@ -60,7 +60,7 @@ impl<'a, 'l> Tokens<'a, 'l> {
     fn new(lines: &'l mut Lines<'a>) -> Self {
         Tokens {
             lines,
-            current: "".split_whitespace(),
+            current: "".split_ascii_whitespace(),
             line: 1,
             motion_at: None,
         }
@@ -80,7 +80,7 @@ impl<'a, 'l> Tokens<'a, 'l> {
                 self.motion_at = Some(i + 1);
                 return None;
             }
-            self.current = line.split_whitespace();
+            self.current = line.split_ascii_whitespace();
         }
     }
 
@@ -392,7 +392,7 @@ pub fn import(text: &str, joint_map: Option<&serde_json::Value>) -> Result<Clip>
         }
         values.clear();
         let mut got = 0usize;
-        for tok in line.split_whitespace() {
+        for tok in line.split_ascii_whitespace() {
             got += 1;
             if got <= channel_count {
                 values.push(parse_number(tok, i + 1, "channel value")?);
