@@ -14,7 +14,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results"
-METHODS = [("Cascade", "cascade (tree + trajectory)"), ("AllJoint", "weighted all-joint"),
+METHODS = [("Cascade", "cascade (tree + trajectory)"),
+           ("DefaultModel", "cascade, default-like model (every development clip but the queries)"),
+           ("AllJoint", "weighted all-joint"),
            ("PositionDtw", "DTW on positions"), ("Embedding", "32-frame embedding, L2")]
 
 
@@ -49,13 +51,13 @@ def main():
             q = {m: mean(f["quality"][key][m] for f in fs) for m in ("p_at_1", "p_at_10", "map")}
             summary[(split, key)] = q
             lines.append(f"| {split} | {label} | {q['p_at_1']:.3f} | {q['p_at_10']:.3f} | {q['map']:.3f} |")
-    lines += ["", "## Per fold", "", "| fold | queries x gallery | tree leaves | held-out accuracy | joints compared per candidate (of 16) | share the tree calls similar | mAP cascade | all-joint | DTW | embedding |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+    lines += ["", "## Per fold", "", "| fold | queries x gallery | tree leaves | held-out accuracy | joints compared per candidate (of 16) | share the tree calls similar | mAP cascade | default-like | all-joint | DTW | embedding |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for f in folds:
         q = f["quality"]
         lines.append(f"| {f['name']} | {f['queries']} x {f['gallery']} | {f['tree_leaves']} | {f['held_out_accuracy']:.3f} | "
                      f"{f['cascade_joint_comparisons']:.2f} | {f['cascade_accepted_share']:.3f} | {q['Cascade']['map']:.3f} | "
-                     f"{q['AllJoint']['map']:.3f} | {q.get('PositionDtw', {}).get('map', float('nan')):.3f} | {q['Embedding']['map']:.3f} |")
+                     f"{q.get('DefaultModel', {}).get('map', float('nan')):.3f} | {q['AllJoint']['map']:.3f} | {q.get('PositionDtw', {}).get('map', float('nan')):.3f} | {q['Embedding']['map']:.3f} |")
     lines += ["", "## Recall and precision of the set the tree calls similar, per class (the paper's Table 3)", "",
               "| fold | class | recall | precision |", "|---|---|---|---|"]
     for f in folds:
@@ -81,9 +83,9 @@ def main():
     (RESULTS / "retrieval.md").write_text("\n".join(lines))
 
     fig, ax = plt.subplots(figsize=(7, 3.5))
-    width = 0.2
+    width = 0.16
     for k, (key, label) in enumerate(METHODS):
-        xs = [i + (k - 1.5) * width for i in range(len(splits))]
+        xs = [i + (k - (len(METHODS) - 1) / 2) * width for i in range(len(splits))]
         ys = [summary.get((s, key), {}).get("map", 0) for s in splits]
         ax.bar(xs, ys, width, label=label)
     ax.set_xticks(range(len(splits)), splits)
@@ -98,6 +100,8 @@ def main():
     for ax, (name, by_n) in zip(axes[0], r["seconds_per_query"].items()):
         ns = sorted(by_n, key=int)
         for key, label in METHODS:
+            if key not in by_n[ns[0]]:
+                continue
             ax.plot([int(n) for n in ns], [by_n[n][key] * 1e3 for n in ns], marker="o", label=label)
         ax.set_xlabel("gallery clips N")
         ax.set_ylabel("ms per query")

@@ -9,6 +9,9 @@
 //! two, each actor in turn); Bandai-2 cross-style (queries in one style, gallery and training from
 //! the others; `--styles` picks which, default `normal`, the development data's README split). HDM05 is
 //! resampled from 120 to 30 fps first, for every method alike.
+//! `--default-model` adds the cascade under a model trained as the installed default is, with
+//! motion_retrain's defaults over every development clip of both sets but the fold's queries:
+//! how far a user who never retrains is from one who retrains on their own library.
 //! Writes `retrieval.json` (every number) into the output folder.
 
 use std::collections::BTreeMap;
@@ -141,6 +144,7 @@ fn average_precision(scores: &[(f64, bool)]) -> (f64, f64, f64) {
 #[derive(Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Debug, serde::Serialize)]
 enum Method {
     Cascade,
+    DefaultModel,
     AllJoint,
     PositionDtw,
     Embedding,
@@ -153,23 +157,31 @@ const ALL_METHODS: [Method; 4] = [
     Method::Embedding,
 ];
 
-/// The methods of this run (`--skip-dtw` leaves the slowest out, for tuning runs only).
+/// The methods of this run (`--skip-dtw` leaves the slowest out, for tuning runs only;
+/// `--default-model` adds the cascade under a default-like model).
 fn methods() -> Vec<Method> {
-    if std::env::args().any(|a| a == "--skip-dtw") {
-        ALL_METHODS
-            .iter()
-            .copied()
-            .filter(|m| *m != Method::PositionDtw)
-            .collect()
-    } else {
-        ALL_METHODS.to_vec()
+    let skip_dtw = std::env::args().any(|a| a == "--skip-dtw");
+    let mut out: Vec<Method> = ALL_METHODS
+        .iter()
+        .copied()
+        .filter(|m| !(skip_dtw && *m == Method::PositionDtw))
+        .collect();
+    if default_model_wanted() {
+        out.insert(1, Method::DefaultModel);
     }
+    out
+}
+
+fn default_model_wanted() -> bool {
+    std::env::args().any(|a| a == "--default-model")
 }
 
 struct Fold<'a> {
     queries: Vec<&'a Clip>,
     gallery: Vec<&'a Clip>,
     model: Model,
+    /// With `--default-model`: trained on every development clip but the queries.
+    default_model: Option<Model>,
     weights: [f64; 16],
 }
 
@@ -177,6 +189,10 @@ fn score(method: Method, fold: &Fold, q: &Clip, g: &Clip) -> f64 {
     match method {
         Method::Cascade => {
             pg_motion::method::cascade::score(&fold.model, &q.view, &g.view).unwrap()
+        }
+        Method::DefaultModel => {
+            let model = fold.default_model.as_ref().expect("--default-model");
+            pg_motion::method::cascade::score(model, &q.view, &g.view).unwrap()
         }
         Method::AllJoint => all_joint_distance(&fold.weights, &q.view, &g.view),
         Method::PositionDtw => position_dtw(&q.positions, &g.positions),
@@ -461,18 +477,24 @@ fn main() {
     let started = Instant::now();
     let mut folds_out = Vec::new();
     let mut timings = BTreeMap::new();
-    for set in &sets {
-        let t = Instant::now();
-        let clips = if set == "hdm05" {
-            load_hdm05(&data.join("hdm05"))
-        } else {
-            load_bandai(&data.join("bandai2"))
-        };
-        eprintln!(
-            "{set}: {} clips loaded in {:.1} s",
-            clips.len(),
-            t.elapsed().as_secs_f64()
-        );
+    let loaded: Vec<(String, Vec<Clip>)> = sets
+        .iter()
+        .map(|set| {
+            let t = Instant::now();
+            let clips = if set == "hdm05" {
+                load_hdm05(&data.join("hdm05"))
+            } else {
+                load_bandai(&data.join("bandai2"))
+            };
+            eprintln!(
+                "{set}: {} clips loaded in {:.1} s",
+                clips.len(),
+                t.elapsed().as_secs_f64()
+            );
+            (set.clone(), clips)
+        })
+        .collect();
+    for (set, clips) in &loaded {
         let groups: Vec<String> = if set == "hdm05" {
             vec!["bd".into(), "bk".into(), "dg".into()]
         } else {
@@ -486,20 +508,32 @@ fn main() {
             let trained = train(&views, &labels_of(&gallery), &params).unwrap();
             let train_seconds = t.elapsed().as_secs_f64();
             let weights = trained.model.joint_weights();
+            let default_model = default_model_wanted().then(|| {
+                // Both sets, as the installed default is trained, but this fold's queries.
+                let rest: Vec<&Clip> = loaded
+                    .iter()
+                    .flat_map(|(other, cs)| {
+                        cs.iter().filter(move |c| other != set || &c.group != group)
+                    })
+                    .collect();
+                let views: Vec<FeaturesView> = rest.iter().map(|c| c.view.clone()).collect();
+                train(&views, &labels_of(&rest), &params).unwrap().model
+            });
             let fold = Fold {
                 queries,
                 gallery,
                 model: trained.model.clone(),
+                default_model,
                 weights,
             };
             let name = format!("{set}:{group}");
             let r = run_fold(&name, &fold, threads, train_seconds, &trained);
             eprintln!(
-                "{name}: {} x {}; tree {} leaves ({:.1} s, held-out {:.3}); recall {:.3} precision {:.3}; mAP cascade {:.3} all-joint {:.3} dtw {:.3} embedding {:.3}; comparisons {:.2}, accepted {:.3}",
+                "{name}: {} x {}; tree {} leaves ({:.1} s, held-out {:.3}); recall {:.3} precision {:.3}; mAP cascade {:.3} default model {:.3} all-joint {:.3} dtw {:.3} embedding {:.3}; comparisons {:.2}, accepted {:.3}",
                 r.queries, r.gallery, r.tree_leaves, train_seconds, r.held_out_accuracy,
                 r.accepted_recall.values().sum::<f64>() / r.accepted_recall.len() as f64,
                 r.accepted_precision.values().sum::<f64>() / r.accepted_precision.len() as f64,
-                r.quality["Cascade"].map, r.quality["AllJoint"].map, r.quality.get("PositionDtw").map(|q| q.map).unwrap_or(f64::NAN), r.quality["Embedding"].map,
+                r.quality["Cascade"].map, r.quality.get("DefaultModel").map(|q| q.map).unwrap_or(f64::NAN), r.quality["AllJoint"].map, r.quality.get("PositionDtw").map(|q| q.map).unwrap_or(f64::NAN), r.quality["Embedding"].map,
                 r.cascade_joint_comparisons, r.cascade_accepted_share
             );
             if group == &groups[0] {

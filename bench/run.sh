@@ -10,7 +10,7 @@ cd "$PGM_REPO"
 "$PGM_REPO/tools/setup.sh"
 "$PGM_VENV/bin/pip" install -q --disable-pip-version-check -r bench/requirements.txt
 "$PGM_VENV/bin/python" bench/ingest.py
-cargo run --release --no-default-features --example retrieval -- --out bench/results
+cargo run --release --no-default-features --example retrieval -- --default-model --out bench/results
 DATA="${PGM_SHARED_DATA:-$PGM_REPO/../shared/data}"
 "$PGM_VENV/bin/python" tools/load_motions.py "$DATA/bandai2" "$DATA/hdm05" \
   --labels "$DATA/bandai2/clips.tsv" --labels "$DATA/hdm05/clips.tsv" --fps 30

@@ -67,7 +67,8 @@ fn plain_decimal(tok: &[u8]) -> Option<f64> {
         b'+' => (false, &tok[1..]),
         _ => (false, tok),
     };
-    let (mut mantissa, mut count, mut fraction, mut seen_point, mut any) = (0u64, 0usize, 0usize, false, false);
+    let (mut mantissa, mut count, mut fraction, mut seen_point, mut any) =
+        (0u64, 0usize, 0usize, false, false);
     for &b in digits {
         match b {
             b'0'..=b'9' => {
@@ -173,10 +174,15 @@ mod number_tests {
             }
         }
         assert!(taken > 150_000, "{taken}");
-        for odd in ["", "-", ".", "+.", "1e5", "1.2.3", "--1", "0x10", "inf", "NaN", "1 ", "١"] {
+        for odd in [
+            "", "-", ".", "+.", "1e5", "1.2.3", "--1", "0x10", "inf", "NaN", "1 ", "١",
+        ] {
             assert_eq!(plain_decimal(odd.as_bytes()), None, "{odd}");
         }
-        assert_eq!(plain_decimal(b"-0").map(f64::to_bits), Some((-0.0f64).to_bits()));
+        assert_eq!(
+            plain_decimal(b"-0").map(f64::to_bits),
+            Some((-0.0f64).to_bits())
+        );
         assert_eq!(plain_decimal(b"0.1"), Some(0.1));
         assert_eq!(plain_decimal(b"1234567890.12345"), Some(1234567890.12345));
         assert_eq!(plain_decimal(b"12345678901234567"), None);
