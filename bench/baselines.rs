@@ -5,7 +5,7 @@
 //! - a fixed-length embedding of the same positions (resampled to 32 frames, flattened), compared
 //!   by L2, what a pgvector user would do.
 
-use pg_motion::method::body_frame::{body_scale, Positions};
+use pg_motion::method::body_frame::{body_frames, body_scale, Positions};
 use pg_motion::method::joint_distance::BAND_FRACTION;
 use pg_motion::method::trajectory::{normalised_positions, resample_rows, SAMPLE_WIDTH};
 
@@ -15,7 +15,8 @@ pub const EMBEDDING_FRAMES: usize = 32;
 /// Body-normalised positions of a clip, `frames x 51` (16 joints and the root).
 pub fn positions_for_dtw(values: &[f32]) -> Vec<f32> {
     let p = Positions::new(values);
-    normalised_positions(&p, body_scale(&p))
+    let scale = body_scale(&p);
+    normalised_positions(&p, &body_frames(&p, scale), scale)
 }
 
 /// The fixed-length embedding: 32 frames x 51 coordinates.

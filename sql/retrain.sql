@@ -133,11 +133,66 @@ BEGIN
         new_id, tree->>'motions', tree->>'classes',
         round((tree->>'held_out_accuracy')::numeric, 3), tree->>'tree_leaves', tree->>'tree_nodes',
         array_to_string(ARRAY(SELECT jsonb_array_elements_text(tree->'joint_order')), ' > '),
-        round(extract(epoch FROM clock_timestamp() - started)::numeric, 2);
+        round(extract(epoch FROM clock_timestamp() - started)::numeric, 2)
+        USING HINT = 'Retrain when the library gains performers, rigs, frame rates or classes the model was not trained on; motion_model_fit tells how well the active model fits a labelled table.';
 END
 $$;
 COMMENT ON PROCEDURE motion_retrain(regclass, name, name, integer, integer, integer, integer, double precision, double precision, bigint, boolean) IS
     'Learns a new LSID3 tree (r = 0 is ID3) from balanced same-class / different-class pairs of the labelled rows, stores it in motion.models and, unless activate => false, makes it the one <~> uses, in one transaction. Parameters left NULL take their defaults (r 2, pairs 4000, min_leaf 40, max_depth 6, accept_share 0.2, threshold_slack 1.1, seed 1). Reports accuracy on held-out pairs, tree size, joint order and time with a NOTICE.';
+
+CREATE FUNCTION motion_model_fit(
+    source regclass,
+    features_column name,
+    label_column name,
+    queries integer DEFAULT 200
+) RETURNS TABLE (
+    model_id integer,
+    labelled_rows bigint,
+    classes bigint,
+    queries_used bigint,
+    precision_at_10 double precision,
+    same_class_accepted double precision,
+    other_class_rejected double precision
+) STABLE PARALLEL RESTRICTED LANGUAGE plpgsql SET search_path = pg_catalog, @extschema@, pg_temp
+AS $function$
+BEGIN
+    IF queries IS NULL OR queries NOT BETWEEN 1 AND 100000 THEN
+        RAISE EXCEPTION 'motion_model_fit: queries must be from 1 to 100000, not %', coalesce(queries::text, 'NULL')
+            USING ERRCODE = 'invalid_parameter_value';
+    END IF;
+    model_id := (SELECT m.model_id FROM motion.models m WHERE m.is_active);
+    EXECUTE format('SELECT count(*), count(DISTINCT %2$I) FROM %3$s WHERE %1$I IS NOT NULL AND %2$I IS NOT NULL',
+                   features_column, label_column, source)
+        INTO labelled_rows, classes;
+    -- The queries: a fixed sample of the labelled rows (by content, so the same rows give the same
+    -- figures); each is compared with every other labelled row.
+    EXECUTE format($q$
+        WITH q AS (
+            SELECT ctid AS row_at, %1$I AS f, %2$I::text AS l FROM %3$s
+            WHERE %1$I IS NOT NULL AND %2$I IS NOT NULL
+            ORDER BY md5(@extschema@.motion_features_send(%1$I)), ctid LIMIT $1)
+        SELECT count(*), avg(top.share),
+               sum(pairs.same_accepted)::float8 / nullif(sum(pairs.same), 0),
+               sum(pairs.other_rejected)::float8 / nullif(sum(pairs.other), 0)
+        FROM q,
+        LATERAL (SELECT avg((x.l = q.l)::int) AS share FROM (
+            SELECT s.%2$I::text AS l FROM %3$s s
+            WHERE s.ctid <> q.row_at AND s.%1$I IS NOT NULL AND s.%2$I IS NOT NULL
+            ORDER BY s.%1$I OPERATOR(@extschema@.<~>) q.f LIMIT 10) x) top,
+        LATERAL (SELECT
+            count(*) FILTER (WHERE same) AS same,
+            count(*) FILTER (WHERE same AND d < 1) AS same_accepted,
+            count(*) FILTER (WHERE NOT same) AS other,
+            count(*) FILTER (WHERE NOT same AND d >= 1) AS other_rejected
+          FROM (SELECT s.%2$I::text = q.l AS same, s.%1$I OPERATOR(@extschema@.<~>) q.f AS d FROM %3$s s
+                WHERE s.ctid <> q.row_at AND s.%1$I IS NOT NULL AND s.%2$I IS NOT NULL) y) pairs
+        $q$, features_column, label_column, source)
+        INTO queries_used, precision_at_10, same_class_accepted, other_class_rejected USING queries;
+    RETURN NEXT;
+END
+$function$;
+COMMENT ON FUNCTION motion_model_fit(regclass, name, name, integer) IS
+    'How well the active model fits a table''s labelled rows: for a fixed sample of up to queries rows (default 200), the share of its 10 nearest other rows under <~> that have its label (precision_at_10), and over its pairs with every other labelled row the share of same-label pairs the tree accepts (score below 1) and of other-label pairs it rejects. Costs queries x rows comparisons. Compare the figures before and after CALL motion_retrain(..., activate => false) and motion.activate_model.';
 
 -- Training and writing models is for the roles that own the model tables: the extension's owner
 -- grants it to others (README, "Security").

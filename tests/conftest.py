@@ -8,6 +8,7 @@ import pathlib
 import sys
 
 import psycopg
+from psycopg.types.json import Jsonb
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
@@ -35,6 +36,17 @@ def restore_default_model(conn):
     """Forgets the models a test trained and makes the default one active again."""
     conn.execute("DELETE FROM motion.models WHERE model_id > 1")
     conn.execute("SELECT motion.activate_model(1)")
+
+
+def store_rejecting_model(conn, table, min_leaf):
+    """Trains a tree on `table`'s labelled rows, makes every leaf call its pairs dissimilar, and
+    stores it as the active model: a model that rejects every pair."""
+    tree = conn.execute("SELECT motion.train_model(array_agg(features ORDER BY id), array_agg(label ORDER BY id),"
+                        f" 2, 400, {int(min_leaf)}, 4, 0.2, 1.1, 5) FROM {table}").fetchone()[0]
+    for node in tree["nodes"]:
+        if node["joint"] is None:
+            node["calls_similar"] = False
+    conn.execute("SELECT motion.store_model(%s, 'every leaf rejects', '{}', true)", (Jsonb(tree),))
 
 
 def _admin():

@@ -8,7 +8,7 @@ import subprocess
 import psycopg
 import pytest
 
-from conftest import ROOT, load_generated, restore_default_model
+from conftest import ROOT, load_generated, restore_default_model, store_rejecting_model
 
 K = 10
 
@@ -158,12 +158,7 @@ def test_answers_stay_exact_when_the_tree_rejects_the_matches(conn, library):
     # A tree learnt on the library, then made to reject every pair: every leaf calls its pairs
     # dissimilar. The answers are then rejected pairs, ranked by how sure their leaf is and how far
     # their joints are, which the index's trajectory bound knows nothing of.
-    tree = conn.execute("SELECT motion.train_model(array_agg(features ORDER BY id), array_agg(label ORDER BY id),"
-                        " 2, 400, 10, 4, 0.2, 1.1, 5) FROM idx").fetchone()[0]
-    for node in tree["nodes"]:
-        if node["joint"] is None:
-            node["calls_similar"] = False
-    conn.execute("SELECT motion.store_model(%s, 'every leaf rejects', '{}', true)", (psycopg.types.json.Jsonb(tree),))
+    store_rejecting_model(conn, "idx", min_leaf=10)
     qids = new_queries(conn, 30)
     answers = [nearest(conn, qid, True, source="idx_new") for qid in qids]
     assert len(qids) >= 15 and all(len(rows) == K and all(d >= 1 for _, d in rows) for rows in answers)

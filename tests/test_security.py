@@ -361,7 +361,8 @@ BAD_CALLS = [
     ("SELECT motion_features(array_fill(0.5::real, ARRAY[3, 17, 3]), 30)", "22023"),
     ("SELECT motion_features(ARRAY[[1, NULL]]::real[], 30)", "22004"),
     ("SELECT motion_features(array_fill(0::real, ARRAY[100001, 51]), 30)", "54000"),
-    ("SELECT motion_resample(array_fill(0::real, ARRAY[50000, 51]), 30, 90)", "54000"),
+    # Resampled past the most frames a take may have (1,000,000).
+    ("SELECT motion_resample(array_fill(0::real, ARRAY[50000, 51]), 30, 900)", "54000"),
     ("SELECT motion_resample(joints, 30, -1) FROM sec", "22023"),
     ("SELECT motion_joints_from_amc('', '', 120)", "22P02"),
     ("SELECT motion_joints_from_bvh('HIERARCHY', '[1, 2]')", "22023"),

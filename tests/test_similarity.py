@@ -10,7 +10,7 @@ import threading
 import psycopg
 import pytest
 
-from conftest import load_generated, restore_default_model, sqlstate_of
+from conftest import load_generated, restore_default_model, sqlstate_of, store_rejecting_model
 
 
 @pytest.fixture(scope="module")
@@ -288,3 +288,27 @@ def test_a_retrain_beside_a_stream_of_queries_gives_no_error_and_no_mixed_result
         t.join()
     assert not errors, errors
     assert results >= 5
+
+
+def test_model_fit_reports_how_well_the_active_model_ranks_a_labelled_table(conn, motions):
+    restore_default_model(conn)
+    fit = lambda *extra: conn.execute(
+        "SELECT * FROM motion_model_fit('sim', 'features', 'label'" + "".join(", " + e for e in extra) + ")").fetchone()
+    model, rows, classes, used, p10, same, other = fit()
+    assert (model, rows, classes, used) == (1, 36, 6, 36)
+    assert 0 <= p10 <= 1 and 0 <= same <= 1 and 0 <= other <= 1
+    assert fit("queries => 5")[3] == 5 and fit("queries => 5") == fit("queries => 5"), "a fixed sample"
+    # A model trained on this table fits it at least as well as the default does; the retrain's
+    # NOTICE says when to retrain and points here.
+    hints = []
+    conn.add_notice_handler(lambda d: hints.append(d.message_hint or ""))
+    retrain(conn, "pairs => 600", "min_leaf => 5")
+    assert any("motion_model_fit" in h and "performers" in h for h in hints)
+    assert fit()[4] >= p10 - 0.05
+    # A tree that rejects every pair accepts no match and rejects every other pair.
+    store_rejecting_model(conn, "sim", min_leaf=5)
+    assert fit()[5:] == (0.0, 1.0)
+    restore_default_model(conn)
+    assert sqlstate_of(conn, "SELECT * FROM motion_model_fit('sim', 'features', 'label', 0)")[0] == "22023"
+    assert sqlstate_of(conn, "SELECT * FROM motion_model_fit('sim', 'features', 'no_such_column')")[0] == "42703"
+    assert sqlstate_of(conn, "SELECT * FROM motion_model_fit('no_such_table', 'features', 'label')")[0] == "42P01"

@@ -1,10 +1,11 @@
 //! Changing a clip's frame rate by linear interpolation between neighbouring frames.
 
 use crate::error::{MotionError, Result};
-use crate::method::features::{check_fps, check_frame_count};
+use crate::method::features::{check_fps, check_frame_count, Recorded};
 
-/// Resamples `frames x width` values from `from_fps` to `to_fps`. The clip keeps its duration:
-/// output frame `k` is at time `k / to_fps`, for every such time within the input.
+/// Resamples `frames x width` values from `from_fps` to `to_fps`. The recording (a clip or a take)
+/// keeps its duration: output frame `k` is at time `k / to_fps`, for every such time within the
+/// input.
 pub fn resample(values: &[f32], width: usize, from_fps: f32, to_fps: f32) -> Result<Vec<f32>> {
     check_fps(from_fps)?;
     check_fps(to_fps)?;
@@ -12,11 +13,11 @@ pub fn resample(values: &[f32], width: usize, from_fps: f32, to_fps: f32) -> Res
         return Err(MotionError::invalid("values do not fill whole frames"));
     }
     let n = values.len() / width;
-    check_frame_count(n)?;
+    check_frame_count(n, Recorded::Take)?;
     let duration = (n - 1) as f64 / from_fps as f64;
     // A hair of tolerance so that 30 -> 120 -> 30 gives back every frame.
     let out_frames = (duration * to_fps as f64 + 1e-6).floor() as usize + 1;
-    check_frame_count(out_frames)?;
+    check_frame_count(out_frames, Recorded::Take)?;
     let mut out = Vec::with_capacity(out_frames * width);
     for k in 0..out_frames {
         crate::interrupt::check_every(k);

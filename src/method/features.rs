@@ -2,22 +2,31 @@
 //! properties") computes from a clip, plus the compact trajectory of "Re-ranking". Its stored
 //! form is `format`'s.
 
-use super::body_frame::{body_scale, Positions};
+use std::borrow::Cow;
+
+use super::body_frame::{body_frames, body_scale, BodyFrame, Positions};
 use super::format::{
-    decode_runs, encode_runs, invalid, joint_values, Header, CODE_SAMPLES, CODE_SAMPLES_AT,
-    NOISE_AT, RUNS_AT, SPEED_AT, TRAJECTORY_AT, TRAJECTORY_SAMPLES,
+    decode_runs, encode_runs, invalid, joint_values, write_runs, Header, CODE_SAMPLES,
+    CODE_SAMPLES_AT, NOISE_AT, RUNS_AT, SPEED_AT, TRAJECTORY_AT, TRAJECTORY_SAMPLES,
 };
 use super::relations::{space_codes, RuleScales, SPACE_COUNT};
-use super::runs::{cleaned_codes, noise_fraction, noise_min_frames, transformation_speed};
+use super::runs::{
+    cleaned_runs, noise_fraction_of_runs, noise_min_frames, runs, sample_frames, sample_runs,
+    transformation_speed, Run, RunIndex,
+};
 use super::skeleton::{CODED_JOINT_COUNT, VALUES_PER_FRAME};
-use super::trajectory::{compact_trajectory, SAMPLE_WIDTH};
+use super::trajectory::{compact_trajectory, FrameSums, SAMPLE_WIDTH};
 use crate::error::{ErrorKind, MotionError, Result};
 
 /// Fewest frames a clip may have: the speed relation and runs need two.
 pub const MIN_FRAMES: usize = 2;
 /// Most frames a clip may have: 100,000 frames is 55 minutes at 30 fps or 14 at 120 fps, and keeps
-/// one value under 2 MB. Longer takes should be cut into clips before retrieval anyway.
+/// one value under 2 MB. Longer recordings are takes, searched by their segments.
 pub const MAX_FRAMES: usize = 100_000;
+/// Most frames a take may have: 1,000,000 frames is 9.3 hours at 30 fps or 2.3 at 120 fps; its
+/// joint array is 204 MB, a fifth of the 1 GB any Postgres value may have, and coding it needs
+/// about as much again.
+pub const MAX_TAKE_FRAMES: usize = 1_000_000;
 /// Highest frame rate accepted: mocap systems record at up to a few hundred Hz.
 pub const MAX_FPS: f32 = 10_000.0;
 /// The optional parameters of `motion_features(...)`.
@@ -65,7 +74,7 @@ impl FeatureParams {
 
 /// Checks the dimensions of a joint array: `[frames][17][3]` or `[frames][51]`.
 /// Returns the number of frames.
-pub fn frames_of_shape(dims: &[i32]) -> Result<usize> {
+pub fn frames_of_shape(dims: &[i32], kind: Recorded) -> Result<usize> {
     let shape = || {
         dims.iter()
             .map(|d| d.to_string())
@@ -89,22 +98,56 @@ pub fn frames_of_shape(dims: &[i32]) -> Result<usize> {
             ))
         }
     };
-    check_frame_count(frames)?;
+    check_frame_count(frames, kind)?;
     Ok(frames)
 }
 
-pub fn check_frame_count(frames: usize) -> Result<()> {
+/// What a recording is, which bounds its length: a clip (one `motion_features` value) or a take
+/// (cut into segments).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Recorded {
+    Clip,
+    Take,
+}
+
+impl Recorded {
+    pub fn max_frames(self) -> usize {
+        match self {
+            Recorded::Clip => MAX_FRAMES,
+            Recorded::Take => MAX_TAKE_FRAMES,
+        }
+    }
+}
+
+/// Checks a recording's frame count: at least `MIN_FRAMES`, at most its kind's maximum.
+pub fn check_frame_count(frames: usize, kind: Recorded) -> Result<()> {
+    let max_frames = kind.max_frames();
     if frames < MIN_FRAMES {
+        let what = if kind == Recorded::Clip {
+            "clip"
+        } else {
+            "take"
+        };
         return Err(MotionError::invalid(format!(
-            "a clip needs at least {MIN_FRAMES} frames, this one has {frames}"
+            "a {what} needs at least {MIN_FRAMES} frames, this one has {frames}"
         )));
     }
-    if frames > MAX_FRAMES {
+    if frames > max_frames {
+        let (what, hint) = match kind {
+            Recorded::Clip => (
+                "clip",
+                "Store long recordings as takes and search them with motion_segments and motion_search.",
+            ),
+            Recorded::Take => (
+                "take",
+                "Cut the recording into takes that overlap by the longest window.",
+            ),
+        };
         return Err(MotionError::new(
             ErrorKind::TooLarge,
-            format!("a clip may have at most {MAX_FRAMES} frames, this one has {frames}"),
+            format!("a {what} may have at most {max_frames} frames, this one has {frames}"),
         )
-        .with_hint("Cut long takes into clips."));
+        .with_hint(hint));
     }
     Ok(())
 }
@@ -165,44 +208,8 @@ pub struct MotionFeatures {
 impl MotionFeatures {
     /// Features of a clip given as flat world positions, `frames x 17 x 3`, Y up.
     pub fn compute(values: &[f32], fps: f32, params: FeatureParams) -> Result<Self> {
-        if !values.len().is_multiple_of(VALUES_PER_FRAME) {
-            return Err(MotionError::invalid(format!(
-                "joint array has {} values, not a multiple of {VALUES_PER_FRAME} (17 joints x 3)",
-                values.len()
-            )));
-        }
-        check_frame_count(values.len() / VALUES_PER_FRAME)?;
-        check_fps(fps)?;
-        params.validate()?;
-        check_finite(values)?;
-        let positions = Positions::new(values);
-        let frames = positions.frames();
-        let scale = body_scale(&positions);
-        if !(scale.is_finite() && scale > 0.0) {
-            return Err(MotionError::invalid(
-                "the legs have no length (hip, knee and ankle coincide): cannot scale the body",
-            ));
-        }
-        let scales = RuleScales {
-            lambda_scale: params.lambda_scale as f64,
-            speed_threshold_scale: params.speed_threshold_scale as f64,
-        };
-        let codes = space_codes(&positions, fps as f64, scale, scales);
-        let min_frames = noise_min_frames(frames, fps as f64, params.noise_epsilon as f64);
-        let mut value = MotionFeatures {
-            frames: frames as u32,
-            fps,
-            body_scale: scale as f32,
-            params,
-            noise_min_frames: min_frames,
-            speed: [0.0; CODED_JOINT_COUNT],
-            noise: [0.0; CODED_JOINT_COUNT],
-            codes,
-            code_samples: Vec::new(),
-            trajectory: compact_trajectory(&positions, scale, TRAJECTORY_SAMPLES),
-        };
-        value.derive();
-        Ok(value)
+        let recording = Recording::new(values, fps, params, Recorded::Clip)?;
+        Ok(recording.span(0, recording.frames()))
     }
 
     /// The codes of one coded joint (slot 0..16).
@@ -225,12 +232,11 @@ impl MotionFeatures {
         let mut speed = [0.0f32; CODED_JOINT_COUNT];
         let mut noise = [0.0f32; CODED_JOINT_COUNT];
         let mut samples = Vec::with_capacity(CODED_JOINT_COUNT * CODE_SAMPLES);
+        let n = self.frames as usize;
+        let picks = sample_frames(n, CODE_SAMPLES);
         for slot in 0..CODED_JOINT_COUNT {
-            let codes = self.joint_codes(slot);
-            let cleaned = cleaned_codes(codes, self.noise_min_frames);
-            speed[slot] = transformation_speed(&cleaned, self.fps as f64) as f32;
-            noise[slot] = noise_fraction(codes, self.noise_min_frames) as f32;
-            samples.extend(sample_codes(&cleaned, CODE_SAMPLES));
+            let all = runs(self.joint_codes(slot), self.noise_min_frames);
+            (speed[slot], noise[slot]) = joint_properties(&all, n, self.fps, &picks, &mut samples);
         }
         (speed, noise, samples)
     }
@@ -252,7 +258,12 @@ impl MotionFeatures {
 
     /// The stored bytes (without the varlena header), in `format`'s layout.
     pub fn encode(&self) -> Vec<u8> {
-        let mut out = Vec::with_capacity(RUNS_AT + self.codes.len());
+        self.encode_with(|slot, out| encode_runs(self.joint_codes(slot), out))
+    }
+
+    /// The stored bytes, each joint's runs written by `runs(slot, out)`.
+    fn encode_with(&self, mut runs: impl FnMut(usize, &mut Vec<u8>)) -> Vec<u8> {
+        let mut out = Vec::with_capacity(RUNS_AT + 4 * self.frames as usize);
         self.header().write(&mut out);
         for v in self.speed.iter().chain(self.noise.iter()) {
             out.extend_from_slice(&v.to_le_bytes());
@@ -260,7 +271,7 @@ impl MotionFeatures {
         out.extend_from_slice(&self.code_samples);
         out.extend(self.trajectory.iter().map(|&v| v as u8));
         for slot in 0..CODED_JOINT_COUNT {
-            encode_runs(self.joint_codes(slot), &mut out);
+            runs(slot, &mut out);
         }
         out
     }
@@ -322,7 +333,7 @@ impl MotionFeatures {
     pub fn validate(&self, kind: ErrorKind) -> Result<()> {
         let bad =
             |why: String| MotionError::new(kind, format!("invalid motion_features value: {why}"));
-        check_frame_count(self.frames as usize).map_err(|e| bad(e.message))?;
+        check_frame_count(self.frames as usize, Recorded::Clip).map_err(|e| bad(e.message))?;
         check_fps(self.fps).map_err(|e| bad(e.message))?;
         self.params.validate().map_err(|e| bad(e.message))?;
         if !(self.body_scale.is_finite() && self.body_scale > 0.0) {
@@ -379,16 +390,154 @@ impl MotionFeatures {
     }
 }
 
-/// `samples` codes picked over normalised time from a sequence (nearest frame: codes are
-/// categories, not numbers to interpolate).
-pub fn sample_codes(codes: &[u8], samples: usize) -> impl Iterator<Item = u8> + '_ {
-    let n = codes.len();
-    (0..samples).map(move |k| {
-        let t = if samples > 1 {
-            (k as f64 * (n - 1) as f64 / (samples - 1) as f64).round() as usize
-        } else {
-            0
+/// A recording whose frames have been coded once, so that the features of any span of it cost
+/// little more than copying its codes: a clip (`MotionFeatures::compute`, one span, the whole) or
+/// a long take (`segments`, many overlapping spans). A span's features are those of the span's
+/// own frames, except that the body scale is the recording's and the speed of the span's first and
+/// last two frames sees the frames beyond them.
+pub struct Recording<'a> {
+    values: Cow<'a, [f32]>,
+    fps: f32,
+    params: FeatureParams,
+    scale: f64,
+    axes: Vec<BodyFrame>,
+    /// Joint-major: `codes[slot * frames + t]`.
+    codes: Vec<u8>,
+    /// Each joint's runs, for the runs of a span.
+    runs: Vec<RunIndex>,
+    /// For the body frame of a span.
+    sums: FrameSums,
+}
+
+impl<'a> Recording<'a> {
+    /// Checks and codes flat world positions, `frames x 17 x 3`, Y up.
+    pub fn new(
+        values: impl Into<Cow<'a, [f32]>>,
+        fps: f32,
+        params: FeatureParams,
+        kind: Recorded,
+    ) -> Result<Self> {
+        let values = values.into();
+        if !values.len().is_multiple_of(VALUES_PER_FRAME) {
+            return Err(MotionError::invalid(format!(
+                "joint array has {} values, not a multiple of {VALUES_PER_FRAME} (17 joints x 3)",
+                values.len()
+            )));
+        }
+        check_frame_count(values.len() / VALUES_PER_FRAME, kind)?;
+        check_fps(fps)?;
+        params.validate()?;
+        check_finite(&values)?;
+        let positions = Positions::new(&values);
+        let scale = body_scale(&positions);
+        if !(scale.is_finite() && scale > 0.0) {
+            return Err(MotionError::invalid(
+                "the legs have no length (hip, knee and ankle coincide): cannot scale the body",
+            ));
+        }
+        let scales = RuleScales {
+            lambda_scale: params.lambda_scale as f64,
+            speed_threshold_scale: params.speed_threshold_scale as f64,
         };
-        codes[t.min(n - 1)]
-    })
+        let axes = body_frames(&positions, scale);
+        let codes = space_codes(&positions, &axes, fps as f64, scale, scales);
+        let n = axes.len();
+        let runs = (0..CODED_JOINT_COUNT)
+            .map(|slot| RunIndex::new(&codes[slot * n..(slot + 1) * n]))
+            .collect();
+        let sums = FrameSums::new(&axes);
+        Ok(Recording {
+            sums,
+            values,
+            fps,
+            params,
+            scale,
+            axes,
+            codes,
+            runs,
+        })
+    }
+
+    pub fn frames(&self) -> usize {
+        self.axes.len()
+    }
+
+    pub fn fps(&self) -> f32 {
+        self.fps
+    }
+
+    /// The features of frames `start..end` (`start < end <= frames()`, at least `MIN_FRAMES`).
+    pub fn span(&self, start: usize, end: usize) -> MotionFeatures {
+        let (mut value, _) = self.span_parts(start, end);
+        let n = self.frames();
+        value.codes.reserve_exact(CODED_JOINT_COUNT * (end - start));
+        for slot in 0..CODED_JOINT_COUNT {
+            value
+                .codes
+                .extend_from_slice(&self.codes[slot * n + start..slot * n + end]);
+        }
+        value
+    }
+
+    /// `span(start, end).encode()`, written from the span's runs without copying its codes.
+    pub fn span_encoded(&self, start: usize, end: usize) -> Vec<u8> {
+        let (value, runs) = self.span_parts(start, end);
+        value.encode_with(|slot, out| write_runs(&runs[slot], out))
+    }
+
+    /// The span's value without its codes, and each joint's runs (noise flagged).
+    fn span_parts(&self, start: usize, end: usize) -> (MotionFeatures, Vec<Vec<Run>>) {
+        debug_assert!(start + MIN_FRAMES <= end && end <= self.frames());
+        let len = end - start;
+        let positions =
+            Positions::new(&self.values[start * VALUES_PER_FRAME..end * VALUES_PER_FRAME]);
+        let min_frames = noise_min_frames(len, self.fps as f64, self.params.noise_epsilon as f64);
+        // What `derive` gives, from the span's runs rather than its codes.
+        let picks = sample_frames(len, CODE_SAMPLES);
+        let mut speed = [0.0; CODED_JOINT_COUNT];
+        let mut noise = [0.0; CODED_JOINT_COUNT];
+        let mut code_samples = Vec::with_capacity(CODED_JOINT_COUNT * CODE_SAMPLES);
+        let mut runs = Vec::with_capacity(CODED_JOINT_COUNT);
+        for slot in 0..CODED_JOINT_COUNT {
+            let all = self.runs[slot].span(start, end, min_frames);
+            (speed[slot], noise[slot]) =
+                joint_properties(&all, len, self.fps, &picks, &mut code_samples);
+            runs.push(all);
+        }
+        let value = MotionFeatures {
+            frames: len as u32,
+            fps: self.fps,
+            body_scale: self.scale as f32,
+            params: self.params,
+            noise_min_frames: min_frames,
+            speed,
+            noise,
+            codes: Vec::new(),
+            code_samples,
+            trajectory: compact_trajectory(
+                &positions,
+                &self.sums.clip_frame(&self.axes, start, end),
+                self.scale,
+                TRAJECTORY_SAMPLES,
+            ),
+        };
+        (value, runs)
+    }
+}
+
+/// Speed and noise fraction of one joint from its runs (noise flagged) over `frames` frames; its
+/// codes at frames `picks` (`sample_frames`) go to `samples`.
+fn joint_properties(
+    all: &[Run],
+    frames: usize,
+    fps: f32,
+    picks: &[usize],
+    samples: &mut Vec<u8>,
+) -> (f32, f32) {
+    let cleaned = cleaned_runs(all);
+    samples.extend(sample_runs(&cleaned, picks));
+    (
+        transformation_speed(&cleaned, frames, fps as f64) as f32,
+        noise_fraction_of_runs(all, frames) as f32,
+    )
 }

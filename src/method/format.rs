@@ -182,7 +182,12 @@ pub fn joint_values(bytes: &[u8], at: usize) -> [f32; CODED_JOINT_COUNT] {
 /// frames; longer runs set the length bits to 7 and follow with `length - 8` in base-128 digits,
 /// lowest first, the high bit marking that another digit follows.
 pub fn encode_runs(codes: &[u8], out: &mut Vec<u8>) {
-    for run in super::runs::runs(codes, 0) {
+    write_runs(&super::runs::runs(codes, 0), out);
+}
+
+/// Writes runs as `encode_runs` does (their noise flags play no part).
+pub fn write_runs(runs: &[super::runs::Run], out: &mut Vec<u8>) {
+    for run in runs {
         let len = run.frames;
         if len <= 7 {
             out.push(run.space | (((len - 1) as u8) << 5));

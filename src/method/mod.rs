@@ -11,6 +11,7 @@ pub mod index_key;
 pub mod joint_distance;
 pub mod relations;
 pub mod runs;
+pub mod segments;
 pub mod skeleton;
 pub mod trajectory;
 pub mod tree;

@@ -2,7 +2,7 @@
 //! H, Fa and the speed relation V), combined into one space code a joint and frame:
 //! `16*Fr + 8*L + 4*H + 2*Fa + V`.
 
-use super::body_frame::{body_frames, dot, midpoint, norm, sub, Positions, Vec3};
+use super::body_frame::{dot, midpoint, norm, sub, BodyFrame, Positions, Vec3};
 use super::skeleton::{
     coded_slot, Reference, CODED_JOINT_COUNT, JOINT_COUNT, JOINT_RULES, LANKLE, RANKLE,
 };
@@ -69,13 +69,20 @@ pub fn joint_speeds(positions: &Positions, fps: f64, scale: f64) -> Vec<f64> {
 }
 
 /// Space codes of the 16 coded joints in every frame, joint-major: `codes[slot * frames + t]`.
-/// `scale` is the clip's body scale (> 0).
-pub fn space_codes(positions: &Positions, fps: f64, scale: f64, scales: RuleScales) -> Vec<u8> {
+/// `axes` are the frames' body frames (`body_frames`), `scale` the body scale (> 0).
+pub fn space_codes(
+    positions: &Positions,
+    axes: &[BodyFrame],
+    fps: f64,
+    scale: f64,
+    scales: RuleScales,
+) -> Vec<u8> {
     let n = positions.frames();
-    let axes = body_frames(positions, scale);
+    debug_assert_eq!(axes.len(), n);
     let speeds = joint_speeds(positions, fps, scale);
     let mut codes = vec![0u8; CODED_JOINT_COUNT * n];
     for (t, axis) in axes.iter().enumerate() {
+        crate::interrupt::check_every(t);
         for joint in 1..JOINT_COUNT {
             let rules = &JOINT_RULES[joint];
             let x = positions.at(t, joint);

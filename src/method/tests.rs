@@ -268,15 +268,15 @@ fn bad_clips_get_clear_errors() {
 
 #[test]
 fn shapes_are_checked() {
-    use super::features::frames_of_shape;
-    assert_eq!(frames_of_shape(&[10, 17, 3]).unwrap(), 10);
-    assert_eq!(frames_of_shape(&[10, 51]).unwrap(), 10);
-    assert!(frames_of_shape(&[10, 16, 3]).is_err());
-    assert!(frames_of_shape(&[510]).is_err());
-    assert!(frames_of_shape(&[]).is_err());
-    assert!(frames_of_shape(&[1, 51]).is_err());
+    use super::features::{frames_of_shape, Recorded::Clip};
+    assert_eq!(frames_of_shape(&[10, 17, 3], Clip).unwrap(), 10);
+    assert_eq!(frames_of_shape(&[10, 51], Clip).unwrap(), 10);
+    assert!(frames_of_shape(&[10, 16, 3], Clip).is_err());
+    assert!(frames_of_shape(&[510], Clip).is_err());
+    assert!(frames_of_shape(&[], Clip).is_err());
+    assert!(frames_of_shape(&[1, 51], Clip).is_err());
     assert_eq!(
-        frames_of_shape(&[100_001, 51]).unwrap_err().kind,
+        frames_of_shape(&[100_001, 51], Clip).unwrap_err().kind,
         crate::error::ErrorKind::TooLarge
     );
 }

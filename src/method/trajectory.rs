@@ -8,7 +8,7 @@
 //! and the way the root travels stay visible, while where the actor stands, which way the actor
 //! faces and how tall the actor is still do not matter.
 
-use super::body_frame::{body_frames, dot, norm, sub, BodyFrame, Positions};
+use super::body_frame::{dot, norm, sub, BodyFrame, Positions};
 use super::skeleton::{CODED_JOINT_COUNT, JOINT_COUNT, ROOT};
 
 /// Coordinates a trajectory sample holds: 16 joints and the root x (left, up, front).
@@ -21,57 +21,103 @@ pub const ROOT_ROW: usize = CODED_JOINT_COUNT;
 /// joint reaches from the root.
 pub const QUANTUM: f32 = 1.0 / 40.0;
 
-/// The clip's body frame: the mean facing over the clip, origin at the root's mean position.
-fn clip_frame(frames: &[BodyFrame]) -> BodyFrame {
-    let n = frames.len().max(1) as f64;
-    let mut left = [0.0; 3];
-    let mut origin = [0.0; 3];
-    for f in frames {
-        for k in 0..3 {
-            left[k] += f.left[k];
-            origin[k] += f.origin[k] / n;
+/// Running sums of the frames' facing and root position: the clip frame of any span of a
+/// recording follows from two of them.
+pub struct FrameSums {
+    /// `left[t]` and `origin[t]`: sums over frames `0..t`.
+    left: Vec<[f64; 3]>,
+    origin: Vec<[f64; 3]>,
+}
+
+impl FrameSums {
+    pub fn new(axes: &[BodyFrame]) -> Self {
+        let mut left = Vec::with_capacity(axes.len() + 1);
+        let mut origin = Vec::with_capacity(axes.len() + 1);
+        let (mut l, mut o) = ([0.0f64; 3], [0.0f64; 3]);
+        left.push(l);
+        origin.push(o);
+        for f in axes {
+            for k in 0..3 {
+                l[k] += f.left[k];
+                o[k] += f.origin[k];
+            }
+            left.push(l);
+            origin.push(o);
         }
+        FrameSums { left, origin }
     }
-    let len = norm(left);
-    // A clip that turns a full circle has no mean facing: keep its first frame's.
-    let left = if len > 1e-6 * n {
-        [left[0] / len, 0.0, left[2] / len]
-    } else {
-        frames[0].left
-    };
-    BodyFrame {
-        origin,
-        left,
-        front: [-left[2], 0.0, left[0]],
+
+    /// The body frame of frames `start..end` (`axes` are the recording's): the mean facing over
+    /// them, origin at the root's mean position.
+    pub fn clip_frame(&self, axes: &[BodyFrame], start: usize, end: usize) -> BodyFrame {
+        let n = (end - start).max(1) as f64;
+        let mut left = [0.0; 3];
+        let mut origin = [0.0; 3];
+        for k in 0..3 {
+            left[k] = self.left[end][k] - self.left[start][k];
+            origin[k] = (self.origin[end][k] - self.origin[start][k]) / n;
+        }
+        let len = norm(left);
+        // A clip that turns a full circle has no mean facing: keep its first frame's.
+        let left = if len > 1e-6 * n {
+            [left[0] / len, 0.0, left[2] / len]
+        } else {
+            axes[start].left
+        };
+        BodyFrame {
+            origin,
+            left,
+            front: [-left[2], 0.0, left[0]],
+        }
     }
 }
 
-/// Body-normalised positions of every frame: `frames x 51` (16 joints relative to the root, then
-/// the root relative to its mean position), frame-major, unquantised.
-pub fn normalised_positions(positions: &Positions, scale: f64) -> Vec<f32> {
-    let frames = body_frames(positions, scale);
-    let clip = clip_frame(&frames);
-    let mut out = Vec::with_capacity(frames.len() * SAMPLE_WIDTH);
-    let local = |v: [f64; 3]| {
-        [
-            dot(v, clip.left) / scale,
-            v[1] / scale,
-            dot(v, clip.front) / scale,
-        ]
+/// One frame's body-normalised row: the 16 coded joints relative to the root, then the root
+/// relative to the clip's origin, in the clip's frame, in body scales.
+fn normalised_row(
+    positions: &Positions,
+    t: usize,
+    clip: &BodyFrame,
+    scale: f64,
+) -> [f32; SAMPLE_WIDTH] {
+    let per_scale = 1.0 / scale;
+    let mut row = [0.0f32; SAMPLE_WIDTH];
+    let mut put = |at: usize, v: [f64; 3]| {
+        row[at] = (dot(v, clip.left) * per_scale) as f32;
+        row[at + 1] = (v[1] * per_scale) as f32;
+        row[at + 2] = (dot(v, clip.front) * per_scale) as f32;
     };
-    for t in 0..frames.len() {
+    let root = positions.at(t, ROOT);
+    for joint in 1..JOINT_COUNT {
+        put((joint - 1) * 3, sub(positions.at(t, joint), root));
+    }
+    put(ROOT_ROW * 3, sub(root, clip.origin));
+    row
+}
+
+/// Body-normalised positions of every frame: `frames x 51`, frame-major, unquantised. `axes` are
+/// the frames' body frames (`body_frames`).
+pub fn normalised_positions(positions: &Positions, axes: &[BodyFrame], scale: f64) -> Vec<f32> {
+    let clip = FrameSums::new(axes).clip_frame(axes, 0, axes.len());
+    let mut out = Vec::with_capacity(axes.len() * SAMPLE_WIDTH);
+    for t in 0..axes.len() {
         crate::interrupt::check_every(t);
-        let root = positions.at(t, ROOT);
-        for joint in 1..JOINT_COUNT {
-            out.extend(
-                local(sub(positions.at(t, joint), root))
-                    .iter()
-                    .map(|&v| v as f32),
-            );
-        }
-        out.extend(local(sub(root, clip.origin)).iter().map(|&v| v as f32));
+        out.extend_from_slice(&normalised_row(positions, t, &clip, scale));
     }
     out
+}
+
+/// Where sample `k` of `samples` over `n` rows falls: between rows `i` and `j`, `frac` of the way
+/// (the first and last rows are kept).
+fn sample_at(k: usize, samples: usize, n: usize) -> (usize, usize, f32) {
+    let t = if samples > 1 {
+        k as f64 * (n - 1) as f64 / (samples - 1) as f64
+    } else {
+        0.0
+    };
+    let i = (t.floor() as usize).min(n - 1);
+    let j = (i + 1).min(n - 1);
+    (i, j, (t - i as f64) as f32)
 }
 
 /// Resamples `frames x width` rows to `samples` rows over normalised time (linear interpolation;
@@ -80,14 +126,7 @@ pub fn resample_rows(rows: &[f32], width: usize, samples: usize) -> Vec<f32> {
     let n = rows.len() / width;
     let mut out = Vec::with_capacity(samples * width);
     for k in 0..samples {
-        let t = if samples > 1 {
-            k as f64 * (n - 1) as f64 / (samples - 1) as f64
-        } else {
-            0.0
-        };
-        let i = (t.floor() as usize).min(n - 1);
-        let j = (i + 1).min(n - 1);
-        let frac = (t - i as f64) as f32;
+        let (i, j, frac) = sample_at(k, samples, n);
         for c in 0..width {
             let a = rows[i * width + c];
             let b = rows[j * width + c];
@@ -97,26 +136,69 @@ pub fn resample_rows(rows: &[f32], width: usize, samples: usize) -> Vec<f32> {
     out
 }
 
-/// The quantised trajectory: `samples x 51` bytes (as i8), frame-major.
-pub fn compact_trajectory(positions: &Positions, scale: f64, samples: usize) -> Vec<i8> {
-    let rows = normalised_positions(positions, scale);
-    resample_rows(&rows, SAMPLE_WIDTH, samples)
-        .iter()
-        .map(|&v| (v / QUANTUM).round().clamp(-127.0, 127.0) as i8)
-        .collect()
+/// The quantised trajectory of `positions` in the body frame `clip` (`FrameSums::clip_frame`):
+/// `samples x 51` bytes (as i8), frame-major. The same as quantising
+/// `resample_rows(normalised_positions(..))`, but only the rows the samples fall between are
+/// normalised, so a span of a long take costs the same as a short clip.
+pub fn compact_trajectory(
+    positions: &Positions,
+    clip: &BodyFrame,
+    scale: f64,
+    samples: usize,
+) -> Vec<i8> {
+    let clip = *clip;
+    let n = positions.frames();
+    // The two rows the last sample fell between, kept for the next: short spans share them.
+    let mut rows = [(usize::MAX, [0.0f32; SAMPLE_WIDTH]); 2];
+    let mut out = Vec::with_capacity(samples * SAMPLE_WIDTH);
+    for k in 0..samples {
+        let (i, j, frac) = sample_at(k, samples, n);
+        if rows[0].0 != i {
+            if rows[1].0 == i {
+                rows.swap(0, 1);
+            } else {
+                rows[0] = (i, normalised_row(positions, i, &clip, scale));
+            }
+        }
+        if j != i && rows[1].0 != j {
+            rows[1] = (j, normalised_row(positions, j, &clip, scale));
+        }
+        let (a, b) = (&rows[0].1, if j == i { &rows[0].1 } else { &rows[1].1 });
+        out.extend(a.iter().zip(b).map(|(&a, &b)| quantise(a + (b - a) * frac)));
+    }
+    out
+}
+
+/// `v` in quanta, rounded half away from zero and clamped to a byte: the same as
+/// `(v / QUANTUM).round().clamp(-127.0, 127.0) as i8`, without a call to `roundf` (a third of a
+/// long take's segmenting time went there): an f32 plus 0.5 is exact in f64, so truncating it is
+/// rounding.
+fn quantise(v: f32) -> i8 {
+    let q = v / QUANTUM;
+    let magnitude = ((q.abs() as f64 + 0.5) as i64).min(127) as i8;
+    if q < 0.0 {
+        -magnitude
+    } else {
+        magnitude
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::method::body_frame::body_scale;
+    use crate::method::body_frame::{body_frames, body_scale};
     use crate::method::test_poses::*;
+
+    fn clip_of(p: &Positions) -> BodyFrame {
+        let axes = body_frames(p, body_scale(p));
+        FrameSums::new(&axes).clip_frame(&axes, 0, axes.len())
+    }
 
     #[test]
     fn a_standing_pose_puts_the_head_up_and_the_left_wrist_left() {
         let clip = still_clip(standing_frame(), 5);
         let p = Positions::new(&clip);
-        let t = compact_trajectory(&p, body_scale(&p), 8);
+        let t = compact_trajectory(&p, &clip_of(&p), body_scale(&p), 8);
         assert_eq!(t.len(), 8 * SAMPLE_WIDTH);
         let head = 9 * 3; // slot of the head
         let lwrist = 14 * 3;
@@ -137,8 +219,8 @@ mod tests {
         let moved = scaled(&turned(&translated(&clip, [2.0, 0.0, -1.0]), 1.1), 1.3);
         let a = Positions::new(&clip);
         let b = Positions::new(&moved);
-        let ta = compact_trajectory(&a, body_scale(&a), 32);
-        let tb = compact_trajectory(&b, body_scale(&b), 32);
+        let ta = compact_trajectory(&a, &clip_of(&a), body_scale(&a), 32);
+        let tb = compact_trajectory(&b, &clip_of(&b), body_scale(&b), 32);
         let worst = ta
             .iter()
             .zip(&tb)
@@ -146,6 +228,34 @@ mod tests {
             .max()
             .unwrap();
         assert!(worst <= 1, "{worst}");
+    }
+
+    #[test]
+    fn the_trajectory_is_the_quantised_resampling_of_the_normalised_rows() {
+        let clip = walk_clip(47, 30.0, 5);
+        let p = Positions::new(&clip);
+        let (scale, axes) = (body_scale(&p), body_frames(&p, body_scale(&p)));
+        let rows = resample_rows(&normalised_positions(&p, &axes, scale), SAMPLE_WIDTH, 16);
+        let expected: Vec<i8> = rows.iter().map(|&v| quantise(v)).collect();
+        assert_eq!(compact_trajectory(&p, &clip_of(&p), scale, 16), expected);
+    }
+
+    #[test]
+    fn quantising_rounds_half_away_from_zero_as_round_does() {
+        let mut values = vec![0.0f32, -0.0, 1e-9, -1e-9, 1e9, -1e9, f32::MAX, f32::MIN];
+        for k in -13_000..13_000 {
+            let v = k as f32 * QUANTUM / 40.0;
+            values.extend([
+                v,
+                f32::from_bits(v.to_bits() + 1),
+                f32::from_bits(v.to_bits().wrapping_sub(1)),
+            ]);
+            values.push((k as f32 + 0.5) * QUANTUM);
+        }
+        for v in values {
+            let expected = (v / QUANTUM).round().clamp(-127.0, 127.0) as i8;
+            assert_eq!(quantise(v), expected, "{v}");
+        }
     }
 
     #[test]

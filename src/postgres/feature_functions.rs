@@ -7,13 +7,20 @@ use pgrx::prelude::*;
 use super::errors::{raise, OrRaise};
 use super::motion_features_type::stored;
 use crate::error::{ErrorKind, MotionError};
-use crate::method::features::{frames_of_shape, FeatureParams, MotionFeatures};
+use crate::method::features::{
+    check_frame_count, frames_of_shape, FeatureParams, MotionFeatures, Recorded,
+};
 use crate::method::runs::runs;
 use crate::method::skeleton::{coded_joint, JOINT_NAMES, VALUES_PER_FRAME};
 
 /// The flat values of a joint array after its shape and elements are checked:
-/// `[frames][17][3]` or `[frames][51]`, no NULLs. Also returns the array's rank (3 or 2).
-pub fn joint_values(joints: Array<'_, f32>) -> (Vec<f32>, usize) {
+/// `[frames][17][3]` or `[frames][51]`, no NULLs, at most `kind`'s frames. Also returns the
+/// array's rank (3 or 2).
+pub fn joint_values(joints: Array<'_, f32>, kind: Recorded) -> (Vec<f32>, usize) {
+    // Too many values for any shape is refused before they are copied.
+    if joints.len() > kind.max_frames() * VALUES_PER_FRAME {
+        check_frame_count(joints.len() / VALUES_PER_FRAME, kind).or_raise();
+    }
     if joints.contains_nulls() {
         let first = joints.iter().position(|v| v.is_none()).unwrap_or(0);
         raise(MotionError::new(
@@ -29,7 +36,7 @@ pub fn joint_values(joints: Array<'_, f32>) -> (Vec<f32>, usize) {
     let values: Vec<f32> = joints.iter_deny_null().collect();
     // SAFETY: `joints` came from Postgres as a valid array.
     let raw = unsafe { RawArray::from_array(joints) }.expect("a non-null array");
-    frames_of_shape(raw.dims()).or_raise();
+    frames_of_shape(raw.dims(), kind).or_raise();
     (values, raw.dims().len())
 }
 
@@ -43,7 +50,7 @@ fn motion_features_from_joints(
     noise_epsilon: Option<f32>,
     speed_threshold_scale: Option<f32>,
 ) -> Option<Vec<u8>> {
-    let (values, _) = joint_values(joints?);
+    let (values, _) = joint_values(joints?, Recorded::Clip);
     let d = FeatureParams::default();
     let params = FeatureParams {
         lambda_scale: lambda_scale.unwrap_or(d.lambda_scale),

@@ -10,6 +10,7 @@ use super::errors::{raise, OrRaise};
 use super::feature_functions::joint_values;
 use crate::error::MotionError;
 use crate::import::{asf_amc, bvh, resample::resample, Clip};
+use crate::method::features::Recorded;
 
 fn clip_record(clip: Clip) -> pgrx::composite_type!('static, "motion_clip") {
     let mut record = PgHeapTuple::new_composite_type("motion_clip")
@@ -68,7 +69,7 @@ fn motion_joints_from_amc(
 
 #[pg_extern(sql = false)]
 fn motion_resample(joints: Array<'_, f32>, from_fps: f32, to_fps: f32) -> RealArray {
-    let (values, rank) = joint_values(joints);
+    let (values, rank) = joint_values(joints, Recorded::Take);
     let width = crate::method::skeleton::VALUES_PER_FRAME;
     joints_like(resample(&values, width, from_fps, to_fps).or_raise(), rank)
 }
@@ -88,7 +89,7 @@ fn joints_like(values: Vec<f32>, rank: usize) -> RealArray {
 
 #[pg_extern(sql = false)]
 fn motion_variation(joints: Array<'_, f32>, seed: i64, mirror: bool) -> RealArray {
-    let (values, rank) = joint_values(joints);
+    let (values, rank) = joint_values(joints, Recorded::Take);
     crate::method::features::check_finite(&values).or_raise();
     joints_like(
         crate::method::augment::variation(&values, seed as u64, mirror),

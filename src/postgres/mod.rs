@@ -12,6 +12,7 @@ mod motion_features_type;
 mod radius;
 mod retrain;
 mod schema;
+mod segments;
 mod similarity;
 mod trigger;
 

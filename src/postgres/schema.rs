@@ -46,3 +46,4 @@ pgrx::extension_sql_file!(
     requires = ["similarity"]
 );
 pgrx::extension_sql_file!("../../sql/gist.sql", name = "gist", requires = ["radius"]);
+pgrx::extension_sql_file!("../../sql/takes.sql", name = "takes", requires = ["gist"]);

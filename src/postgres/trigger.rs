@@ -14,7 +14,7 @@ use super::feature_functions::joint_values;
 use super::motion_features_type::is_motion_features;
 use crate::error::short;
 use crate::error::{ErrorKind, MotionError};
-use crate::method::features::{FeatureParams, MotionFeatures};
+use crate::method::features::{FeatureParams, MotionFeatures, Recorded};
 
 fn column(
     tuple: &PgHeapTuple<'_, AllocatedByPostgres>,
@@ -81,7 +81,7 @@ fn joints_of(
     tuple
         .get_by_index::<Array<'_, f32>>(attno)
         .unwrap_or_else(|e| raise(MotionError::invalid(e.to_string())))
-        .map(|a| joint_values(a).0)
+        .map(|a| joint_values(a, Recorded::Clip).0)
 }
 
 #[pg_trigger(sql = false)]

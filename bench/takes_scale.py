@@ -1,0 +1,181 @@
+#!/usr/bin/env python3
+"""Searching ten hours of takes: segmenting speed, storage, index build, and motion_search latency
+through the index on one backend.
+
+    eval "$(bash tools/cluster.sh env)"
+    .venv/bin/python bench/takes_scale.py [--hours 10] [--queries 40]
+
+The takes are the real clips of the `motions` table but a held-out group (Bandai-2 style `normal`,
+HDM05 actor `dg`), joined as bench/takes.py joins them (20 clips a take), and then documented
+variations of those takes (motion_variation: time warp, 1% noise, every other one mirrored) until
+the takes last `--hours`. The queries are clips of the held-out group, half from each source. The
+takes are cut by the segments trigger into a table without an index (timed: segmenting and
+inserting), then the GiST index is built (timed), then each query runs motion_search with k = 10
+(timed, and its exact <~> evaluations counted). Segmenting alone is timed again as
+`SELECT count(*) FROM takes, motion_segments(...)`, on one backend and on two at once (one a
+core). Writes bench/results/takes_scale.json and takes_scale.md.
+"""
+
+import argparse
+import json
+import pathlib
+import random
+import statistics
+import threading
+import time
+
+from takes import CLIPS_PER_TAKE, FPS, arrange, connect, join
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+HELD_OUT = "coalesce(meta->>'style' = 'normal' OR meta->>'actor' = 'dg', false)"
+
+
+def percentile(values, p):
+    values = sorted(values)
+    return values[min(len(values) - 1, int(round(p / 100 * (len(values) - 1))))]
+
+
+def segmenting_rate(ids, backends):
+    """Frames a second that motion_segments cuts, over the takes `ids`, split over `backends`."""
+    parts = [ids[i::backends] for i in range(backends)]
+    frames = [0] * backends
+
+    def work(k):
+        with connect() as c:
+            frames[k] = c.execute("SELECT sum(array_length(joints, 1)) FROM bench_scale_source WHERE id = ANY(%s)",
+                                  (parts[k],)).fetchone()[0]
+            c.execute("SELECT count(*) FROM bench_scale_source t, motion_segments(t.joints, t.fps) WHERE t.id = ANY(%s)",
+                      (parts[k],))
+
+    started = time.perf_counter()
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(backends)]
+    [t.start() for t in threads]
+    [t.join() for t in threads]
+    return sum(frames) / (time.perf_counter() - started)
+
+
+def build(c, args, rng):
+    """Makes the takes, cuts them through the trigger and builds the index; returns the figures."""
+    names = c.execute("SELECT motion_joint_names()").fetchone()[0]
+    c.execute("DROP TABLE IF EXISTS bench_scale_segments, bench_scale_takes, bench_scale_source")
+    c.execute("CREATE TABLE bench_scale_source (id bigserial PRIMARY KEY, fps real NOT NULL, joints real[] NOT NULL)")
+    c.execute("ALTER TABLE bench_scale_source ALTER COLUMN joints SET STORAGE EXTERNAL")
+    rows = [dict(zip(("id", "label", "joints"), r)) for r in c.execute(
+        f"SELECT id, label, joints FROM motions WHERE NOT {HELD_OUT} ORDER BY id", binary=True)]
+    if not rows:
+        raise SystemExit("the motions table is empty: run tools/run.sh first")
+    # The base takes; then variations of them until the hours are reached, cut to whole takes.
+    order = arrange(rows, rng)
+    for i in range(0, len(order), CLIPS_PER_TAKE):
+        joints, _ = join([r["joints"] for r in order[i:i + CLIPS_PER_TAKE]], names)
+        c.execute("INSERT INTO bench_scale_source (fps, joints) VALUES (%s, %b)", (FPS, joints))
+    base_takes, base = c.execute("SELECT count(*), sum(array_length(joints, 1)) FROM bench_scale_source").fetchone()
+    want = int(args.hours * 3600 * FPS)
+    for variant in range(1, -(-want // base)):
+        c.execute("INSERT INTO bench_scale_source (fps, joints) SELECT fps, motion_variation(joints, id * 7919 + %s, %s)"
+                  " FROM bench_scale_source WHERE id <= %s", (variant, variant % 2 == 0, base_takes))
+    c.execute("DELETE FROM bench_scale_source WHERE id IN (SELECT id FROM (SELECT id, sum(array_length(joints, 1))"
+              " OVER (ORDER BY id) AS upto FROM bench_scale_source) s WHERE upto > %s)", (want,))
+    takes, frames = c.execute("SELECT count(*), sum(array_length(joints, 1)) FROM bench_scale_source").fetchone()
+    ids = [r[0] for r in c.execute("SELECT id FROM bench_scale_source ORDER BY id")]
+    print(f"{takes} takes, {frames} frames ({frames / FPS / 3600:.2f} h; {base} frames before variations)", flush=True)
+
+    rate_one = segmenting_rate(ids, 1)
+    rate_two = segmenting_rate(ids, 2)
+    print(f"segmenting: {rate_one:.0f} frames/s on one backend, {rate_two:.0f} on two", flush=True)
+
+    # The takes table as a user keeps it: the trigger cuts every take on its way in.
+    c.execute("CREATE TABLE bench_scale_takes (id bigint PRIMARY KEY, fps real NOT NULL, joints real[] NOT NULL)")
+    c.execute("ALTER TABLE bench_scale_takes ALTER COLUMN joints SET STORAGE EXTERNAL")
+    c.execute("CREATE TABLE bench_scale_segments (take_id bigint NOT NULL REFERENCES bench_scale_takes ON DELETE CASCADE,"
+              " start_frame integer NOT NULL, end_frame integer NOT NULL, features motion_features NOT NULL)")
+    c.execute("CREATE TRIGGER cut AFTER INSERT OR UPDATE OR DELETE ON bench_scale_takes FOR EACH ROW"
+              " EXECUTE FUNCTION motion_segments_trigger('bench_scale_segments', 'id', 'joints', 'fps')")
+    started = time.perf_counter()
+    c.execute("INSERT INTO bench_scale_takes SELECT id, fps, joints FROM bench_scale_source")
+    insert_seconds = time.perf_counter() - started
+    c.execute("DROP TABLE bench_scale_source")
+    c.execute("VACUUM ANALYZE bench_scale_segments")
+    started = time.perf_counter()
+    c.execute("CREATE INDEX bench_scale_segments_features ON bench_scale_segments USING gist (features)")
+    index_seconds = time.perf_counter() - started
+    segments = c.execute("SELECT count(*) FROM bench_scale_segments").fetchone()[0]
+    table_bytes = c.execute("SELECT pg_table_size('bench_scale_segments')").fetchone()[0]
+    index_bytes = c.execute("SELECT pg_relation_size('bench_scale_segments_features')").fetchone()[0]
+    print(f"{segments} segments, table {table_bytes / 2**20:.0f} MB, index {index_bytes / 2**20:.0f} MB,"
+          f" index built in {index_seconds:.0f} s", flush=True)
+    return takes, frames, segments, rate_one, rate_two, insert_seconds, index_seconds, table_bytes, index_bytes
+
+
+def run_queries(c, args):
+    """Times motion_search for clips of the held-out group and counts its exact evaluations."""
+    held = c.execute(f"SELECT id, meta->>'folder' FROM motions WHERE {HELD_OUT} ORDER BY id").fetchall()
+    by_source = {}
+    for i, source in held:
+        by_source.setdefault(source, []).append(i)
+    queries = [q for v in by_source.values() for q in random.Random(3).sample(v, min(len(v), args.queries // 2))]
+    latencies, evaluations, hits = [], [], []
+    c.execute("SELECT motion_search('bench_scale_segments', (SELECT features FROM motions WHERE id = %s))", (queries[0],))
+    for q in queries:
+        before = c.execute("SELECT evaluations FROM motion_similarity_counters()").fetchone()[0]
+        started = time.perf_counter()
+        found = c.execute("SELECT * FROM motion_search('bench_scale_segments', (SELECT features FROM motions WHERE id = %s))",
+                          (q,)).fetchall()
+        latencies.append(time.perf_counter() - started)
+        evaluations.append(c.execute("SELECT evaluations FROM motion_similarity_counters()").fetchone()[0] - before)
+        hits.append(len(found))
+    return queries, latencies, evaluations, hits
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--hours", type=float, default=10.0)
+    ap.add_argument("--queries", type=int, default=40)
+    ap.add_argument("--reuse", action="store_true",
+                    help="time the queries again on the tables and build figures of the last run")
+    args = ap.parse_args()
+    rng = random.Random(11)
+    out = ROOT / "bench" / "results"
+    with connect() as c:
+        if args.reuse:
+            last = json.loads((out / "takes_scale.json").read_text())
+            takes, frames, segments = last["takes"], last["frames"], last["segments"]
+            rate_one = last["segmenting_frames_per_second_one_backend"]
+            rate_two = last["segmenting_frames_per_second_two_backends"]
+            insert_seconds, index_seconds = last["trigger_seconds"], last["index_build_seconds"]
+            table_bytes, index_bytes = last["table_bytes"], last["index_bytes"]
+            assert c.execute("SELECT count(*) FROM bench_scale_segments").fetchone()[0] == segments
+        else:
+            (takes, frames, segments, rate_one, rate_two, insert_seconds, index_seconds, table_bytes,
+             index_bytes) = build(c, args, rng)
+        queries, latencies, evaluations, hits = run_queries(c, args)
+    result = {
+        "takes": takes, "frames": frames, "hours": frames / FPS / 3600, "segments": segments,
+        "segmenting_frames_per_second_one_backend": rate_one, "segmenting_frames_per_second_two_backends": rate_two,
+        "trigger_seconds": insert_seconds, "trigger_frames_per_second": frames / insert_seconds,
+        "index_build_seconds": index_seconds, "table_bytes": table_bytes, "index_bytes": index_bytes,
+        "queries": len(queries), "p50_ms": 1000 * statistics.median(latencies), "p95_ms": 1000 * percentile(latencies, 95),
+        "evaluations_mean": statistics.mean(evaluations), "hits_mean": statistics.mean(hits),
+    }
+    (out / "takes_scale.json").write_text(json.dumps(result, indent=1) + "\n")
+    md = f"""# Ten hours of takes (`bench/takes_scale.py --hours {args.hours:g} --queries {args.queries}`)
+
+| measure | value |
+|---|---|
+| takes / frames | {takes} / {frames:,} ({result['hours']:.2f} h at 30 fps) |
+| segments | {segments:,} |
+| segmenting (`motion_segments`), one backend | {rate_one:,.0f} frames/s |
+| segmenting, two backends at once | {rate_two:,.0f} frames/s |
+| takes into the takes table, cut by the trigger into the segments table (no index yet) | {insert_seconds:.0f} s, {result['trigger_frames_per_second']:,.0f} frames/s |
+| GiST index build | {index_seconds:.0f} s |
+| table / index / both | {table_bytes / 2**20:,.0f} MB / {index_bytes / 2**20:,.0f} MB / {(table_bytes + index_bytes) / 2**30:.2f} GB |
+| motion_search k = 10, p50 / p95 | {result['p50_ms']:.0f} ms / {result['p95_ms']:.0f} ms ({len(queries)} queries) |
+| exact `<~>` evaluations per query (mean) | {result['evaluations_mean']:,.0f} of {segments:,} segments |
+| hits per query (mean) | {result['hits_mean']:.1f} |
+"""
+    (out / "takes_scale.md").write_text(md)
+    print(md)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,228 @@
+"""Long takes: motion_segments cuts a take into windows, the trigger keeps a segments table in step
+with a takes table, and motion_search finds where a query clip's action happens, through the
+index, with the answers a sequential scan gives."""
+
+import numpy as np
+import psycopg
+import pytest
+
+from conftest import by_index_and_by_scan, load_generated, sqlstate_of
+from pg_motion import register
+from takes import Float4ArrayLoader, join
+
+DURATIONS_AT_30 = [21, 30, 42, 60, 85, 120, 170, 240]  # 0.71 s to 8 s in steps of sqrt 2
+
+
+@pytest.fixture(scope="module")
+def clips(database, tmp_path_factory):
+    """Generated clips (six classes, 30 fps) in table `take_clips`, joints as numpy arrays."""
+    with psycopg.connect(dbname=database, autocommit=True) as c:
+        load_generated(c, tmp_path_factory.mktemp("clips"), "take_clips", per_class=6, seed=23)
+        c.adapters.register_loader(1021, Float4ArrayLoader)
+        rows = c.execute("SELECT id, label, fps, joints FROM take_clips ORDER BY id", binary=True).fetchall()
+    return [dict(zip(("id", "label", "fps", "joints"), r)) for r in rows]
+
+
+@pytest.fixture
+def takes(conn):
+    """A takes table, its segments table with a GiST index, and the trigger between them."""
+    register(conn)
+    conn.execute("DROP TABLE IF EXISTS t_segments, t_takes")
+    conn.execute("CREATE TABLE t_takes (id bigint PRIMARY KEY, fps real NOT NULL, joints real[] NOT NULL)")
+    conn.execute("CREATE TABLE t_segments (take_id bigint NOT NULL REFERENCES t_takes ON DELETE CASCADE,"
+                 " start_frame integer NOT NULL, end_frame integer NOT NULL, features motion_features NOT NULL)")
+    conn.execute("CREATE INDEX ON t_segments USING gist (features)")
+    conn.execute("CREATE TRIGGER cut AFTER INSERT OR UPDATE OR DELETE ON t_takes FOR EACH ROW"
+                 " EXECUTE FUNCTION motion_segments_trigger('t_segments', 'id', 'joints', 'fps')")
+    yield conn
+    conn.execute("DROP TABLE IF EXISTS t_segments, t_takes")
+
+
+def names(conn):
+    return conn.execute("SELECT motion_joint_names()").fetchone()[0]
+
+
+def test_a_take_is_cut_into_windows_of_the_ladder_that_cover_it(conn, clips):
+    take = np.concatenate([c["joints"] for c in clips[:6]])
+    frames = len(take)
+    register(conn)
+    rows = conn.execute("SELECT start_frame, end_frame, motion_frame_count(features), motion_fps(features)"
+                        " FROM motion_segments(%b, 30)", (take,)).fetchall()
+    lengths = sorted({e - s for s, e, _, _ in rows})
+    assert lengths == [d for d in DURATIONS_AT_30 if d <= frames]
+    assert all(0 <= s < e <= frames and n == e - s and fps == 30 for s, e, n, fps in rows)
+    covered = np.zeros(frames, bool)
+    for s, e, _, _ in rows:
+        covered[s:e] = True
+    assert covered.all()
+    # Windows of one duration start a third of it apart, the last one ends at the take's end.
+    starts = [s for s, e, _, _ in rows if e - s == 30]
+    assert starts[:3] == [0, 10, 20] and max(e for s, e, _, _ in rows if e - s == 30) == frames
+    # The ladder is the caller's to choose.
+    one = conn.execute("SELECT count(*), min(end_frame - start_frame), max(end_frame - start_frame)"
+                       " FROM motion_segments(%b, 30, shortest_seconds => 1, longest_seconds => 1, hop => 0.5)",
+                       (take,)).fetchone()
+    assert one[1:] == (30, 30) and one[0] == (frames - 30) // 15 + 1 + ((frames - 30) % 15 > 0)
+
+
+def test_a_window_is_the_clip_it_spans(conn, clips):
+    register(conn)
+    clip = clips[0]["joints"][:18]
+    # A take shorter than every window is one window, with exactly the features of the clip.
+    rows = conn.execute("SELECT start_frame, end_frame, features = motion_features(%b, 30)"
+                        " FROM motion_segments(%b, 30)", (clip, clip)).fetchall()
+    assert rows == [(0, 18, True)]
+    # A window inside a take: its features differ from those of its frames alone only at its ends,
+    # so the clip it spans is its nearest window.
+    take = np.concatenate([c["joints"] for c in clips[:8]])
+    s, e = conn.execute("SELECT start_frame, end_frame FROM motion_segments(%b, 30) WHERE end_frame - start_frame = 60"
+                        " ORDER BY start_frame OFFSET 7 LIMIT 1", (take,)).fetchone()
+    nearest = conn.execute("SELECT start_frame FROM motion_segments(%b, 30) WHERE end_frame - start_frame = 60"
+                           " ORDER BY features <~> motion_features(%b, 30) LIMIT 1", (take, take[s:e])).fetchone()[0]
+    assert nearest == s
+
+
+def test_bad_takes_and_ladders_get_clear_errors(conn, clips):
+    register(conn)
+    take = clips[0]["joints"]
+    assert sqlstate_of(conn, "SELECT * FROM motion_segments('{}'::real[], 30)")[0] == "22023"
+    state, message = sqlstate_of(conn, "SELECT * FROM motion_segments(%b, 30)", (take[:1],))
+    assert state == "22023" and "a take needs at least 2 frames" in message
+    assert sqlstate_of(conn, "SELECT * FROM motion_segments(%b, 0)", (take,))[0] == "22023"
+    bad = take.copy()
+    bad[3, 4, 1] = np.nan
+    assert sqlstate_of(conn, "SELECT * FROM motion_segments(%b, 30)", (bad,))[0] == "22000"
+    for ladder in ["hop => 0", "hop => 2", "step => 1", "shortest_seconds => -1", "longest_seconds => 0.1",
+                   "shortest_seconds => 0.01, longest_seconds => 3600, step => 1.1"]:
+        assert sqlstate_of(conn, f"SELECT * FROM motion_segments(%b, 30, {ladder})", (take,))[0] == "22023", ladder
+    assert conn.execute("SELECT count(*) FROM motion_segments(NULL::real[], 30)").fetchone()[0] == 0
+    # What client libraries send works without casts.
+    assert conn.execute("SELECT count(*) FROM motion_segments(%s, %s)", (take.astype(float).tolist(), 30.0)).fetchone()[0] > 0
+
+
+def test_the_trigger_keeps_segments_in_step_with_takes(takes, clips):
+    conn = takes
+    take = np.concatenate([c["joints"] for c in clips[:4]])
+    conn.execute("INSERT INTO t_takes VALUES (1, 30, %b), (2, 30, %b)", (take, take[:100]))
+    count = lambda i: conn.execute("SELECT count(*) FROM t_segments WHERE take_id = %s", (i,)).fetchone()[0]
+    expected = conn.execute("SELECT count(*) FROM motion_segments(%b, 30)", (take,)).fetchone()[0]
+    assert count(1) == expected and count(2) > 0
+    # A changed take is cut anew; a change elsewhere in the row leaves its segments alone.
+    conn.execute("UPDATE t_takes SET joints = %b WHERE id = 1", (take[:200],))
+    assert conn.execute("SELECT max(end_frame) FROM t_segments WHERE take_id = 1").fetchone()[0] == 200
+    conn.execute("ALTER TABLE t_takes ADD COLUMN note text")
+    ctids = conn.execute("SELECT array_agg(ctid::text ORDER BY ctid) FROM t_segments").fetchone()[0]
+    conn.execute("UPDATE t_takes SET note = 'checked'")
+    assert conn.execute("SELECT array_agg(ctid::text ORDER BY ctid) FROM t_segments").fetchone()[0] == ctids
+    conn.execute("DELETE FROM t_takes WHERE id = 2")
+    assert count(2) == 0
+    # A bad take is rejected with nothing of it left behind.
+    state, _ = sqlstate_of(conn, "INSERT INTO t_takes (id, fps, joints) VALUES (3, 30, %b)", (take[:1],))
+    assert state == "22023" and count(3) == 0
+    assert conn.execute("SELECT count(*) FROM t_takes WHERE id = 3").fetchone()[0] == 0
+    # Used wrongly, the trigger says how to use it.
+    conn.execute("CREATE TRIGGER wrong AFTER INSERT ON t_takes FOR EACH ROW EXECUTE FUNCTION motion_segments_trigger('t_segments')")
+    state, message = sqlstate_of(conn, "INSERT INTO t_takes (id, fps, joints) VALUES (4, 30, %b)", (take,))
+    assert state == "22023" and "4 to 8 arguments" in message
+    conn.execute("DROP TRIGGER wrong ON t_takes")
+
+
+def test_the_segments_table_is_found_beside_the_takes_table(conn, clips):
+    register(conn)
+    conn.execute("DROP SCHEMA IF EXISTS studio CASCADE")
+    conn.execute("CREATE SCHEMA studio")
+    try:
+        conn.execute("CREATE TABLE studio.takes (id bigint PRIMARY KEY, fps real, joints real[])")
+        conn.execute("CREATE TABLE studio.segs (take_id bigint, start_frame int, end_frame int, features motion_features)")
+        conn.execute("CREATE TRIGGER cut AFTER INSERT ON studio.takes FOR EACH ROW"
+                     " EXECUTE FUNCTION motion_segments_trigger('segs', 'id', 'joints', 'fps', '1', '2', '2', '0.5')")
+        conn.execute("INSERT INTO studio.takes VALUES (7, 30, %b)", (clips[0]["joints"],))
+        frames = len(clips[0]["joints"])
+        lengths = conn.execute("SELECT array_agg(DISTINCT end_frame - start_frame) FROM studio.segs WHERE take_id = 7").fetchone()[0]
+        assert lengths == [d for d in (30, 60) if d <= frames], "the trigger's ladder: 1 s and 2 s"
+        hits = conn.execute("SELECT count(*) FROM motion_search('studio.segs', (SELECT features FROM take_clips LIMIT 1), 2)").fetchone()[0]
+        assert hits >= 1
+    finally:
+        conn.execute("DROP SCHEMA studio CASCADE")
+
+
+def evaluated(conn, sql, counter="evaluations"):
+    """The rows of `sql` and how much of `counter` (motion_similarity_counters) it took."""
+    count = f"SELECT {counter} FROM motion_similarity_counters()"
+    before = conn.execute(count).fetchone()[0]
+    rows = conn.execute(sql).fetchall()
+    return rows, conn.execute(count).fetchone()[0] - before
+
+
+def arranged(clips, skip):
+    """The clips but `skip`, ordered so that no two neighbours share a class."""
+    rest = [c for c in clips if c["id"] not in skip]
+    out = []
+    while rest:
+        pick = next((i for i, c in enumerate(rest) if not out or c["label"] != out[-1]["label"]), 0)
+        out.append(rest.pop(pick))
+    return out
+
+
+def test_search_finds_where_the_action_happens_through_the_index(takes, clips):
+    conn = takes
+    query_clips = {}
+    for c in clips:
+        query_clips.setdefault(c["label"], c)
+    queries = list(query_clips.values())
+    placed = arranged(clips, {q["id"] for q in queries})
+    half = len(placed) // 2
+    where = []
+    for take_id, group in [(1, placed[:half]), (2, placed[half:])]:
+        joints, spans = join([c["joints"] for c in group], names(conn))
+        conn.execute("INSERT INTO t_takes VALUES (%s, 30, %b)", (take_id, joints))
+        where += [(take_id, s, e, c["label"]) for c, (s, e) in zip(group, spans)]
+    conn.execute("ANALYZE t_segments")
+    correct = 0
+    for q in queries:
+        sql = ("SELECT take_id, start_frame, end_frame, score FROM motion_search('t_segments',"
+               f" (SELECT features FROM take_clips WHERE id = {q['id']}), 5)")
+        # The search's query can be answered by the index: with sequential scans off it reads
+        # index entries (a small table is scanned otherwise; bench/takes_scale.py measures a big one).
+        conn.execute("SET enable_seqscan = off")
+        hits, entries = evaluated(conn, sql, "index_entries")
+        conn.execute("RESET enable_seqscan")
+        assert entries > 0, "answered through the index"
+        assert by_index_and_by_scan(conn, sql) == (hits, hits)
+        assert len(hits) == 5 and [h[3] for h in hits] == sorted(h[3] for h in hits)
+        for a in hits:
+            for b in hits:
+                assert a is b or a[0] != b[0] or a[2] <= b[1] or b[2] <= a[1], "hits do not overlap"
+        take, s, e, _ = hits[0]
+        overlap = [lab for t, cs, ce, lab in where if t == take and min(e, ce) - max(s, cs) >= 0.5 * (ce - cs)]
+        correct += q["label"] in overlap
+    assert correct >= len(queries) - 1, f"the best hit lies on the query's action for {correct} of {len(queries)}"
+    # Filtered by take; frame rates may differ, durations are compared in seconds.
+    q = queries[0]["id"]
+    hits = conn.execute(f"SELECT take_id FROM motion_search('t_segments', (SELECT features FROM take_clips WHERE id = {q}),"
+                        " 3, takes => '{2}')").fetchall()
+    assert hits == [(2,)] * 3
+    fast = conn.execute(f"SELECT count(*) FROM motion_search('t_segments', (SELECT motion_features(motion_resample(joints, fps, 60), 60)"
+                        f" FROM take_clips WHERE id = {q}), 3)").fetchone()[0]
+    assert fast == 3
+
+
+def test_search_edge_cases_are_documented_results(takes, clips):
+    conn = takes
+    joints = np.concatenate([c["joints"] for c in clips[:5]])
+    conn.execute("INSERT INTO t_takes VALUES (1, 30, %b)", (joints,))
+    query = f"(SELECT features FROM take_clips WHERE id = {clips[0]['id']})"
+    # A query far longer than every window: no rows and a NOTICE saying why.
+    notices = []
+    conn.add_notice_handler(lambda d: notices.append(d.message_primary))
+    long = np.concatenate([joints] * 6)
+    assert conn.execute("SELECT * FROM motion_search('t_segments', motion_features(%b, 30))", (long,)).fetchall() == []
+    assert any("no segment of t_segments lasts" in n for n in notices)
+    assert conn.execute(f"SELECT count(*) FROM motion_search('t_segments', {query}, takes => '{{9}}')").fetchone()[0] == 0
+    assert conn.execute("SELECT count(*) FROM motion_search('t_segments', NULL)").fetchone()[0] == 0
+    for bad in ["k => 0", "k => 100000", "length_ratio => 0.5"]:
+        assert sqlstate_of(conn, f"SELECT * FROM motion_search('t_segments', {query}, {bad})")[0] == "22023", bad
+    assert sqlstate_of(conn, f"SELECT * FROM motion_search('no_such_table', {query})")[0] == "42P01"
+    # More hits asked for than the take holds: every non-overlapping window there is.
+    hits = conn.execute(f"SELECT start_frame, end_frame FROM motion_search('t_segments', {query}, 1000)").fetchall()
+    assert 0 < len(hits) < 1000
