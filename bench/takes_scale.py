@@ -35,23 +35,23 @@ def percentile(values, p):
     return values[min(len(values) - 1, int(round(p / 100 * (len(values) - 1))))]
 
 
-def segmenting_rate(ids, backends):
-    """Frames a second that motion_segments cuts, over the takes `ids`, split over `backends`."""
+def segmenting_rate(table, ids, backends):
+    """Frames a second that motion_segments cuts, over the takes `ids` of `table`, split over
+    `backends` (their frames are counted before the clock starts)."""
     parts = [ids[i::backends] for i in range(backends)]
-    frames = [0] * backends
+    with connect() as c:
+        frames = c.execute(f"SELECT sum(array_length(joints, 1)) FROM {table} WHERE id = ANY(%s)", (ids,)).fetchone()[0]
 
     def work(k):
         with connect() as c:
-            frames[k] = c.execute("SELECT sum(array_length(joints, 1)) FROM bench_scale_source WHERE id = ANY(%s)",
-                                  (parts[k],)).fetchone()[0]
-            c.execute("SELECT count(*) FROM bench_scale_source t, motion_segments(t.joints, t.fps) WHERE t.id = ANY(%s)",
+            c.execute(f"SELECT count(*) FROM {table} t, motion_segments(t.joints, t.fps) WHERE t.id = ANY(%s)",
                       (parts[k],))
 
     started = time.perf_counter()
     threads = [threading.Thread(target=work, args=(k,)) for k in range(backends)]
     [t.start() for t in threads]
     [t.join() for t in threads]
-    return sum(frames) / (time.perf_counter() - started)
+    return frames / (time.perf_counter() - started)
 
 
 def build(c, args, rng):
@@ -80,8 +80,8 @@ def build(c, args, rng):
     ids = [r[0] for r in c.execute("SELECT id FROM bench_scale_source ORDER BY id")]
     print(f"{takes} takes, {frames} frames ({frames / FPS / 3600:.2f} h; {base} frames before variations)", flush=True)
 
-    rate_one = segmenting_rate(ids, 1)
-    rate_two = segmenting_rate(ids, 2)
+    rate_one = segmenting_rate("bench_scale_source", ids, 1)
+    rate_two = segmenting_rate("bench_scale_source", ids, 2)
     print(f"segmenting: {rate_one:.0f} frames/s on one backend, {rate_two:.0f} on two", flush=True)
 
     # The takes table as a user keeps it: the trigger cuts every take on its way in.
@@ -132,7 +132,7 @@ def main():
     ap.add_argument("--hours", type=float, default=10.0)
     ap.add_argument("--queries", type=int, default=40)
     ap.add_argument("--reuse", action="store_true",
-                    help="time the queries again on the tables and build figures of the last run")
+                    help="keep the tables and build figures of the last run; time segmenting and the queries again")
     args = ap.parse_args()
     rng = random.Random(11)
     out = ROOT / "bench" / "results"
@@ -140,8 +140,9 @@ def main():
         if args.reuse:
             last = json.loads((out / "takes_scale.json").read_text())
             takes, frames, segments = last["takes"], last["frames"], last["segments"]
-            rate_one = last["segmenting_frames_per_second_one_backend"]
-            rate_two = last["segmenting_frames_per_second_two_backends"]
+            ids = [r[0] for r in c.execute("SELECT id FROM bench_scale_takes ORDER BY id")]
+            rate_one = segmenting_rate("bench_scale_takes", ids, 1)
+            rate_two = segmenting_rate("bench_scale_takes", ids, 2)
             insert_seconds, index_seconds = last["trigger_seconds"], last["index_build_seconds"]
             table_bytes, index_bytes = last["table_bytes"], last["index_bytes"]
             assert c.execute("SELECT count(*) FROM bench_scale_segments").fetchone()[0] == segments
@@ -165,10 +166,10 @@ def main():
 | takes / frames | {takes} / {frames:,} ({result['hours']:.2f} h at 30 fps) |
 | segments | {segments:,} |
 | segmenting (`motion_segments`), one backend | {rate_one:,.0f} frames/s |
-| segmenting, two backends at once | {rate_two:,.0f} frames/s |
+| segmenting, two backends at once (one take each) | {rate_two:,.0f} frames/s |
 | takes into the takes table, cut by the trigger into the segments table (no index yet) | {insert_seconds:.0f} s, {result['trigger_frames_per_second']:,.0f} frames/s |
 | GiST index build | {index_seconds:.0f} s |
-| table / index / both | {table_bytes / 2**20:,.0f} MB / {index_bytes / 2**20:,.0f} MB / {(table_bytes + index_bytes) / 2**30:.2f} GB |
+| table / index / both | {table_bytes / 2**20:,.0f} MiB / {index_bytes / 2**20:,.0f} MiB / {(table_bytes + index_bytes) / 2**30:.2f} GiB ({(table_bytes + index_bytes) / 1e9:.2f} x 10^9 bytes) |
 | motion_search k = 10, p50 / p95 | {result['p50_ms']:.0f} ms / {result['p95_ms']:.0f} ms ({len(queries)} queries) |
 | exact `<~>` evaluations per query (mean) | {result['evaluations_mean']:,.0f} of {segments:,} segments |
 | hits per query (mean) | {result['hits_mean']:.1f} |
