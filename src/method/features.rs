@@ -218,14 +218,6 @@ impl MotionFeatures {
         &self.codes[slot * n..(slot + 1) * n]
     }
 
-    /// Sets the fields derived from the codes: speed, noise and the code samples.
-    pub fn derive(&mut self) {
-        let (speed, noise, samples) = self.derived();
-        self.speed = speed;
-        self.noise = noise;
-        self.code_samples = samples;
-    }
-
     /// Speed, noise fraction and code samples of every joint, derived from the codes.
     #[allow(clippy::type_complexity)]
     pub fn derived(&self) -> ([f32; CODED_JOINT_COUNT], [f32; CODED_JOINT_COUNT], Vec<u8>) {
@@ -492,7 +484,7 @@ impl<'a> Recording<'a> {
         let positions =
             Positions::new(&self.values[start * VALUES_PER_FRAME..end * VALUES_PER_FRAME]);
         let min_frames = noise_min_frames(len, self.fps as f64, self.params.noise_epsilon as f64);
-        // What `derive` gives, from the span's runs rather than its codes.
+        // What `derived` gives, from the span's runs rather than its codes.
         let picks = sample_frames(len, CODE_SAMPLES);
         let mut speed = [0.0; CODED_JOINT_COUNT];
         let mut noise = [0.0; CODED_JOINT_COUNT];
