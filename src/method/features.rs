@@ -111,6 +111,13 @@ pub enum Recorded {
 }
 
 impl Recorded {
+    fn name(self) -> &'static str {
+        match self {
+            Recorded::Clip => "clip",
+            Recorded::Take => "take",
+        }
+    }
+
     pub fn max_frames(self) -> usize {
         match self {
             Recorded::Clip => MAX_FRAMES,
@@ -122,26 +129,18 @@ impl Recorded {
 /// Checks a recording's frame count: at least `MIN_FRAMES`, at most its kind's maximum.
 pub fn check_frame_count(frames: usize, kind: Recorded) -> Result<()> {
     let max_frames = kind.max_frames();
+    let what = kind.name();
     if frames < MIN_FRAMES {
-        let what = if kind == Recorded::Clip {
-            "clip"
-        } else {
-            "take"
-        };
         return Err(MotionError::invalid(format!(
             "a {what} needs at least {MIN_FRAMES} frames, this one has {frames}"
         )));
     }
     if frames > max_frames {
-        let (what, hint) = match kind {
-            Recorded::Clip => (
-                "clip",
-                "Store long recordings as takes and search them with motion_segments and motion_search.",
-            ),
-            Recorded::Take => (
-                "take",
-                "Cut the recording into takes that overlap by the longest window.",
-            ),
+        let hint = match kind {
+            Recorded::Clip => {
+                "Store long recordings as takes and search them with motion_segments and motion_search."
+            }
+            Recorded::Take => "Cut the recording into takes that overlap by the longest window.",
         };
         return Err(MotionError::new(
             ErrorKind::TooLarge,
