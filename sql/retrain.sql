@@ -17,15 +17,16 @@ CREATE FUNCTION motion.store_model(tree jsonb, source text, params jsonb, activa
     VOLATILE LANGUAGE plpgsql SET search_path = pg_catalog, @extschema@, pg_temp AS $$
 DECLARE
     new_id integer;
+    tree_joint_order text[] := ARRAY(SELECT jsonb_array_elements_text(tree->'joint_order'));
+    tree_joint_weights float8[] := ARRAY(SELECT jsonb_array_elements_text(tree->'joint_weights')::float8);
 BEGIN
+    -- Plain values: Citus refuses subqueries in an INSERT into a reference table.
     INSERT INTO motion.models (source, params, motions, classes, pairs, held_out_pairs,
                                   held_out_accuracy, tree_nodes, tree_leaves, joint_order,
                                   joint_weights, training_seconds)
     VALUES (source, params, (tree->>'motions')::int, (tree->>'classes')::int, (tree->>'pairs')::int,
             (tree->>'held_out_pairs')::int, (tree->>'held_out_accuracy')::float8,
-            (tree->>'tree_nodes')::int, (tree->>'tree_leaves')::int,
-            ARRAY(SELECT jsonb_array_elements_text(tree->'joint_order')),
-            ARRAY(SELECT jsonb_array_elements_text(tree->'joint_weights')::float8),
+            (tree->>'tree_nodes')::int, (tree->>'tree_leaves')::int, tree_joint_order, tree_joint_weights,
             (tree->>'seconds')::float8)
     RETURNING model_id INTO new_id;
     -- The nodes by the table's own column names (the names the trainer's rows use).
@@ -106,6 +107,13 @@ BEGIN
         RAISE EXCEPTION 'motion_retrain: % has no column %', source, quote_ident(label_column)
             USING ERRCODE = '42703';
     END IF;
+    -- On a Citus cluster the rows are read over one connection per node: the model tables are
+    -- reference tables tied by a foreign key, and Citus writes them only in a transaction that has
+    -- not read a distributed table over several connections to a node (the rest of the caller's
+    -- transaction keeps the setting).
+    IF EXISTS (SELECT 1 FROM pg_extension e WHERE e.extname = 'citus') THEN
+        PERFORM set_config('citus.multi_shard_modify_mode', 'sequential', true);
+    END IF;
     EXECUTE format('SELECT count(*), count(*) FILTER (WHERE %1$I IS NULL), count(*) FILTER (WHERE %2$I IS NULL) FROM %3$s',
                    label_column, features_column, source)
         INTO total, null_labels, null_features;
@@ -155,6 +163,20 @@ CREATE FUNCTION motion_model_fit(
     other_class_rejected double precision
 ) STABLE PARALLEL RESTRICTED LANGUAGE plpgsql SET search_path = pg_catalog, @extschema@, pg_temp
 AS $function$
+DECLARE
+    query record;
+    nearest_labels text[];
+    nearest_digests text[];
+    kept integer;
+    hits integer;
+    skipped boolean;
+    shares float8 := 0;
+    scored integer := 0;
+    same bigint := 0;
+    same_accepted bigint := 0;
+    other bigint := 0;
+    other_rejected bigint := 0;
+    counts bigint[];
 BEGIN
     IF queries IS NULL OR queries NOT BETWEEN 1 AND 100000 THEN
         RAISE EXCEPTION 'motion_model_fit: queries must be from 1 to 100000, not %', coalesce(queries::text, 'NULL')
@@ -164,30 +186,56 @@ BEGIN
     EXECUTE format('SELECT count(*), count(DISTINCT %2$I) FROM %3$s WHERE %1$I IS NOT NULL AND %2$I IS NOT NULL',
                    features_column, label_column, source)
         INTO labelled_rows, classes;
+    queries_used := 0;
     -- The queries: a fixed sample of the labelled rows (by content, so the same rows give the same
-    -- figures); each is compared with every other labelled row.
-    EXECUTE format($q$
-        WITH q AS (
-            SELECT ctid AS row_at, %1$I AS f, %2$I::text AS l FROM %3$s
-            WHERE %1$I IS NOT NULL AND %2$I IS NOT NULL
-            ORDER BY md5(@extschema@.motion_features_send(%1$I)), ctid LIMIT $1)
-        SELECT count(*), avg(top.share),
-               sum(pairs.same_accepted)::float8 / nullif(sum(pairs.same), 0),
-               sum(pairs.other_rejected)::float8 / nullif(sum(pairs.other), 0)
-        FROM q,
-        LATERAL (SELECT avg((x.l = q.l)::int) AS share FROM (
-            SELECT s.%2$I::text AS l FROM %3$s s
-            WHERE s.ctid <> q.row_at AND s.%1$I IS NOT NULL AND s.%2$I IS NOT NULL
-            ORDER BY s.%1$I OPERATOR(@extschema@.<~>) q.f LIMIT 10) x) top,
-        LATERAL (SELECT
-            count(*) FILTER (WHERE same) AS same,
-            count(*) FILTER (WHERE same AND d < 1) AS same_accepted,
-            count(*) FILTER (WHERE NOT same) AS other,
-            count(*) FILTER (WHERE NOT same AND d >= 1) AS other_rejected
-          FROM (SELECT s.%2$I::text = q.l AS same, s.%1$I OPERATOR(@extschema@.<~>) q.f AS d FROM %3$s s
-                WHERE s.ctid <> q.row_at AND s.%1$I IS NOT NULL AND s.%2$I IS NOT NULL) y) pairs
-        $q$, features_column, label_column, source)
-        INTO queries_used, precision_at_10, same_class_accepted, other_class_rejected USING queries;
+    -- figures), each compared with every other labelled row. One query at a time, each a plain
+    -- scan with the query as a parameter, so that a Citus table answers it on its shards. The
+    -- query's own row is among its nearest and among its pairs: one copy of it is left out of each.
+    FOR query IN EXECUTE format(
+        'SELECT %1$I AS f, %2$I::text AS l, md5(@extschema@.motion_features_send(%1$I)) AS digest FROM %3$s'
+        ' WHERE %1$I IS NOT NULL AND %2$I IS NOT NULL ORDER BY 3, 2 LIMIT $1',
+        features_column, label_column, source) USING queries
+    LOOP
+        queries_used := queries_used + 1;
+        EXECUTE format($q$
+            SELECT array_agg(x.l ORDER BY x.d), array_agg(x.digest ORDER BY x.d) FROM (
+                SELECT s.%2$I::text AS l, md5(@extschema@.motion_features_send(s.%1$I)) AS digest,
+                       s.%1$I OPERATOR(@extschema@.<~>) $1 AS d
+                FROM %3$s s WHERE s.%1$I IS NOT NULL AND s.%2$I IS NOT NULL
+                ORDER BY s.%1$I OPERATOR(@extschema@.<~>) $1 LIMIT 11) x
+            $q$, features_column, label_column, source)
+            INTO nearest_labels, nearest_digests USING query.f;
+        kept := 0;
+        hits := 0;
+        skipped := false;
+        FOR i IN 1 .. coalesce(array_length(nearest_labels, 1), 0) LOOP
+            IF NOT skipped AND nearest_digests[i] = query.digest THEN
+                skipped := true;
+                CONTINUE;
+            END IF;
+            EXIT WHEN kept = 10;
+            kept := kept + 1;
+            hits := hits + (nearest_labels[i] = query.l)::int;
+        END LOOP;
+        IF kept > 0 THEN
+            shares := shares + hits::float8 / kept;
+            scored := scored + 1;
+        END IF;
+        EXECUTE format($q$
+            SELECT ARRAY[count(*) FILTER (WHERE y.same), count(*) FILTER (WHERE y.same AND y.d < 1),
+                         count(*) FILTER (WHERE NOT y.same), count(*) FILTER (WHERE NOT y.same AND y.d >= 1)]
+            FROM (SELECT s.%2$I::text = $2 AS same, s.%1$I OPERATOR(@extschema@.<~>) $1 AS d
+                  FROM %3$s s WHERE s.%1$I IS NOT NULL AND s.%2$I IS NOT NULL) y
+            $q$, features_column, label_column, source)
+            INTO counts USING query.f, query.l;
+        same := same + counts[1] - 1;
+        same_accepted := same_accepted + counts[2] - ((query.f OPERATOR(@extschema@.<~>) query.f) < 1)::int;
+        other := other + counts[3];
+        other_rejected := other_rejected + counts[4];
+    END LOOP;
+    precision_at_10 := shares / nullif(scored, 0);
+    same_class_accepted := same_accepted::float8 / nullif(same, 0);
+    other_class_rejected := other_rejected::float8 / nullif(other, 0);
     RETURN NEXT;
 END
 $function$;

@@ -42,6 +42,19 @@ else
   cargo pgrx install --release --sudo --pg-config "$PG_CONFIG" >/dev/null
 fi
 
+# Citus, for the scale-out tests and bench/citus.py: built from the vendored source where the
+# build script is at hand (about 10 minutes, once per machine, as root). PGM_CITUS=0 skips it; the
+# scale-out tests then skip too.
+citus_tools="${PGM_CITUS_TOOLS:-$PGM_REPO/../shared/tools}"
+if [ "${PGM_CITUS:-1}" != 0 ] && [ ! -f "$("$PG_CONFIG" --pkglibdir)/citus.so" ]; then
+  if [ -f "$citus_tools/build_citus.sh" ] && [ "$(id -u)" = 0 ]; then
+    say "building Citus 13.2.2 into $("$PG_CONFIG" --pkglibdir) (about 10 minutes, once)"
+    PG_CONFIG="$PG_CONFIG" bash "$citus_tools/build_citus.sh"
+  else
+    say "Citus is not installed (no $citus_tools/build_citus.sh run as root): the scale-out tests will skip"
+  fi
+fi
+
 if [ ! -x "$PGM_VENV/bin/python" ]; then
   say "creating the Python environment in $PGM_VENV"
   python3 -m venv "$PGM_VENV"

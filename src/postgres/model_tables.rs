@@ -9,6 +9,12 @@
 //! row of one statement uses the same model, the index's bounds and the `<~>` that rechecks them
 //! agree, a cursor keeps its model from fetch to fetch, and inside a procedure or DO block the
 //! next statement after a retrain (a new snapshot, or a new command id) sees the new model.
+//!
+//! In a Citus cluster the model tables are reference tables (`CALL motion_scale_out()`): every
+//! node holds a copy of their one shard, written together by each retrain. `<~>` then runs inside
+//! queries on shards, where Citus refuses to start another distributed query, so a node reads its
+//! own copies of the shards ([`ModelTables`]); a cluster whose model tables are still each node's
+//! own is refused, since its nodes would rank with different models.
 
 use std::cell::RefCell;
 use std::rc::Rc;
@@ -65,6 +71,66 @@ fn spi_error(e: pgrx::spi::SpiError) -> ! {
 
 const KEY_COLUMNS: &str = "model_id, created_at, tableoid";
 
+/// The relations this node reads the models from (already quoted, schema-qualified).
+struct ModelTables {
+    models: String,
+    nodes: String,
+}
+
+/// Which model tables this node reads: `motion.models` and `motion.model_nodes`, or in a Citus
+/// cluster this node's copies of their reference-table shards. Asked once a statement (one
+/// catalog lookup without Citus, one SPI query with it).
+fn model_tables() -> ModelTables {
+    let plain = || ModelTables {
+        models: "motion.models".into(),
+        nodes: "motion.model_nodes".into(),
+    };
+    // SAFETY: get_extension_oid reads pg_extension under the current snapshot; with missing_ok it
+    // returns InvalidOid instead of raising.
+    let citus = unsafe { pg_sys::get_extension_oid(c"citus".as_ptr(), true) };
+    if citus == pg_sys::InvalidOid {
+        return plain();
+    }
+    // Workers in the cluster; whether both model tables are reference tables; and, for each, the
+    // name of this node's copy of its shard (NULL when this node holds none).
+    const QUERY: &str = "WITH t AS ( \
+          SELECT t.name, pg_catalog.format('motion.%I', t.name OPERATOR(pg_catalog.||) '_' \
+                     OPERATOR(pg_catalog.||) s.shardid::text) AS shard \
+          FROM (VALUES ('models'), ('model_nodes')) t(name) \
+          JOIN pg_catalog.pg_dist_partition p \
+            ON p.logicalrelid OPERATOR(pg_catalog.=) pg_catalog.to_regclass('motion.' OPERATOR(pg_catalog.||) t.name) \
+           AND p.partmethod OPERATOR(pg_catalog.=) 'n' AND p.repmodel OPERATOR(pg_catalog.=) 't' \
+          JOIN pg_catalog.pg_dist_shard s ON s.logicalrelid OPERATOR(pg_catalog.=) p.logicalrelid) \
+        SELECT (SELECT count(*) FROM pg_catalog.pg_dist_node n \
+                WHERE n.noderole OPERATOR(pg_catalog.=) 'primary' AND n.groupid OPERATOR(pg_catalog.<>) 0), \
+               (SELECT count(*) FROM t) OPERATOR(pg_catalog.=) 2, \
+               (SELECT t.shard FROM t WHERE t.name OPERATOR(pg_catalog.=) 'models' \
+                  AND pg_catalog.to_regclass(t.shard) IS NOT NULL), \
+               (SELECT t.shard FROM t WHERE t.name OPERATOR(pg_catalog.=) 'model_nodes' \
+                  AND pg_catalog.to_regclass(t.shard) IS NOT NULL)";
+    let (workers, shared, models, nodes) = Spi::connect(|client| {
+        let row = client.select(QUERY, Some(1), &[])?.first();
+        Ok::<_, pgrx::spi::SpiError>((
+            row.get::<i64>(1)?.unwrap_or(0),
+            row.get::<bool>(2)?.unwrap_or(false),
+            row.get::<String>(3)?,
+            row.get::<String>(4)?,
+        ))
+    })
+    .unwrap_or_else(|e| spi_error(e));
+    match (shared, models, nodes) {
+        (true, Some(models), Some(nodes)) => ModelTables { models, nodes },
+        (false, _, _) if workers > 0 => error(
+            ErrorKind::NotReady,
+            "pg_motion's model tables are not shared by the nodes of this Citus cluster".into(),
+            "Each node would rank with its own model. Run CALL motion_scale_out() once on the coordinator: it makes motion.models and motion.model_nodes reference tables, so that every node has the same models and every retrain reaches all of them.",
+        ),
+        // One server with Citus installed, or a node without a copy of the shards (it reads them
+        // through Citus, as any query would).
+        _ => plain(),
+    }
+}
+
 fn key_of(row: &pgrx::spi::SpiHeapTupleData<'_>) -> Result<Option<ModelKey>, pgrx::spi::SpiError> {
     let trained = row.get::<pgrx::datum::TimestampWithTimeZone>(2)?;
     Ok(
@@ -80,10 +146,17 @@ fn key_of(row: &pgrx::spi::SpiHeapTupleData<'_>) -> Result<Option<ModelKey>, pgr
 }
 
 /// The key of the model `condition` picks (a `WHERE` clause over motion.models), if any.
-fn model_key_where(condition: &str, args: &[pgrx::datum::DatumWithOid]) -> Option<ModelKey> {
+fn model_key_where(
+    tables: &ModelTables,
+    condition: &str,
+    args: &[pgrx::datum::DatumWithOid],
+) -> Option<ModelKey> {
     Spi::connect(|client| {
         let rows = client.select(
-            &format!("SELECT {KEY_COLUMNS} FROM motion.models WHERE {condition}"),
+            &format!(
+                "SELECT {KEY_COLUMNS} FROM {} WHERE {condition}",
+                tables.models
+            ),
             Some(1),
             args,
         )?;
@@ -98,7 +171,7 @@ fn model_key_where(condition: &str, args: &[pgrx::datum::DatumWithOid]) -> Optio
 
 /// The key of the active model, under the current snapshot.
 fn active_model_key() -> ModelKey {
-    model_key_where("is_active", &[]).unwrap_or_else(|| {
+    model_key_where(&model_tables(), "is_active", &[]).unwrap_or_else(|| {
         error(
             ErrorKind::NotReady,
             "pg_motion has no active model".into(),
@@ -109,11 +182,15 @@ fn active_model_key() -> ModelKey {
 
 fn read_model(key: ModelKey) -> LoadedModel {
     let id = key.id;
+    let tables = model_tables();
     let (rows, weights) = Spi::connect(|client| {
         let args = [id.into()];
         let mut weights = None;
         for row in client.select(
-            "SELECT joint_weights FROM motion.models WHERE model_id OPERATOR(pg_catalog.=) $1",
+            &format!(
+                "SELECT joint_weights FROM {} WHERE model_id OPERATOR(pg_catalog.=) $1",
+                tables.models
+            ),
             Some(1),
             &args,
         )? {
@@ -121,7 +198,10 @@ fn read_model(key: ModelKey) -> LoadedModel {
         }
         let mut rows = Vec::new();
         for row in client.select(
-            "SELECT to_jsonb(n) FROM motion.model_nodes n WHERE model_id OPERATOR(pg_catalog.=) $1 ORDER BY node_id",
+            &format!(
+                "SELECT to_jsonb(n) FROM {} n WHERE model_id OPERATOR(pg_catalog.=) $1 ORDER BY node_id",
+                tables.nodes
+            ),
             None,
             &args,
         )? {
@@ -177,7 +257,11 @@ fn model_by_key(key: ModelKey) -> Rc<LoadedModel> {
 
 /// A model by id, as stored now.
 pub fn model_by_id(id: i32) -> Rc<LoadedModel> {
-    let key = model_key_where("model_id OPERATOR(pg_catalog.=) $1", &[id.into()]);
+    let key = model_key_where(
+        &model_tables(),
+        "model_id OPERATOR(pg_catalog.=) $1",
+        &[id.into()],
+    );
     match key {
         Some(key) => model_by_key(key),
         None => error(

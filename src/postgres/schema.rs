@@ -47,3 +47,8 @@ pgrx::extension_sql_file!(
 );
 pgrx::extension_sql_file!("../../sql/gist.sql", name = "gist", requires = ["radius"]);
 pgrx::extension_sql_file!("../../sql/takes.sql", name = "takes", requires = ["gist"]);
+pgrx::extension_sql_file!(
+    "../../sql/scale_out.sql",
+    name = "scale_out",
+    requires = ["retrain", "default_model"]
+);
