@@ -47,10 +47,13 @@ def stages(conn, folder, table, name):
                 copy.write_row([text, skeleton])
     parse = ("CASE WHEN asf IS NULL THEN motion_joints_from_bvh(body)"
              " ELSE motion_joints_from_amc(asf, body, 120.0) END")
+    # Parsing alone: the joint arrays are made and counted, not stored.
     started = time.monotonic()
+    conn.execute(f"SELECT sum(cardinality((c).joints)) FROM"
+                 f" (SELECT {parse} AS c FROM bench_ingest_texts OFFSET 0) p").fetchone()
+    parse_seconds = time.monotonic() - started
     conn.execute(f"CREATE TABLE bench_ingest_parsed AS SELECT (c).fps, (c).joints FROM"
                  f" (SELECT {parse} AS c FROM bench_ingest_texts OFFSET 0) p")
-    parse_seconds = time.monotonic() - started
     started = time.monotonic()
     conn.execute("SELECT count(motion_features(joints, fps)) FROM bench_ingest_parsed").fetchone()
     features_seconds = time.monotonic() - started
@@ -62,10 +65,11 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
     ap.add_argument("--batch", type=int, default=200)
-    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--batch-mb", type=float, default=loader.BATCH_MB)
+    ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
     data = pathlib.Path(args.data)
-    results = {"command": f"python bench/ingest.py --workers {args.workers}", "machine": platform.platform(), "sets": []}
+    results = {"command": f"python bench/ingest.py --workers {args.workers} --batch-mb {args.batch_mb:g}", "machine": platform.platform(), "sets": []}
     with psycopg.connect(autocommit=True) as conn:
         for name, kind, tsvs in SETS:
             folder = data / name
@@ -76,7 +80,7 @@ def main():
             conn.execute(f"DROP TABLE IF EXISTS {table}")
             started = time.monotonic()
             s = loader.load(conn, [folder], table=table, labels=[folder / t for t in tsvs],
-                                  batch=args.batch, workers=args.workers, out=io.StringIO())
+                                  batch=args.batch, batch_mb=args.batch_mb, workers=args.workers, out=io.StringIO())
             seconds = time.monotonic() - started
             size = conn.execute(f"SELECT pg_total_relation_size('{table}'),"
                                 f" sum(pg_column_size(features)), sum(pg_column_size(joints)) FROM {table}").fetchone()

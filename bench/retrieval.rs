@@ -15,11 +15,11 @@
 //! Writes `retrieval.json` (every number) into the output folder.
 
 use std::collections::BTreeMap;
-use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 mod baselines;
+mod shared_files;
 
 use baselines::{embedding, l2, position_dtw, positions_for_dtw};
 use pg_motion::import::{asf_amc, bvh, resample::resample};
@@ -28,6 +28,7 @@ use pg_motion::method::features::MotionFeatures;
 use pg_motion::method::features_view::FeaturesView;
 use pg_motion::method::skeleton::VALUES_PER_FRAME;
 use pg_motion::method::tree::{train, Model, TrainOptions, TrainParams};
+use shared_files::gunzip;
 
 struct Clip {
     label: String,
@@ -35,14 +36,6 @@ struct Clip {
     view: FeaturesView<'static>,
     positions: Vec<f32>,
     embedding: Vec<f32>,
-}
-
-fn gunzip(path: &Path) -> String {
-    let mut bytes = Vec::new();
-    flate2::read::GzDecoder::new(std::fs::File::open(path).unwrap())
-        .read_to_end(&mut bytes)
-        .unwrap();
-    String::from_utf8_lossy(&bytes).into_owned()
 }
 
 fn tsv(path: &Path) -> Vec<BTreeMap<String, String>> {

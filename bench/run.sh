@@ -1,15 +1,16 @@
 #!/usr/bin/env bash
 # Every benchmark in one run, on the shared data, against the private cluster:
-#   ingest throughput, retrieval quality and speed (four methods, honest splits), in-database
-#   speed of <~> against the all-joint baseline, the GiST index against sequential scans at 10k,
-#   100k and 1M rows (12 minutes and 3 GB of disk for that one alone); JSON, Markdown and PNG into
-#   bench/results/.
+#   ingest throughput (and the importers alone), retrieval quality and speed (four methods, honest
+#   splits), in-database speed of <~> against the all-joint baseline, the GiST index against
+#   sequential scans at 10k, 100k and 1M rows (12 minutes and 3 GB of disk for that one alone);
+#   JSON, Markdown and PNG into bench/results/.
 set -euo pipefail
 source "$(dirname "$0")/../tools/env.sh"
 cd "$PGM_REPO"
 "$PGM_REPO/tools/setup.sh"
 "$PGM_VENV/bin/pip" install -q --disable-pip-version-check -r bench/requirements.txt
 "$PGM_VENV/bin/python" bench/ingest.py
+cargo run --release --no-default-features --example import -- --out bench/results
 cargo run --release --no-default-features --example retrieval -- --default-model --out bench/results
 DATA="${PGM_SHARED_DATA:-$PGM_REPO/../shared/data}"
 "$PGM_VENV/bin/python" tools/load_motions.py "$DATA/bandai2" "$DATA/hdm05" \

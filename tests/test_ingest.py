@@ -1,6 +1,7 @@
 """Importers, resampling, the ingest trigger and the bulk loader, end to end."""
 
 import gzip
+import io
 import math
 import pathlib
 import subprocess
@@ -78,6 +79,11 @@ def test_a_bvh_written_from_known_positions_imports_back_to_them(conn):
     same = conn.execute("SELECT motion_features((c).joints, (c).fps) = motion_features(%s::real[], 30)"
                         " FROM motion_joints_from_bvh(%s) c", (real_array_literal(expected), text)).fetchone()[0]
     assert same is True
+    # A well-formed real[] however it is used: its shape, its bounds, equal to itself re-read.
+    shape = conn.execute("SELECT array_dims((c).joints), array_ndims((c).joints),"
+                         " (c).joints = (c).joints::text::real[], array_length((c).joints || (c).joints, 1)"
+                         " FROM motion_joints_from_bvh(%s) c", (text,)).fetchone()
+    assert shape == ("[1:6][1:17][1:3]", 3, True, 12)
 
 
 def test_generated_clips_of_every_class_import(conn, generated):
@@ -231,20 +237,47 @@ def test_the_loader_loads_a_folder_names_the_broken_file_and_skips_on_rerun(conn
     (folder / "broken_001.bvh").write_text(text[: len(text) // 2])
     with gzip.open(folder / "zipped_001.bvh.gz", "wt") as f:
         f.write(good[1].read_text().replace("Frame Time: 0.0333333", "Frame Time: 0.0333334"))
+    # And one whose compressed stream is damaged after its header.
+    damaged = bytearray(gzip.compress(good[2].read_bytes()))
+    damaged[12:40] = bytes(28)
+    (folder / "damaged_001.bvh.gz").write_bytes(bytes(damaged))
     conn.execute("DROP TABLE IF EXISTS loader_test")
     log = tmp_path / "log.txt"
     with open(log, "w") as out:
         s = load_motions.load(conn, [folder], table="loader_test", labels=[folder / "labels.tsv"], out=out)
     assert s["loaded"] == len(good) + 1
-    assert len(s["failed"]) == 1 and "broken_001.bvh" in s["failed"][0][0]
-    assert "22P02" in s["failed"][0][1] and "truncated" in s["failed"][0][1]
+    failed = dict(s["failed"])
+    assert sorted(pathlib.Path(p).name for p in failed) == ["broken_001.bvh", "damaged_001.bvh.gz"]
+    broken = failed[str(folder / "broken_001.bvh")]
+    assert "22P02" in broken and "truncated" in broken
     labels = dict(conn.execute("SELECT label, count(*) FROM loader_test GROUP BY 1").fetchall())
     assert labels["kick"] == 3 and labels["walk"] == 3
     assert conn.execute("SELECT count(*) FROM loader_test WHERE features IS NULL").fetchone()[0] == 0
+    # Positions stored uncompressed and without statistics, which no query uses.
+    assert conn.execute("SELECT attstorage, attstattarget FROM pg_attribute"
+                        " WHERE attrelid = 'loader_test'::regclass AND attname = 'joints'").fetchone() == ("e", 0)
     assert "clips/s" in log.read_text()
     again = load_motions.load(conn, [folder], table="loader_test", labels=[folder / "labels.tsv"], out=open(log, "w"))
     assert again["loaded"] == 0 and again["already_loaded"] == len(good) + 1
-    conn.execute("DROP TABLE loader_test")
+    # One connection and a file a batch store exactly what two connections and large batches do.
+    conn.execute("DROP TABLE IF EXISTS loader_test_serial")
+    serial = load_motions.load(conn, [folder], table="loader_test_serial", labels=[folder / "labels.tsv"],
+                               workers=1, batch_mb=0.001, out=io.StringIO())
+    assert serial["loaded"] == len(good) + 1 and len(serial["failed"]) == 2
+    rows = "SELECT name, label, source_sha256, fps, joints, motion_features_send(features) FROM {} ORDER BY name"
+    assert conn.execute(rows.format("loader_test_serial")).fetchall() == conn.execute(rows.format("loader_test")).fetchall()
+    conn.execute("DROP TABLE loader_test, loader_test_serial")
+
+
+def test_latin1_files_reach_the_server_as_the_same_text_in_utf8():
+    import random
+    from pg_motion.loader import latin1_to_utf8
+    header = "#!OML:ASF X:\\f\u00fcr Bonn\\Bastian.ASF\n:FULLY-SPECIFIED\n".encode("latin-1")
+    samples = [header + b"1\nroot 1 2 3\n" * 50, header, b"caf\xe9", b"\xe9\n" * 40 + b"x"]
+    rnd = random.Random(3)
+    samples += [bytes(rnd.choice(b"\n\r A1\xe9\xfc") for _ in range(rnd.randint(0, 80))) for _ in range(2000)]
+    for data in samples:
+        assert latin1_to_utf8(data) == data.decode("latin-1").encode("utf-8"), data
 
 
 def test_the_loader_command_prints_a_summary(generated, database):

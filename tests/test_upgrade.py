@@ -14,7 +14,7 @@ import pytest
 from conftest import ROOT, by_index_and_by_scan, load_generated
 
 # Every earlier release, by the commit it was built from.
-RELEASES = {"0.1.0": "a29981e", "0.2.0": "33ab98a", "0.3.0": "6838e65", "0.4.0": "2d9c2f8"}
+RELEASES = {"0.1.0": "a29981e", "0.2.0": "33ab98a", "0.3.0": "6838e65", "0.4.0": "2d9c2f8", "0.5.0": "5ea2395"}
 PG_CONFIG = os.environ.get("PG_CONFIG", "/usr/lib/postgresql/15/bin/pg_config")
 
 

@@ -2,7 +2,7 @@
 
     pg_motion.load_motions(conn, ["clips/"], table="motions", labels=["clips/clips.tsv"])
     python3 tools/load_motions.py FOLDER [FOLDER ...] [--table motions]
-        [--labels clips.tsv | --label-pattern REGEX] [--fps 30] [--batch 200]
+        [--labels clips.tsv | --label-pattern REGEX] [--fps 30] [--batch 200] [--workers 2]
 
 - Reads .bvh, .amc and their .gz. An .amc takes its skeleton from the TSV's `skeleton` column,
   else from the .asf in its folder whose name starts its own (HDM_bd.asf for HDM_bd_*.amc), else
@@ -10,18 +10,18 @@
 - Labels: from a TSV whose first column is the file name (a `class` or `label` column gives the
   label; every column also lands in `meta`), or from the file name by a regular expression with a
   group named `label`; by default the file name up to its first digit or `_NNN`.
-- Loads in batches: one INSERT ... SELECT a batch, its files sent as binary text[] parameters and
-  parsed in the server (motion_joints_from_bvh / _amc, once a file); the table's trigger computes
-  the features. Files are read, decompressed and hashed in a background thread while the server
-  works on the batch before. Each batch is its own transaction; when one fails, its files are
-  retried one by one: a file that fails is reported with its reason and skipped, the rest load.
+- Loads in batches (at most `batch` files and about `batch_mb` MB of text): one INSERT ... SELECT a
+  batch, its files sent as binary text[] parameters and parsed in the server
+  (motion_joints_from_bvh / _amc, once a file); the table's trigger computes the features. Files
+  are read, decompressed and hashed in a background thread while `workers` connections insert
+  batches side by side. Each batch is its own transaction; when one fails, its files are retried
+  one by one: a file that fails is reported with its reason and skipped, the rest load.
 - A rerun skips files whose content (SHA-256 of the uncompressed bytes) is already in the table.
 - Connects with the usual PG* variables (tools/cluster.sh env) or --dsn.
 """
 
 import argparse
 import collections
-import gzip
 import hashlib
 import json
 import os
@@ -38,9 +38,26 @@ from psycopg import postgres, sql
 from psycopg.adapt import Dumper
 from psycopg.pq import Format
 
+try:
+    # ISA-L's inflate reads gzip 3.6 times as fast as zlib's (Bandai-2's 119 MB of .bvh.gz: 1.18 s
+    # against 4.25 s, bench/results/ingest.md), the same bytes out; zlib where it is not installed.
+    from isal.igzip import decompress as gunzip
+    from isal.isal_zlib import error as InflateError
+except ImportError:  # platforms without ISA-L wheels
+    from gzip import decompress as gunzip
+    from zlib import error as InflateError
+
+# What reading a damaged or truncated file raises: the file is reported and skipped.
+UNREADABLE = (OSError, ValueError, EOFError, InflateError)
+
 SUFFIXES = (".bvh", ".amc", ".bvh.gz", ".amc.gz")
 # Files read ahead of the server: two batches' worth at the default batch size.
 READ_AHEAD = 400
+# Text a batch carries: libpq moves what a send leaves unsent to the front of its buffer after
+# every socket write, so a batch costs the client time in the square of its size, and small ones
+# cost a statement and a commit each. Bandai-2, 2 connections, 2 cores: 1 MB 93,800 frames/s,
+# 2 MB 103,100, 4 MB 102,600, 8 MB 90,700 (bench/results/ingest_batch_sweep.txt).
+BATCH_MB = 2.0
 
 TABLE_DDL = """
 CREATE TABLE IF NOT EXISTS {table} (
@@ -94,7 +111,7 @@ def read_file(path):
     """A mocap file's text as UTF-8 bytes, and the SHA-256 of its uncompressed bytes."""
     data = path.read_bytes()
     if path.name.lower().endswith(".gz"):
-        data = gzip.decompress(data)
+        data = gunzip(data)
     if b"\x00" in data:
         raise ValueError("the file contains a NUL byte: not a text mocap file")
     sha = hashlib.sha256(data).hexdigest()
@@ -105,7 +122,22 @@ def read_file(path):
         return Utf8(data), sha
     except UnicodeDecodeError:
         # HDM05's AMC headers carry a Latin-1 path in a comment.
-        return Utf8(data.decode("latin-1").encode("utf-8")), sha
+        return Utf8(latin1_to_utf8(data)), sha
+
+
+def latin1_to_utf8(data):
+    """Latin-1 bytes as UTF-8. The non-ASCII bytes of a mocap file sit in its header comments, so
+    only the lines up to the last one holding any are converted (looking at most 32 lines in) and
+    the ASCII rest is kept as it is: the same bytes as converting it all, in 26 ms instead of 44
+    for HDM05's 188 AMC files."""
+    end = -1
+    for _ in range(32):
+        end = data.find(b"\n", end + 1)
+        if end < 0:
+            break
+        if data[end + 1:].isascii():
+            return data[:end + 1].decode("latin-1").encode("utf-8") + data[end + 1:]
+    return data.decode("latin-1").encode("utf-8")
 
 
 def read_text(path):
@@ -211,7 +243,7 @@ def read_all(paths, timing, workers=1):
         started = time.monotonic()
         try:
             return path, *read_file(path)
-        except (OSError, ValueError, EOFError, gzip.BadGzipFile) as e:
+        except UNREADABLE as e:
             return path, None, e
         finally:
             timing["read_seconds"] += time.monotonic() - started
@@ -235,13 +267,14 @@ def same_server(conn):
 
 
 def load(conn, folders, table="motions", labels=None, label_pattern=None, target_fps=None,
-         batch=200, amc_fps=120.0, workers=1, out=sys.stderr):
+         batch=200, amc_fps=120.0, workers=2, out=sys.stderr, batch_mb=BATCH_MB):
     """Loads the files below `folders` into `table` (made with its ingest trigger if absent);
     returns a summary dict: files, loaded, already_loaded, failed [(path, reason)], frames (in the
     table), seconds, and where they went: read_seconds (reading, decompressing and hashing files,
     in the background) and server_seconds (the inserts: parsing, features, storing, summed over
     the workers). With `workers` > 1, that many connections (`conn` and others to the same
-    database as the same user) insert batches side by side, each batch its own transaction."""
+    database as the same user) insert batches side by side, each batch its own transaction; a
+    batch holds at most `batch` files and closes once its text reaches `batch_mb` MB."""
     started = time.monotonic()
     ident = sql.Identifier(*table.split("."))
     with conn.transaction():
@@ -249,8 +282,11 @@ def load(conn, folders, table="motions", labels=None, label_pattern=None, target
         conn.execute(sql.SQL(TABLE_DDL).format(table=ident, table_literal=sql.Literal(table)))
         if created:
             # Positions do not compress (pglz saved nothing on 78 MB of them and cost a tenth of
-            # the ingest time, perf): keep them out of line, uncompressed.
-            conn.execute(sql.SQL("ALTER TABLE {t} ALTER COLUMN joints SET STORAGE EXTERNAL").format(t=ident))
+            # the ingest time, perf): keep them out of line, uncompressed. Nor do their statistics
+            # serve any query, and ANALYZE spent 3.8 s of a core on them for Bandai-2's 2,902
+            # clips (19 ms without), each time autovacuum analyzed the growing table.
+            conn.execute(sql.SQL("ALTER TABLE {t} ALTER COLUMN joints SET STORAGE EXTERNAL,"
+                                 " ALTER COLUMN joints SET STATISTICS 0").format(t=ident))
     known = {r[0] for r in conn.execute(sql.SQL("SELECT source_sha256 FROM {t} WHERE source_sha256 IS NOT NULL").format(t=ident))}
     tsv = {}
     for path in labels or []:
@@ -263,6 +299,7 @@ def load(conn, folders, table="motions", labels=None, label_pattern=None, target
     asf_cache = {}
     statement = insert_sql(table, target_fps)
     pending = []
+    pending_bytes = 0
     lock = threading.Lock()
     batches = queue.Queue(maxsize=max(1, workers))
     failures = []
@@ -311,9 +348,11 @@ def load(conn, folders, table="motions", labels=None, label_pattern=None, target
         t.start()
 
     def flush():
+        nonlocal pending_bytes
         if pending:
             batches.put(list(pending))
             pending.clear()
+        pending_bytes = 0
 
     for path, text, sha in read_all(files, summary):
         if text is None:
@@ -346,7 +385,8 @@ def load(conn, folders, table="motions", labels=None, label_pattern=None, target
         meta.setdefault("file", path.name)
         meta.setdefault("folder", path.parent.name)
         pending.append([path, stem(path), label, json.dumps(meta), sha, kind, text, asf, amc_fps])
-        if len(pending) >= batch:
+        pending_bytes += len(text) + len(asf or "")
+        if len(pending) >= batch or pending_bytes >= batch_mb * 1e6:
             flush()
     flush()
     for _ in threads:
@@ -371,14 +411,15 @@ def main():
     ap.add_argument("--label-pattern", help="regex on the file name with a group named label")
     ap.add_argument("--fps", type=float, help="resample every clip to this frame rate")
     ap.add_argument("--amc-fps", type=float, default=120.0, help="frame rate of AMC files (default 120)")
-    ap.add_argument("--batch", type=int, default=200)
-    ap.add_argument("--workers", type=int, default=1, help="connections inserting side by side (default 1: on 2 cores a second one slowed loading, bench/results/ingest.md)")
+    ap.add_argument("--batch", type=int, default=200, help="most files a batch (default 200)")
+    ap.add_argument("--batch-mb", type=float, default=BATCH_MB, help=f"most text a batch, in MB (default {BATCH_MB:g})")
+    ap.add_argument("--workers", type=int, default=2, help="connections inserting side by side (default 2: on 2 cores, 99,000 frames/s against 69,400 with one, bench/results/ingest_before_after.md)")
     ap.add_argument("--dsn", default=os.environ.get("PGM_DSN", ""))
     ap.add_argument("--fail-on-error", action="store_true", help="exit 1 when a file failed")
     args = ap.parse_args()
     with psycopg.connect(args.dsn, autocommit=True) as conn:
         s = load(conn, args.folders, args.table, args.labels, args.label_pattern, args.fps, args.batch, args.amc_fps,
-                 args.workers)
+                 args.workers, batch_mb=args.batch_mb)
     print(f"{s['files']} files: {s['loaded']} loaded, {s['already_loaded']} already loaded, "
           f"{len(s['failed'])} failed, in {s['seconds']:.1f} s "
           f"({s['loaded'] / max(s['seconds'], 1e-9):.1f} clips/s); table {args.table} holds {s['frames']} frames")

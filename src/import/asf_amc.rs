@@ -483,6 +483,10 @@ fn read_amc(asf: &Asf, chosen: &[usize; JOINT_COUNT], text: &str) -> Result<Vec<
         .filter(|&b| !asf.bones[b].dofs.is_empty())
         .collect();
     let mut pose = Pose::new(asf, &asf.needed(chosen));
+    // follows[b]: the bone that came after bone b on the last line that followed one (index
+    // `bones.len()` stands for a frame number line).
+    let mut follows = vec![usize::MAX; asf.bones.len() + 1];
+    let mut previous = asf.bones.len();
     let mut row = vec![0.0f64; pose.values()];
     // The frame (counted from 1) in which each bone last appeared.
     let mut seen_in = vec![0usize; asf.bones.len()];
@@ -512,8 +516,7 @@ fn read_amc(asf: &Asf, chosen: &[usize; JOINT_COUNT], text: &str) -> Result<Vec<
             Ok(())
         };
     let mut last_line = 1;
-    let mut toks: Vec<&str> = Vec::new();
-    for (i, raw) in text.lines().enumerate() {
+    for (i, raw) in super::short_lines(text).enumerate() {
         crate::interrupt::check();
         let line = i + 1;
         last_line = line;
@@ -521,9 +524,12 @@ fn read_amc(asf: &Asf, chosen: &[usize; JOINT_COUNT], text: &str) -> Result<Vec<
         if raw.is_empty() || raw.starts_with('#') || raw.starts_with(':') {
             continue;
         }
-        toks.clear();
-        toks.extend(raw.split_ascii_whitespace());
-        if toks.len() == 1 && toks[0].chars().all(|c| c.is_ascii_digit()) {
+        // The first token names a bone or is a frame number; the values follow it.
+        let (head, values) = raw
+            .split_once(|c: char| c.is_ascii_whitespace())
+            .unwrap_or((raw, ""));
+        let alone = values.bytes().all(|b| b.is_ascii_whitespace());
+        if alone && head.bytes().all(|b| b.is_ascii_digit()) {
             if let Some(at) = current {
                 close(&mut pose, &row, &seen_in, frames, at)?;
             }
@@ -537,41 +543,54 @@ fn read_amc(asf: &Asf, chosen: &[usize; JOINT_COUNT], text: &str) -> Result<Vec<
                 ));
             }
             frames += 1;
-            current = Some((toks[0].parse().unwrap_or(0), line));
+            current = Some((head.parse().unwrap_or(0), line));
+            previous = asf.bones.len();
             continue;
         }
         if current.is_none() {
             return Err(amc_err(
                 line,
-                format!("\"{}\" comes before the first frame number", short(toks[0])),
+                format!("\"{}\" comes before the first frame number", short(head)),
             ));
         }
-        let bone = *index.get(toks[0]).ok_or_else(|| {
-            amc_err(
-                line,
-                format!("bone \"{}\" is not in the ASF skeleton", short(toks[0])),
-            )
-        })?;
-        let expected = asf.bones[bone].dofs.len();
-        if toks.len() - 1 != expected {
-            return Err(amc_err(
-                line,
-                format!(
-                    "bone \"{}\" has {} values, its dof has {expected}",
-                    short(toks[0]),
-                    toks.len() - 1
-                ),
-            ));
-        }
+        // Files list a frame's bones in the same order every frame: the bone that followed the
+        // previous one last time is nearly always the one here, and one comparison finds it.
+        let guess = follows[previous];
+        let bone = if guess < asf.bones.len() && asf.bones[guess].name == head {
+            guess
+        } else {
+            *index.get(head).ok_or_else(|| {
+                amc_err(
+                    line,
+                    format!("bone \"{}\" is not in the ASF skeleton", short(head)),
+                )
+            })?
+        };
+        follows[previous] = bone;
+        previous = bone;
         if seen_in[bone] == frames {
             return Err(amc_err(
                 line,
-                format!("bone \"{}\" appears twice in one frame", short(toks[0])),
+                format!("bone \"{}\" appears twice in one frame", short(head)),
             ));
         }
+        let expected = asf.bones[bone].dofs.len();
         let first = pose.first_value[bone];
-        for (k, t) in toks[1..].iter().enumerate() {
-            row[first + k] = super::finite_number(t, line, "value", amc_err)?;
+        let got = super::line_values(
+            values,
+            &mut row[first..first + expected],
+            line,
+            "value",
+            amc_err,
+        )?;
+        if got != expected {
+            return Err(amc_err(
+                line,
+                format!(
+                    "bone \"{}\" has {got} values, its dof has {expected}",
+                    short(head)
+                ),
+            ));
         }
         seen_in[bone] = frames;
     }

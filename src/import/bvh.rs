@@ -7,7 +7,7 @@
 //! channels list them, so `Zrotation Xrotation Yrotation` is `Rz Rx Ry`; angles in degrees.
 
 use super::joint_map::{parse_overrides, resolve, BVH_CANDIDATES};
-use super::rotation::{add, apply, moving_axes, mul, Axis, Mat3, Vec3, IDENTITY};
+use super::rotation::{add, apply, turn_moving, Axis, Mat3, Vec3, IDENTITY};
 use std::collections::HashSet;
 
 use super::{Clip, MAX_RIG_JOINTS};
@@ -266,34 +266,52 @@ impl Hierarchy {
         self.joints.iter().map(|j| j.name.clone()).collect()
     }
 
-    /// The joints forward kinematics must visit to place the `chosen` ones.
-    fn needed(&self, chosen: &[usize]) -> Vec<bool> {
-        super::with_ancestors(self.joints.len(), chosen, |j| self.joints[j].parent)
+    /// The joints forward kinematics must visit to place the `chosen` ones, and of those the
+    /// ones whose world rotation a child needs (a joint with no visited child needs only its
+    /// position, which saves its sines and cosines).
+    fn needed(&self, chosen: &[usize]) -> (Vec<bool>, Vec<bool>) {
+        let needed = super::with_ancestors(self.joints.len(), chosen, |j| self.joints[j].parent);
+        let mut turned = vec![false; self.joints.len()];
+        for (j, joint) in self.joints.iter().enumerate() {
+            if let (true, Some(p)) = (needed[j], joint.parent) {
+                turned[p] = true;
+            }
+        }
+        (needed, turned)
     }
 
-    /// World rotations and positions of the needed joints in one frame line.
-    fn pose(&self, line: &[f64], needed: &[bool], rotations: &mut [Mat3], positions: &mut [Vec3]) {
-        let mut turns = Vec::with_capacity(6);
+    /// World rotations and positions of the needed joints in one frame line (rotations only of
+    /// the `turned` joints).
+    fn pose(
+        &self,
+        line: &[f64],
+        (needed, turned): (&[bool], &[bool]),
+        rotations: &mut [Mat3],
+        positions: &mut [Vec3],
+    ) {
         for (j, joint) in self.joints.iter().enumerate() {
             if !needed[j] {
                 continue;
             }
-            let mut translation = joint.offset;
-            turns.clear();
-            for (k, channel) in joint.channels.iter().enumerate() {
-                let v = line[joint.first_channel + k];
-                match *channel {
-                    Channel::Position(axis) => translation[axis as usize] = v,
-                    Channel::Rotation(axis) => turns.push((axis, v)),
-                }
-            }
-            let local = moving_axes(&turns);
             let (parent_rotation, parent_position) = match joint.parent {
                 Some(p) => (rotations[p], positions[p]),
                 None => (IDENTITY, [0.0; 3]),
             };
+            let mut translation = joint.offset;
+            let mut rotation = parent_rotation;
+            let values = &line[joint.first_channel..joint.first_channel + joint.channels.len()];
+            for (channel, &v) in joint.channels.iter().zip(values) {
+                match *channel {
+                    Channel::Position(axis) => translation[axis as usize] = v,
+                    // About the moving axes: each turn multiplies on the right.
+                    Channel::Rotation(axis) if turned[j] && v != 0.0 => {
+                        rotation = turn_moving(&rotation, axis, v)
+                    }
+                    Channel::Rotation(_) => {}
+                }
+            }
             positions[j] = add(parent_position, apply(&parent_rotation, translation));
-            rotations[j] = mul(&parent_rotation, &local);
+            rotations[j] = rotation;
         }
     }
 }
@@ -324,7 +342,7 @@ pub fn import(text: &str, joint_map: Option<&serde_json::Value>) -> Result<Clip>
         &overrides,
         "BVH rig",
     )?;
-    let needed = hierarchy.needed(&chosen);
+    let (needed, turned) = hierarchy.needed(&chosen);
 
     // MOTION: "Frames: N", "Frame Time: T", then N lines of channel_count values.
     let mut rest = lines.filter(|(_, l)| !l.trim().is_empty()).peekable();
@@ -375,7 +393,7 @@ pub fn import(text: &str, joint_map: Option<&serde_json::Value>) -> Result<Clip>
     let channel_count = hierarchy.channel_count;
     // Room for what the file can hold: a frame line takes at least two bytes.
     let mut positions = Vec::with_capacity(frames.min(text.len() / 2 + 1) * JOINT_COUNT * 3);
-    let mut values = Vec::with_capacity(channel_count);
+    let mut values = vec![0.0; channel_count];
     let mut rotations = vec![IDENTITY; hierarchy.joints.len()];
     let mut world = vec![[0.0; 3]; hierarchy.joints.len()];
     let mut seen = 0usize;
@@ -390,14 +408,7 @@ pub fn import(text: &str, joint_map: Option<&serde_json::Value>) -> Result<Clip>
                 format!("more frame lines than \"Frames: {frames}\" says"),
             ));
         }
-        values.clear();
-        let mut got = 0usize;
-        for tok in line.split_ascii_whitespace() {
-            got += 1;
-            if got <= channel_count {
-                values.push(parse_number(tok, i + 1, "channel value")?);
-            }
-        }
+        let got = super::line_values(line, &mut values, i + 1, "channel value", err)?;
         if got < channel_count && rest.peek().is_none() {
             return Err(err(
                 i + 1,
@@ -414,7 +425,7 @@ pub fn import(text: &str, joint_map: Option<&serde_json::Value>) -> Result<Clip>
                 ),
             ));
         }
-        hierarchy.pose(&values, &needed, &mut rotations, &mut world);
+        hierarchy.pose(&values, (&needed, &turned), &mut rotations, &mut world);
         for &j in &chosen {
             positions.extend(world[j].iter().map(|&v| v as f32));
         }

@@ -62,12 +62,24 @@ pub fn fixed_axes(rotations: &[(Axis, f64)]) -> Mat3 {
         .fold(IDENTITY, |m, &(axis, deg)| mul(&about(axis, deg), &m))
 }
 
-/// Rotations about the moving axes in the order given (BVH's convention): for channels
-/// `Zrotation Xrotation Yrotation` the matrix is `Rz Rx Ry`.
-pub fn moving_axes(rotations: &[(Axis, f64)]) -> Mat3 {
-    rotations
-        .iter()
-        .fold(IDENTITY, |m, &(axis, deg)| mul(&m, &about(axis, deg)))
+/// `m` turned by `degrees` about its own (moving) `axis`: `m * about(axis, degrees)`, computed
+/// on the two columns the turn changes. BVH's channels `Zrotation Xrotation Yrotation` are
+/// `Rz Rx Ry`: three such turns in the order listed.
+pub fn turn_moving(m: &Mat3, axis: Axis, degrees: f64) -> Mat3 {
+    let (s, c) = degrees.to_radians().sin_cos();
+    // The columns (a, b) that turn into each other, b following a right-handedly.
+    let (a, b) = match axis {
+        Axis::X => (1, 2),
+        Axis::Y => (2, 0),
+        Axis::Z => (0, 1),
+    };
+    let mut out = *m;
+    for row in out.iter_mut() {
+        let (ra, rb) = (row[a], row[b]);
+        row[a] = ra * c + rb * s;
+        row[b] = rb * c - ra * s;
+    }
+    out
 }
 
 #[cfg(test)]
@@ -81,11 +93,26 @@ mod tests {
     }
 
     #[test]
+    fn a_turn_about_a_moving_axis_multiplies_on_the_right() {
+        let m = fixed_axes(&[(Axis::X, 10.0), (Axis::Y, -35.0), (Axis::Z, 120.0)]);
+        for axis in [Axis::X, Axis::Y, Axis::Z] {
+            let (a, b) = (turn_moving(&m, axis, 27.0), mul(&m, &about(axis, 27.0)));
+            for i in 0..3 {
+                for j in 0..3 {
+                    assert!((a[i][j] - b[i][j]).abs() < 1e-15, "{axis:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
     fn fixed_and_moving_axes_are_reverse_orders_of_each_other() {
         let r = [(Axis::Z, 30.0), (Axis::X, -20.0), (Axis::Y, 75.0)];
         let mut reversed = r;
         reversed.reverse();
-        let a = moving_axes(&r);
+        let a = r
+            .iter()
+            .fold(IDENTITY, |m, &(axis, deg)| turn_moving(&m, axis, deg));
         let b = fixed_axes(&reversed);
         for i in 0..3 {
             for j in 0..3 {

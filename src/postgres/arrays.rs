@@ -21,30 +21,51 @@ impl RealArray {
 }
 
 impl IntoDatum for RealArray {
+    /// The array built in place: header, dimensions, lower bounds, then the values copied in one
+    /// go (`construct_md_array` stores them one datum at a time, through a second copy of them).
     fn into_datum(self) -> Option<pg_sys::Datum> {
-        let mut datums: Vec<pg_sys::Datum> = self
-            .values
-            .iter()
-            .map(|v| pg_sys::Datum::from(v.to_bits() as usize))
-            .collect();
-        let mut dims = self.dims.clone();
-        let mut lower_bounds = vec![1i32; dims.len()];
-        // SAFETY: float4 is 4 bytes, passed by value, int-aligned; the arrays outlive the call,
-        // which copies them into a new palloc'd array.
-        let array = unsafe {
-            pg_sys::construct_md_array(
-                datums.as_mut_ptr(),
-                std::ptr::null_mut(),
-                dims.len() as i32,
-                dims.as_mut_ptr(),
-                lower_bounds.as_mut_ptr(),
-                pg_sys::FLOAT4OID,
-                4,
-                true,
-                pg_sys::TYPALIGN_INT as std::ffi::c_char,
-            )
-        };
-        Some(pg_sys::Datum::from(array))
+        let ndim = self.dims.len();
+        debug_assert_eq!(
+            self.dims.iter().map(|&d| d as usize).product::<usize>(),
+            self.values.len()
+        );
+        // ARR_OVERHEAD_NONULLS: the header and the two int arrays, then MAXALIGN.
+        let header = std::mem::size_of::<pg_sys::ArrayType>() + 2 * 4 * ndim;
+        let data_at = header.next_multiple_of(8);
+        let bytes = data_at + 4 * self.values.len();
+        // MaxAllocSize (memutils.h), the most palloc gives; callers stay far below it.
+        const MAX_ALLOC: usize = 0x3fff_ffff;
+        if bytes > MAX_ALLOC {
+            crate::postgres::errors::raise(crate::error::MotionError::new(
+                crate::error::ErrorKind::TooLarge,
+                format!(
+                    "an array of {} values is over the 1 GB a Postgres value may have",
+                    self.values.len()
+                ),
+            ));
+        }
+        // SAFETY: `bytes` is under MAX_ALLOC and covers the header, dims, lower bounds and
+        // values written below; the header and padding are zeroed (dataoffset 0: no NULL
+        // bitmap) and the values copied over the rest. float4 is 4 bytes, int-aligned, stored
+        // by value.
+        unsafe {
+            let array = pg_sys::palloc(bytes) as *mut pg_sys::ArrayType;
+            std::ptr::write_bytes(array as *mut u8, 0, data_at);
+            pgrx::set_varsize_4b(array as *mut pg_sys::varlena, bytes as i32);
+            (*array).ndim = ndim as i32;
+            (*array).elemtype = pg_sys::FLOAT4OID;
+            let dims = (array as *mut u8).add(std::mem::size_of::<pg_sys::ArrayType>()) as *mut i32;
+            for (k, &d) in self.dims.iter().enumerate() {
+                *dims.add(k) = d;
+                *dims.add(ndim + k) = 1;
+            }
+            std::ptr::copy_nonoverlapping(
+                self.values.as_ptr(),
+                (array as *mut u8).add(data_at) as *mut f32,
+                self.values.len(),
+            );
+            Some(pg_sys::Datum::from(array))
+        }
     }
 
     fn type_oid() -> pg_sys::Oid {

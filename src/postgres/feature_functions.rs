@@ -33,7 +33,10 @@ pub fn joint_values(joints: Array<'_, f32>, kind: Recorded) -> (Vec<f32>, usize)
             ),
         ));
     }
-    let values: Vec<f32> = joints.iter_deny_null().collect();
+    let values = joints
+        .as_slice()
+        .expect("NULLs were refused above")
+        .to_vec();
     // SAFETY: `joints` came from Postgres as a valid array.
     let raw = unsafe { RawArray::from_array(joints) }.expect("a non-null array");
     frames_of_shape(raw.dims(), kind).or_raise();
