@@ -3,7 +3,7 @@
 whose motion_features column fills itself.
 
     python3 tools/load_motions.py FOLDER [FOLDER ...] [--table motions]
-        [--labels clips.tsv | --label-pattern REGEX] [--fps 30] [--batch 200]
+        [--labels clips.tsv | --label-pattern REGEX] [--fps 30] [--batch 200] [--batch-mb 2] [--workers 2]
 
 Runs from the checkout without installing the Python package; `pip install ./python` installs the
 same command as `pg-motion-load`.

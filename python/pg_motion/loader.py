@@ -2,7 +2,8 @@
 
     pg_motion.load_motions(conn, ["clips/"], table="motions", labels=["clips/clips.tsv"])
     python3 tools/load_motions.py FOLDER [FOLDER ...] [--table motions]
-        [--labels clips.tsv | --label-pattern REGEX] [--fps 30] [--batch 200] [--workers 2]
+        [--labels clips.tsv | --label-pattern REGEX] [--fps 30] [--batch 200] [--batch-mb 2]
+        [--workers 2]
 
 - Reads .bvh, .amc and their .gz. An .amc takes its skeleton from the TSV's `skeleton` column,
   else from the .asf in its folder whose name starts its own (HDM_bd.asf for HDM_bd_*.amc), else
@@ -40,7 +41,8 @@ from psycopg.pq import Format
 
 try:
     # ISA-L's inflate reads gzip 3.6 times as fast as zlib's (Bandai-2's 119 MB of .bvh.gz: 1.18 s
-    # against 4.25 s, bench/results/ingest.md), the same bytes out; zlib where it is not installed.
+    # against 4.25 s, bench/results/ingest_before_after.md), the same bytes out; zlib where it is
+    # not installed.
     from isal.igzip import decompress as gunzip
     from isal.isal_zlib import error as InflateError
 except ImportError:  # platforms without ISA-L wheels

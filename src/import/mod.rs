@@ -37,12 +37,22 @@ pub(crate) fn finite_number(
     what: &str,
     err: impl Fn(usize, String) -> crate::error::MotionError,
 ) -> crate::error::Result<f64> {
-    let v: f64 = match plain_decimal(tok.as_bytes()) {
-        Some(v) => v,
-        None => tok
-            .parse()
-            .map_err(|_| err(line, format!("{what} \"{}\" is not a number", short(tok))))?,
-    };
+    match plain_decimal(tok.as_bytes()) {
+        Some(v) => Ok(v),
+        None => general_number(tok, line, what, err),
+    }
+}
+
+/// A token the fast path did not read, by `str::parse`: its value if finite, else the error.
+fn general_number(
+    tok: &str,
+    line: usize,
+    what: &str,
+    err: impl Fn(usize, String) -> crate::error::MotionError,
+) -> crate::error::Result<f64> {
+    let v: f64 = tok
+        .parse()
+        .map_err(|_| err(line, format!("{what} \"{}\" is not a number", short(tok))))?;
     if !v.is_finite() {
         return Err(err(
             line,
@@ -55,7 +65,7 @@ pub(crate) fn finite_number(
 /// The whitespace-separated numbers of one line of values, in one pass over its bytes: the first
 /// `out.len()` go into `out`, and the count of every token on the line is returned (so that a
 /// line with too many or too few values can be named). A token that is not a finite number is
-/// the error `err` builds, as [`finite_number`] words it.
+/// the error `err` builds, worded as [`finite_number`] words it.
 pub(crate) fn line_values(
     text: &str,
     out: &mut [f64],
@@ -81,7 +91,7 @@ pub(crate) fn line_values(
             *slot = match fast {
                 Some(v) => v,
                 // `start` and `at` sit next to ASCII whitespace or the ends: char boundaries.
-                None => finite_number(&text[start..at], line, what, &err)?,
+                None => general_number(&text[start..at], line, what, &err)?,
             };
         }
         count += 1;
@@ -102,7 +112,7 @@ fn plain_decimal(tok: &[u8]) -> Option<f64> {
 /// power of ten (at most 10^22) are both exact doubles, one correctly rounded multiplication or
 /// division gives exactly what `str::parse` gives (Clinger's fast path). Reading each line once
 /// this way, without branches on signs, instead of splitting it and then parsing each token,
-/// made a BVH import 1.4 times as fast (`bench/import.rs`, bench/results/ingest.md).
+/// made a BVH import 1.4 times as fast (`bench/import.rs`, bench/results/ingest_before_after.md).
 #[inline(always)]
 fn scan_decimal(bytes: &[u8], at: &mut usize) -> Option<f64> {
     const POW10: [f64; 23] = [

@@ -25,9 +25,10 @@ impl IntoDatum for RealArray {
     /// go (`construct_md_array` stores them one datum at a time, through a second copy of them).
     fn into_datum(self) -> Option<pg_sys::Datum> {
         let ndim = self.dims.len();
-        debug_assert_eq!(
-            self.dims.iter().map(|&d| d as usize).product::<usize>(),
-            self.values.len()
+        // The header must not claim more values than are copied in (a panic is an ERROR).
+        assert!(
+            self.dims.iter().map(|&d| d as usize).product::<usize>() <= self.values.len(),
+            "array dimensions beyond its values"
         );
         // ARR_OVERHEAD_NONULLS: the header and the two int arrays, then MAXALIGN.
         let header = std::mem::size_of::<pg_sys::ArrayType>() + 2 * 4 * ndim;
