@@ -42,7 +42,7 @@ def stages(conn, folder, table, name):
     with conn.cursor() as cur, cur.copy("COPY bench_ingest_texts FROM STDIN") as copy:
         for path in sorted(folder.iterdir()):
             if path.name in files.values():
-                text = loader.read_text(path)[0]
+                text = loader.read_text(path, 1 << 30)[0]
                 skeleton = next((a for n, a in asf.items() if path.name.startswith(pathlib.Path(n).stem)), None)
                 copy.write_row([text, skeleton])
     parse = ("CASE WHEN asf IS NULL THEN motion_joints_from_bvh(body)"

@@ -15,7 +15,9 @@ COMMENT ON FUNCTION motion_features(real[], real, real, real, real) IS
     'Features of a clip from world joint positions, real[frames][17][3] or real[frames][51] in motion_joint_names() order, Y up (NULL joints or fps give NULL). lambda_scale (default 1) multiplies every far-rule threshold, noise_epsilon (default 0.03) is the noise-run share (0 turns noise removal off), speed_threshold_scale (default 1) multiplies every speed threshold; NULL takes the default.';
 
 -- The same for double precision, numeric and integer arguments, which is what client libraries
--- send (a Python float is double precision): converted to real, the precision features use.
+-- send (a Python float is double precision): converted to real, the precision features use, as
+-- the cast converts them, checking for interrupts as it goes (a C function rather than a cast in
+-- SQL, which cannot be cancelled while it converts a long array).
 CREATE FUNCTION motion_features(
     joints double precision[],
     fps double precision,
@@ -23,10 +25,8 @@ CREATE FUNCTION motion_features(
     noise_epsilon double precision DEFAULT NULL,
     speed_threshold_scale double precision DEFAULT NULL
 ) RETURNS motion_features
-    IMMUTABLE PARALLEL SAFE LANGUAGE sql
-    RETURN @extschema@.motion_features(joints::pg_catalog.float4[], fps::pg_catalog.float4,
-        lambda_scale::pg_catalog.float4, noise_epsilon::pg_catalog.float4,
-        speed_threshold_scale::pg_catalog.float4);
+    IMMUTABLE PARALLEL SAFE LANGUAGE c
+    AS 'MODULE_PATHNAME', 'motion_features_from_double_joints_wrapper';
 COMMENT ON FUNCTION motion_features(double precision[], double precision, double precision, double precision, double precision) IS
     'motion_features for double precision (and numeric or integer) arguments, as client libraries send them: converted to real (a value beyond real''s range is an error, 22003).';
 
@@ -71,3 +71,8 @@ CREATE FUNCTION motion_noise_fraction(features motion_features, joint text) RETU
     IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_noise_fraction_wrapper';
 COMMENT ON FUNCTION motion_noise_fraction(motion_features, text) IS
     'Share of the clip''s frames the joint spent in noise spaces.';
+
+CREATE FUNCTION motion_limits() RETURNS TABLE (name text, value bigint, description text)
+    IMMUTABLE PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_limits_wrapper';
+COMMENT ON FUNCTION motion_limits() IS
+    'Every limit pg_motion enforces (frames, segments, frame rate, rig and file sizes, training pairs, search hits): its name, value and what it bounds. Going over one is an error, 54000 for sizes, 22023 for parameters.';

@@ -31,9 +31,7 @@ COMMENT ON FUNCTION motion_resample(real[], real, real) IS
 
 CREATE FUNCTION motion_resample(joints double precision[], from_fps double precision, to_fps double precision)
     RETURNS real[]
-    IMMUTABLE STRICT PARALLEL SAFE LANGUAGE sql
-    RETURN @extschema@.motion_resample(joints::pg_catalog.float4[], from_fps::pg_catalog.float4,
-        to_fps::pg_catalog.float4);
+    IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_resample_double_wrapper';
 COMMENT ON FUNCTION motion_resample(double precision[], double precision, double precision) IS
     'motion_resample for double precision (and numeric or integer) arguments, as client libraries send them: converted to real.';
 
@@ -44,7 +42,6 @@ COMMENT ON FUNCTION motion_variation(real[], bigint, boolean) IS
 
 CREATE FUNCTION motion_variation(joints double precision[], seed bigint, mirror boolean DEFAULT false)
     RETURNS real[]
-    IMMUTABLE STRICT PARALLEL SAFE LANGUAGE sql
-    RETURN @extschema@.motion_variation(joints::pg_catalog.float4[], seed, mirror);
+    IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_variation_double_wrapper';
 COMMENT ON FUNCTION motion_variation(double precision[], bigint, boolean) IS
     'motion_variation for a double precision (or numeric or integer) joint array, as client libraries send it: converted to real.';

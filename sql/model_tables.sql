@@ -73,7 +73,7 @@ COMMENT ON COLUMN motion.model_nodes.gain IS 'For a split: its information gain 
 -- a row arrives: through motion.store_model, or through COPY when pg_restore loads a dump. The
 -- default model comes with CREATE EXTENSION: a dump's copy of it only says whether it was active.
 CREATE FUNCTION motion.models_keep_one_active() RETURNS trigger
-    LANGUAGE plpgsql SET search_path = pg_catalog, @extschema@, pg_temp AS $$
+    LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp AS $$
 BEGIN
     IF NEW.is_active THEN
         UPDATE motion.models m SET is_active = false WHERE m.is_active AND m.model_id <> NEW.model_id;

@@ -14,7 +14,7 @@ COMMENT ON FUNCTION motion.train_model(motion_features[], text[], integer, integ
 
 CREATE FUNCTION motion.store_model(tree jsonb, source text, params jsonb, activate boolean)
     RETURNS integer
-    VOLATILE LANGUAGE plpgsql SET search_path = pg_catalog, @extschema@, pg_temp AS $$
+    VOLATILE LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp AS $$
 DECLARE
     new_id integer;
     tree_joint_order text[] := ARRAY(SELECT jsonb_array_elements_text(tree->'joint_order'));
@@ -43,7 +43,7 @@ COMMENT ON FUNCTION motion.store_model(jsonb, text, jsonb, boolean) IS
     'Writes a tree returned by motion.train_model into the model tables; activates it if asked.';
 
 CREATE FUNCTION motion.activate_model(model_id integer) RETURNS void
-    VOLATILE LANGUAGE plpgsql SET search_path = pg_catalog, @extschema@, pg_temp AS $$
+    VOLATILE LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp AS $$
 BEGIN
     -- One activation at a time: a second retrain waits here, then sees the first one's model.
     LOCK TABLE motion.models IN SHARE ROW EXCLUSIVE MODE;
@@ -69,7 +69,7 @@ CREATE PROCEDURE motion_retrain(
     threshold_slack double precision DEFAULT NULL,
     seed bigint DEFAULT NULL,
     activate boolean DEFAULT true
-) LANGUAGE plpgsql SET search_path = pg_catalog, @extschema@, pg_temp AS $$
+) LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp AS $$
 DECLARE
     started timestamptz := clock_timestamp();
     feature_type regtype;
@@ -77,7 +77,7 @@ DECLARE
     total bigint;
     null_labels bigint;
     null_features bigint;
-    feats motion_features[];
+    feats @extschema@.motion_features[];
     labels text[];
     tree jsonb;
     new_id integer;
@@ -128,8 +128,8 @@ BEGIN
     END IF;
     -- A fixed order (by label, then by content), so the same rows and seed give the same tree
     -- whatever the physical order of the table.
-    EXECUTE format('SELECT array_agg(%1$I ORDER BY %2$I::text, md5(motion_features_send(%1$I))),'
-                   ' array_agg(%2$I::text ORDER BY %2$I::text, md5(motion_features_send(%1$I))) FROM %3$s',
+    EXECUTE format('SELECT array_agg(%1$I ORDER BY %2$I::text, md5(@extschema@.motion_features_send(%1$I))),'
+                   ' array_agg(%2$I::text ORDER BY %2$I::text, md5(@extschema@.motion_features_send(%1$I))) FROM %3$s',
                    features_column, label_column, source)
         INTO feats, labels;
     tree := motion.train_model(coalesce(feats, '{}'), coalesce(labels, '{}'), r, pairs, min_leaf,
@@ -161,7 +161,7 @@ CREATE FUNCTION motion_model_fit(
     precision_at_10 double precision,
     same_class_accepted double precision,
     other_class_rejected double precision
-) STABLE PARALLEL RESTRICTED LANGUAGE plpgsql SET search_path = pg_catalog, @extschema@, pg_temp
+) STABLE PARALLEL RESTRICTED LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp
 AS $function$
 DECLARE
     query record;

@@ -15,7 +15,7 @@
 -- once between the reference tables.
 
 CREATE PROCEDURE motion_scale_out()
-    LANGUAGE plpgsql SET search_path = pg_catalog, @extschema@, pg_temp AS $$
+    LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp AS $$
 DECLARE
     shared integer;
     failed text;

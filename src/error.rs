@@ -22,12 +22,16 @@ pub enum ErrorKind {
     Corrupted,
     /// A name in a mapping or file that is not known (42704).
     UndefinedObject,
+    /// A table named by the caller that does not exist (42P01).
+    UndefinedTable,
     /// A column named by the caller that the table does not have (42703).
     UndefinedColumn,
     /// A column or value of the wrong type (42804).
     DatatypeMismatch,
     /// Something the call needs is not there yet, such as an active model (55000).
     NotReady,
+    /// A number beyond the range of the type it must fit, such as `real` (22003).
+    OutOfRange,
 }
 
 #[derive(Clone, Debug, PartialEq, Eq)]

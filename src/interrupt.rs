@@ -29,7 +29,7 @@ pub const STRIDE: usize = 1024;
 /// [`check`] on every `STRIDE`-th iteration `i`.
 #[inline]
 pub fn check_every(i: usize) {
-    if i % STRIDE == 0 {
+    if i.is_multiple_of(STRIDE) {
         check();
     }
 }

@@ -304,3 +304,110 @@ def test_real_hdm05_clips_load_with_their_labels(conn, tmp_path):
     rows = conn.execute("SELECT label, meta->>'actor', motion_fps(features) FROM hdm_test ORDER BY 1").fetchall()
     assert rows == [("kickLFront1Reps", "bd", 30.0), ("squat1Reps", "bd", 30.0)]
     conn.execute("DROP TABLE hdm_test")
+
+
+def test_the_loader_stays_inside_its_folders_and_reports_every_file_it_skips(conn, generated, tmp_path):
+    import os
+    good = sorted(pathlib.Path(generated).glob("*.bvh"))[:3]
+    folder = tmp_path / "library"
+    folder.mkdir()
+    for path in good:
+        (folder / path.name).write_bytes(path.read_bytes())
+    # What lies outside the folder: a file whose first line would show in an error message.
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    (outside / "secret.bvh").write_text("SECRET-FIRST-LINE\n")
+    (outside / "secret.asf").write_text("SECRET-SKELETON\n")
+    (folder / "link_001.bvh").symlink_to(outside / "secret.bvh")
+    (folder / "elsewhere").symlink_to(outside, target_is_directory=True)
+    (folder / "dangling_001.bvh").symlink_to(tmp_path / "nowhere.bvh")
+    os.mkfifo(folder / "pipe_001.bvh")
+    (folder / os.fsdecode(b"latin\xe9_001.bvh")).write_bytes(good[0].read_bytes().replace(b"0.0333333", b"0.0333334"))
+    text = good[1].read_text()
+    (folder / "broken_001.bvh").write_text(text[: len(text) // 2])
+    (folder / "broken_copy_001.bvh").write_text(text[: len(text) // 2])
+    # An AMC whose TSV names a skeleton outside its folder.
+    fixtures = ROOT / "tests" / "fixtures"
+    (folder / "tiny_001.amc").write_text((fixtures / "tiny.amc").read_text())
+    labels = folder / "labels.tsv"
+    labels.write_text("file\tclass\tskeleton\ntiny_001.amc\ttiny\t../outside/secret.asf\n")
+    conn.execute("DROP TABLE IF EXISTS loader_walls")
+    s = load_motions.load(conn, [folder], table="loader_walls", labels=[labels], out=io.StringIO())
+    failed = {pathlib.Path(p).name: reason for p, reason in s["failed"]}
+    assert s["loaded"] == 3, s
+    assert "symbolic link" in failed["link_001.bvh"] and "symbolic link" in failed["elsewhere"]
+    assert failed["dangling_001.bvh"] == "a broken symbolic link"
+    assert failed["pipe_001.bvh"] == "not a regular file"
+    assert failed["latin\\xe9_001.bvh"] == "its name is not UTF-8"
+    assert "22P02" in failed["broken_001.bvh"]
+    assert failed["broken_copy_001.bvh"].startswith("the same content as") and "22P02" in failed["broken_copy_001.bvh"]
+    assert "not a file name in the AMC's folder" in failed["tiny_001.amc"]
+    assert s["files"] == s["loaded"] + len(s["failed"]) + s["already_loaded"]
+    assert not any("SECRET" in reason for reason in failed.values())
+    log = os.environ.get("PGM_LOG")
+    if log and pathlib.Path(log).is_file():
+        assert "SECRET" not in pathlib.Path(log).read_text(errors="replace")
+    # Told to follow links, the loader reads what they point to (and names why it fails).
+    s = load_motions.load(conn, [folder], table="loader_walls", labels=[labels], out=io.StringIO(), follow_links=True)
+    failed = {pathlib.Path(p).name: reason for p, reason in s["failed"]}
+    assert "22P02" in failed["link_001.bvh"] and "SECRET" in failed["link_001.bvh"]
+    conn.execute("DROP TABLE loader_walls")
+
+
+def test_the_loader_sends_each_file_once_even_when_its_batch_fails(conn, generated, monkeypatch):
+    from pg_motion import loader
+    sent = []
+    execute = psycopg.Cursor.execute
+
+    def watched(self, query, params=None, **kwargs):
+        if query is loader.LOAD_SQL:
+            sent.extend(params[1])
+        return execute(self, query, params, **kwargs)
+
+    monkeypatch.setattr(psycopg.Cursor, "execute", watched)
+    folder = pathlib.Path(generated)
+    text = sorted(folder.glob("*.bvh"))[0].read_text()
+    (folder / "truncated_001.bvh").write_text(text[: len(text) // 3])
+    conn.execute("DROP TABLE IF EXISTS loader_once")
+    s = load_motions.load(conn, [folder], table="loader_once", labels=[folder / "labels.tsv"], workers=1, out=io.StringIO())
+    assert [pathlib.Path(p).name for p, _ in s["failed"]] == ["truncated_001.bvh"]
+    assert s["loaded"] == len(list(folder.glob("*.bvh"))) - 1
+    assert len(sent) == len(set(sent)) == s["loaded"] + 1, "each file sent once"
+    conn.execute("DROP TABLE loader_once")
+
+
+def test_a_compressed_file_stops_inflating_at_the_limit():
+    import zlib
+    from pg_motion.loader import Unreadable, gunzip
+    payload = b"HIERARCHY\n" + b"0 " * 50_000
+    one = gzip.compress(payload)
+    assert gunzip(one, len(payload)) == payload
+    assert gunzip(one + b"\x00\x00" + gzip.compress(b"more"), len(payload) + 4) == payload + b"more"
+    with pytest.raises(Unreadable):
+        gunzip(one, len(payload) - 1)
+    with pytest.raises(EOFError):
+        gunzip(one[: len(one) // 2], len(payload))
+    # A bomb: a few kilobytes that would inflate to a gigabyte stop after the limit.
+    squeeze = zlib.compressobj(9, zlib.DEFLATED, 31)
+    bomb = b"".join(squeeze.compress(bytes(1 << 20)) for _ in range(1024)) + squeeze.flush()
+    assert len(bomb) < 2 << 20
+    with pytest.raises(Unreadable):
+        gunzip(bomb, 1 << 20)
+
+
+@pytest.mark.slow
+def test_the_loader_reports_a_gzip_bomb_without_sending_it(conn, tmp_path):
+    import zlib
+    limit = conn.execute("SELECT value FROM motion_limits() WHERE name = 'file_bytes'").fetchone()[0]
+    squeeze = zlib.compressobj(9, zlib.DEFLATED, 31)
+    with open(tmp_path / "bomb_001.bvh.gz", "wb") as f:
+        f.write(squeeze.compress(b"HIERARCHY\n"))
+        for _ in range(limit // (1 << 20) + 8):
+            f.write(squeeze.compress(bytes(1 << 20)))
+        f.write(squeeze.flush())
+    conn.execute("DROP TABLE IF EXISTS loader_bomb")
+    s = load_motions.load(conn, [tmp_path], table="loader_bomb", out=io.StringIO())
+    assert s["loaded"] == 0
+    assert [(pathlib.Path(p).name, r) for p, r in s["failed"]] == [
+        ("bomb_001.bvh.gz", f"the file inflates to more than the {limit} bytes the importers read")]
+    conn.execute("DROP TABLE loader_bomb")

@@ -3,6 +3,7 @@ fixtures, inspection functions, and every documented error with its SQLSTATE."""
 
 import io
 import json
+import re
 import struct
 
 import psycopg
@@ -152,6 +153,17 @@ def test_every_function_has_the_volatility_strictness_and_parallel_safety_the_re
         " WHERE e.extname = 'pg_motion' AND d.deptype = 'e'").fetchall())
     assert len(promised) > 30
     assert sorted(actual - promised) == [] and sorted(promised - actual) == []
+
+
+def test_the_documented_limits_are_the_ones_enforced(conn):
+    readme = (ROOT / "README.md").read_text()
+    documented = {}
+    for line in readme.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 4 and re.fullmatch(r"`[a-z_]+`", cells[0]) and re.match(r"[\d,]+", cells[1]):
+            documented[cells[0].strip("`")] = int(re.match(r"[\d,]+", cells[1]).group(0).replace(",", ""))
+    enforced = dict(conn.execute("SELECT name, value FROM motion_limits()").fetchall())
+    assert documented == enforced
 
 
 def test_every_object_has_a_comment(conn):

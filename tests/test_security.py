@@ -402,3 +402,140 @@ def test_a_database_without_an_active_model_restores_without_one(conn, database,
         conn.execute("SELECT motion.activate_model(1)")
         with psycopg.connect(dbname="postgres", autocommit=True) as admin:
             admin.execute(f'DROP DATABASE IF EXISTS "{restored}" WITH (FORCE)')
+
+
+# Each producer at its documented extremes, as (what, SQL giving motion_features values). CLIP is
+# the longest generated walk (tools/generate_motions.py, 30 fps, centimetres, 92 frames); LONGEST
+# its first 51 frames slowed down to the 100,000 frames a clip may have.
+CLIP = "(SELECT c.joints FROM sec c WHERE c.label = 'walk' ORDER BY array_length(c.joints, 1) DESC, c.id LIMIT 1)"
+LONGEST = f"(motion_resample(({CLIP})[1:51], 1, 2000))[1:100000]"
+PRODUCERS = [
+    ("100,000 frames at 10,000 fps", f"SELECT motion_features({LONGEST}, 10000)"),
+    ("100,000 frames, double precision", f"SELECT motion_features({LONGEST}::float8[], 10000::float8)"),
+    ("2 frames at 0.001 fps", f"SELECT motion_features(({CLIP})[1:2], 0.001)"),
+    ("parameters at their edges", f"SELECT motion_features({CLIP}, 30, 1e-30, 0, 1e30)"),
+    ("noise share near 1", f"SELECT motion_features({CLIP}, 30, 1e30, 0.999, 1e-30)"),
+    ("one window of 100,000 frames", f"SELECT s.features FROM motion_segments({LONGEST}, 100, 1000, 1000, 2, 1) s"),
+    ("the finest ladder on a short take", f"SELECT s.features FROM motion_segments(({CLIP})[1:60], 30, 0.01, 0.1, 1.1, 0.05) s"),
+    ("windows of a take at 10,000 fps", f"SELECT s.features FROM motion_segments(({LONGEST})[1:20000], 10000, 0.71, 8) s"),
+]
+
+
+def test_every_value_a_producer_writes_reads_back_everywhere(conn, database, clips, tmp_path):
+    """Whatever a function writes at its documented extremes, the type's input accepts: it reads
+    back through text and binary, compares under <~>, is found through the index as by a scan,
+    and survives pg_dump and restore."""
+    conn.execute("DROP TABLE IF EXISTS produced")
+    conn.execute("CREATE TABLE produced (id serial PRIMARY KEY, what text, features motion_features)")
+    for what, sql in PRODUCERS:
+        n = conn.execute(f"INSERT INTO produced (what, features) SELECT %s, f FROM ({sql}) p(f)", (what,)).rowcount
+        assert n > 0, what
+    # Clips in any unit: 1e-30 and 1e30 times the generated centimetres.
+    clip = conn.execute(CLIP).fetchone()[0]
+    for scale in (1e-30, 1e30):
+        scaled = [[[v * scale for v in joint] for joint in frame] for frame in clip]
+        conn.execute("INSERT INTO produced (what, features) SELECT %s, motion_features(%s::real[], 30)",
+                     (f"a clip in units of {scale}", scaled))
+    # Windows longer than a value may hold are refused before anything is written: 1,200 s at
+    # 120 fps, and a take of 150,000 frames shorter than every window (which would be one window).
+    take = f"(motion_resample(({CLIP})[1:51], 1, 3000))[1:150000]"
+    for fps, ladder in [(120, "1200, 1200"), (100, "2000, 2000")]:
+        state, message = sqlstate_of(conn, f"SELECT count(*) FROM motion_segments({take}, {fps}, {ladder}, 2, 1)")
+        assert state == "54000" and "100000 a motion_features value may hold" in message, message
+    # The ingest trigger and the segments trigger write the same extremes.
+    conn.execute("CREATE TEMP TABLE produced_clips (fps real, joints real[], features motion_features)")
+    conn.execute("CREATE TRIGGER fill BEFORE INSERT ON produced_clips FOR EACH ROW"
+                 " EXECUTE FUNCTION motion_features_trigger('joints', 'fps', 'features')")
+    conn.execute(f"INSERT INTO produced_clips (fps, joints) VALUES (10000, {LONGEST})")
+    conn.execute("INSERT INTO produced (what, features) SELECT 'the ingest trigger', features FROM produced_clips")
+    rows = conn.execute("SELECT id, what, motion_features_send(features), features::text FROM produced ORDER BY id").fetchall()
+    assert len(rows) > len(PRODUCERS)
+    for id_, what, raw, text in rows:
+        # Text in, text out; binary in (COPY BINARY carries the stored bytes), binary out.
+        assert conn.execute("SELECT motion_features_send(%s::motion_features)", (text,)).fetchone()[0] == raw, what
+        with conn.transaction():
+            conn.execute("CREATE TEMP TABLE received (features motion_features) ON COMMIT DROP")
+            with conn.cursor() as cur, cur.copy("COPY received FROM STDIN (FORMAT BINARY)") as copy:
+                copy.set_types(["bytea"])
+                copy.write_row([bytes(raw)])
+            assert conn.execute("SELECT motion_features_send(features) FROM received").fetchone()[0] == raw, what
+    # Every pair compares, symmetrically; the index answers as a scan does.
+    asym = conn.execute("SELECT count(*) FROM produced a, produced b"
+                        " WHERE (a.features <~> b.features) IS DISTINCT FROM (b.features <~> a.features)").fetchone()[0]
+    assert asym == 0
+    conn.execute("CREATE INDEX ON produced USING gist (features)")
+    ids = [r[0] for r in conn.execute("SELECT id FROM produced ORDER BY id").fetchall()]
+    for qid in ids[::max(1, len(ids) // 30)] + ids[-3:]:
+        by_index, by_scan = by_index_and_by_scan(
+            conn, "SELECT id FROM produced ORDER BY features <~> (SELECT features FROM produced WHERE id = %s), id LIMIT 5", (qid,))
+        assert by_index == by_scan, qid
+    dump = tmp_path / "produced.sql"
+    subprocess.run([PG_BIN / "pg_dump", "--table=produced", f"--file={dump}", database], check=True)
+    conn.execute("DROP TABLE produced")
+    subprocess.run([PG_BIN / "psql", "-q", "-v", "ON_ERROR_STOP=1", "-d", database, "-f", dump], check=True, capture_output=True)
+    assert conn.execute("SELECT id, what, motion_features_send(features), features::text FROM produced ORDER BY id").fetchall() == rows
+    conn.execute("DROP TABLE produced")
+
+
+def test_a_body_scale_real_cannot_hold_is_refused_when_computed(conn):
+    # Legs of 1e38 units: the mean leg length is beyond real, so no value could store it.
+    frame = ([[0.0, 3e38, 0.0], [1e38, 2e38, 0.0], [-1e38, 2e38, 0.0], [1e38, 1e38, 0.0], [-1e38, 1e38, 0.0],
+              [1e38, -3e38, 0.0], [-1e38, -3e38, 0.0], [1e38, -3e38, 1e37], [-1e38, -3e38, 1e37]]
+             + [[0.0, 2.5e38, 0.0]] * 8)
+    huge = [[list(joint) for joint in frame] for _ in range(3)]
+    state, message = sqlstate_of(conn, "SELECT motion_features(%s::real[], 30)", (huge,))
+    assert state == "22003" and "body scale" in message, message
+
+
+# A take of 999,890 frames (91 frames of a walk resampled from 0.9001 to 10,000 fps, said to be at
+# 30 fps): every statement over it runs for seconds unless cancelled.
+LONG_TAKE = f"motion_resample(({CLIP})[1:91], 0.9001, 10000)"
+LONG_TAKE_STATEMENTS = {
+    "motion_segments(real[])": "SELECT count(*) FROM long_takes t, motion_segments(t.joints, t.fps) s",
+    "motion_segments(double precision[])": "SELECT count(*) FROM long_takes t, motion_segments(t.joints8, t.fps::float8) s",
+    "motion_resample(real[])": "SELECT cardinality(motion_resample(t.joints, 30, 29)) FROM long_takes t",
+    "motion_resample(double precision[])": "SELECT cardinality(motion_resample(t.joints8, 30, 29)) FROM long_takes t",
+    "motion_variation(real[])": "SELECT cardinality(motion_variation(t.joints, 1)) FROM long_takes t",
+    "motion_variation(double precision[])": "SELECT cardinality(motion_variation(t.joints8, 1)) FROM long_takes t",
+    # The trigger's own work: cutting the take anew (a new frame rate), moving its segments to a
+    # new id, removing them. (Postgres itself writes a new 200 MB joint array to its table in one
+    # step that no cancel shortens, so these leave the joints as they are.)
+    "the segments trigger: a new frame rate": "UPDATE cut_takes SET fps = 29 WHERE id = 1",
+    "the segments trigger: a new id": "UPDATE cut_takes SET id = 3 WHERE id = 1",
+    "the segments trigger: delete": "DELETE FROM cut_takes WHERE id = 1",
+}
+
+
+@pytest.mark.slow
+def test_statements_over_a_million_frame_take_end_soon_after_their_timeout(conn, clips):
+    conn.execute("DROP TABLE IF EXISTS long_takes, cut_segments, cut_takes")
+    # Joint arrays stored uncompressed, as the README's tables keep them: Postgres reads a
+    # compressed value back in one step that no cancel interrupts.
+    conn.execute("CREATE TABLE long_takes (fps real, joints real[], joints8 double precision[])")
+    conn.execute("ALTER TABLE long_takes ALTER joints SET STORAGE EXTERNAL, ALTER joints8 SET STORAGE EXTERNAL")
+    conn.execute(f"INSERT INTO long_takes SELECT 30, j, j::double precision[] FROM (SELECT {LONG_TAKE} AS j) t")
+    conn.execute("CREATE TABLE cut_takes (id bigint PRIMARY KEY, fps real NOT NULL, joints real[] NOT NULL)")
+    conn.execute("ALTER TABLE cut_takes ALTER joints SET STORAGE EXTERNAL")
+    conn.execute("CREATE TABLE cut_segments (take_id bigint NOT NULL REFERENCES cut_takes ON UPDATE CASCADE ON DELETE CASCADE,"
+                 " start_frame integer NOT NULL, end_frame integer NOT NULL, features motion_features NOT NULL,"
+                 " PRIMARY KEY (take_id, start_frame, end_frame))")
+    conn.execute("CREATE TRIGGER cut AFTER INSERT OR UPDATE OR DELETE ON cut_takes FOR EACH ROW"
+                 " EXECUTE FUNCTION motion_segments_trigger('cut_segments', 'id', 'joints', 'fps')")
+    conn.execute("INSERT INTO cut_takes (id, fps, joints) SELECT 1, fps, joints FROM long_takes")
+    try:
+        # A name-only change costs nothing: the stored joints are compared by their TOAST pointer.
+        conn.execute("ALTER TABLE cut_takes ADD COLUMN name text")
+        segments = conn.execute("SELECT count(*), min(ctid::text) FROM cut_segments").fetchone()
+        conn.execute("UPDATE cut_takes SET name = 'renamed'")
+        assert conn.execute("SELECT count(*), min(ctid::text) FROM cut_segments").fetchone() == segments
+        conn.execute("SET statement_timeout = '300ms'")
+        for what, sql in LONG_TAKE_STATEMENTS.items():
+            state, seconds = timed_error(conn, sql)
+            assert state == "57014", what
+            # Without their checks these run for 5 to 30 s. The promise is 200 ms after the
+            # timeout (bench/takes_trigger.py measures it); a second of slack covers the disk
+            # stalls of a loaded machine, which the trigger's writes of a million rows meet.
+            assert seconds < 0.3 + 1.0, f"{what}: {seconds:.2f} s"
+    finally:
+        conn.execute("RESET statement_timeout")
+        conn.execute("DROP TABLE IF EXISTS long_takes, cut_segments, cut_takes")

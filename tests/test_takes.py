@@ -217,12 +217,96 @@ def test_search_edge_cases_are_documented_results(takes, clips):
     conn.add_notice_handler(lambda d: notices.append(d.message_primary))
     long = np.concatenate([joints] * 6)
     assert conn.execute("SELECT * FROM motion_search('t_segments', motion_features(%b, 30))", (long,)).fetchall() == []
-    assert any("no segment of t_segments lasts" in n for n in notices)
+    assert any("no segment of public.t_segments lasts" in n for n in notices), notices
+    # A takes filter that keeps nothing says so, rather than blaming the durations.
+    notices.clear()
     assert conn.execute(f"SELECT count(*) FROM motion_search('t_segments', {query}, takes => '{{9}}')").fetchone()[0] == 0
+    assert any("belongs to the 1 take id(s) asked for" in n for n in notices), notices
     assert conn.execute("SELECT count(*) FROM motion_search('t_segments', NULL)").fetchone()[0] == 0
-    for bad in ["k => 0", "k => 100000", "length_ratio => 0.5"]:
+    for bad in ["k => 0", "k => 100000", "k => 2147483647", "k => NULL", "length_ratio => 0.5"]:
         assert sqlstate_of(conn, f"SELECT * FROM motion_search('t_segments', {query}, {bad})")[0] == "22023", bad
     assert sqlstate_of(conn, f"SELECT * FROM motion_search('no_such_table', {query})")[0] == "42P01"
     # More hits asked for than the take holds: every non-overlapping window there is.
     hits = conn.execute(f"SELECT start_frame, end_frame FROM motion_search('t_segments', {query}, 1000)").fetchall()
     assert 0 < len(hits) < 1000
+
+
+def test_the_readme_tables_follow_a_take_whose_id_or_joints_change(conn, clips):
+    """The README's takes and segments tables (a primary key over each window, a foreign key that
+    cascades updates and deletes): a new id moves the take's segments, new joints cut it anew
+    under its id, a delete takes its segments along; and the same without the foreign key."""
+    register(conn)
+    take = np.concatenate([c["joints"] for c in clips[:4]])
+    for foreign_key in (True, False):
+        conn.execute("DROP TABLE IF EXISTS r_segments, r_takes")
+        conn.execute("CREATE TABLE r_takes (id bigint PRIMARY KEY, name text, fps real NOT NULL, joints real[] NOT NULL)")
+        reference = "REFERENCES r_takes ON UPDATE CASCADE ON DELETE CASCADE" if foreign_key else ""
+        conn.execute(f"CREATE TABLE r_segments (take_id bigint NOT NULL {reference}, start_frame integer NOT NULL,"
+                     " end_frame integer NOT NULL, features motion_features NOT NULL,"
+                     " PRIMARY KEY (take_id, start_frame, end_frame))")
+        conn.execute("CREATE TRIGGER cut AFTER INSERT OR UPDATE OR DELETE ON r_takes FOR EACH ROW"
+                     " EXECUTE FUNCTION motion_segments_trigger('r_segments', 'id', 'joints', 'fps')")
+        conn.execute("INSERT INTO r_takes VALUES (1, 'a', 30, %b), (2, 'b', 30, %b)", (take, take[:90]))
+        windows = lambda i: conn.execute("SELECT array_agg(ARRAY[start_frame, end_frame] ORDER BY start_frame, end_frame)"
+                                         " FROM r_segments WHERE take_id = %s", (i,)).fetchone()[0]
+        first = windows(1)
+        conn.execute("UPDATE r_takes SET id = 7 WHERE id = 1")
+        assert windows(7) == first and windows(1) is None, foreign_key
+        conn.execute("UPDATE r_takes SET id = 8, joints = joints[1:120] WHERE id = 7")
+        assert windows(7) is None and max(e for _, e in windows(8)) == 120, foreign_key
+        conn.execute("DELETE FROM r_takes WHERE id = 8")
+        assert conn.execute("SELECT array_agg(DISTINCT take_id) FROM r_segments").fetchone()[0] == [2], foreign_key
+    conn.execute("DROP TABLE r_segments, r_takes")
+
+
+def test_a_quoted_segments_table_name_with_a_dot_is_one_name(conn, clips):
+    register(conn)
+    conn.execute("DROP SCHEMA IF EXISTS studio CASCADE")
+    conn.execute("CREATE SCHEMA studio")
+    conn.execute("CREATE TABLE studio.takes (id bigint PRIMARY KEY, fps real, joints real[])")
+    conn.execute('CREATE TABLE studio."cut.segments" (take_id bigint, start_frame int, end_frame int, features motion_features)')
+    conn.execute("""CREATE TRIGGER cut AFTER INSERT ON studio.takes FOR EACH ROW
+                    EXECUTE FUNCTION motion_segments_trigger('"cut.segments"', 'id', 'joints', 'fps')""")
+    try:
+        conn.execute("INSERT INTO studio.takes VALUES (1, 30, %b)", (clips[0]["joints"],))
+        assert conn.execute('SELECT count(*) FROM studio."cut.segments"').fetchone()[0] > 0
+        # A name the trigger cannot find is an error that names it, and nothing is stored.
+        conn.execute("""CREATE TRIGGER lost AFTER INSERT ON studio.takes FOR EACH ROW
+                        EXECUTE FUNCTION motion_segments_trigger('"cut"."segments"', 'id', 'joints', 'fps')""")
+        state, message = sqlstate_of(conn, "INSERT INTO studio.takes VALUES (2, 30, %b)", (clips[0]["joints"],))
+        assert state == "3F000" and 'schema "cut" does not exist' in message, message
+    finally:
+        conn.execute("DROP SCHEMA studio CASCADE")
+
+
+def test_a_ladder_that_cannot_be_stored_is_refused_before_the_take_is_read(conn, clips):
+    register(conn)
+    take = np.concatenate([c["joints"] for c in clips[:3]])
+    take[5, 3, 1] = np.nan
+    # Windows longer than a value may be: refused from the take's length alone (54000), before
+    # its values are read (which would find the NaN, 22000). (A ladder too fine for a take is
+    # refused the same way: src/method/segments.rs tests it on a take of a million frames.)
+    state, message = sqlstate_of(conn, "SELECT count(*) FROM motion_segments(%b, 120, 1200, 1200)", (np.concatenate([take] * 600),))
+    assert state == "54000" and "a motion_features value may hold" in message, message
+    state, _ = sqlstate_of(conn, "SELECT count(*) FROM motion_segments(%b, 30)", (take,))
+    assert state == "22000"
+
+
+def test_the_hits_of_a_large_k_never_overlap(takes, clips):
+    conn = takes
+    joints = np.concatenate([c["joints"] for c in clips[:12]])
+    conn.execute("INSERT INTO t_takes VALUES (1, 30, %b), (2, 30, %b)", (joints, joints[::-1].copy()))
+    query = f"(SELECT features FROM take_clips WHERE id = {clips[3]['id']})"
+    hits = conn.execute(f"SELECT take_id, start_frame, end_frame, score FROM motion_search('t_segments', {query}, 10000,"
+                        " length_ratio => 100)").fetchall()
+    assert len(hits) > 20
+    assert [h[3] for h in hits] == sorted(h[3] for h in hits)
+    for take in (1, 2):
+        spans = sorted((s, e) for t, s, e, _ in hits if t == take)
+        assert all(e1 <= s2 for (_, e1), (s2, _) in zip(spans, spans[1:])), take
+    # Every window left out overlaps a better hit of its take.
+    windows = conn.execute("SELECT take_id, start_frame, end_frame FROM t_segments").fetchall()
+    kept = {(t, s, e) for t, s, e, _ in hits}
+    for t, s, e in windows:
+        if (t, s, e) not in kept:
+            assert any(ht == t and hs < e and s < he for ht, hs, he, _ in hits), (t, s, e)

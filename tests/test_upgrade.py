@@ -11,10 +11,11 @@ import subprocess
 import psycopg
 import pytest
 
-from conftest import ROOT, by_index_and_by_scan, load_generated
+from conftest import ROOT, by_index_and_by_scan, generate_motions
 
 # Every earlier release, by the commit it was built from.
-RELEASES = {"0.1.0": "a29981e", "0.2.0": "33ab98a", "0.3.0": "6838e65", "0.4.0": "2d9c2f8", "0.5.0": "5ea2395"}
+RELEASES = {"0.1.0": "a29981e", "0.2.0": "33ab98a", "0.3.0": "6838e65", "0.4.0": "2d9c2f8", "0.5.0": "5ea2395",
+            "0.6.0": "1c603db"}
 PG_CONFIG = os.environ.get("PG_CONFIG", "/usr/lib/postgresql/15/bin/pg_config")
 
 
@@ -71,6 +72,19 @@ ANSWERS = ("SELECT q.id, array_agg(r.id ORDER BY r.d, r.id) FROM up q, LATERAL (
            " FROM up m ORDER BY m.features <~> q.features LIMIT 5) r WHERE q.id % 4 = 1 GROUP BY q.id ORDER BY q.id")
 
 
+def load_with_sql(conn, folder, table, per_class, seed):
+    """Generated clips into a fresh `table` with nothing but SQL every release has (the bulk
+    loader is this release's and calls functions earlier ones lack)."""
+    generate_motions.generate(folder, per_class=per_class, seed=seed)
+    labels = dict(line.split("\t")[:2] for line in (folder / "labels.tsv").read_text().splitlines()[1:] if line)
+    conn.execute(f"CREATE TABLE {table} (id bigserial PRIMARY KEY, name text, label text, fps real, joints real[],"
+                 " features motion_features)")
+    for path in sorted(folder.glob("*.bvh")):
+        conn.execute(f"INSERT INTO {table} (name, label, fps, joints, features)"
+                     " SELECT %s, %s, (c).fps, (c).joints, motion_features((c).joints, (c).fps)"
+                     " FROM motion_joints_from_bvh(%s) c", (path.stem, labels[path.name], path.read_text()))
+
+
 def fresh_database(name):
     with psycopg.connect(dbname="postgres", autocommit=True) as admin:
         admin.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
@@ -96,7 +110,7 @@ def test_a_database_of_an_earlier_release_updates_in_place_and_keeps_its_data(da
         shutil.copyfile(old / "extension" / f"pg_motion--{version}.sql", old_script)
         with psycopg.connect(dbname=upgraded, autocommit=True) as c:
             c.execute(f"CREATE EXTENSION pg_motion VERSION '{version}'")
-            load_generated(c, tmp_path / "clips", "up", per_class=5, seed=17)
+            load_with_sql(c, tmp_path / "clips", "up", per_class=5, seed=17)
             c.execute("CREATE INDEX up_features ON up USING gist (features)")
             c.execute("COMMENT ON INDEX up_features IS 'kept by upgrades'")
             c.execute("CALL motion_retrain('up', 'features', 'label', pairs => 300, min_leaf => 3, seed => 4)")

@@ -30,7 +30,7 @@ if [ -z "${PGM_CLUSTER_DIR:-}" ]; then
 fi
 PGM_DATA="$PGM_CLUSTER_DIR/data"
 PGM_SOCKET="$PGM_CLUSTER_DIR/socket"
-PGM_LOG="$PGM_CLUSTER_DIR/server.log"
+export PGM_LOG="$PGM_CLUSTER_DIR/server.log"
 
 # What clients (psql, psycopg, the tests) use to connect.
 export PGHOST="$PGM_SOCKET" PGPORT="$PGM_PORT" PGUSER="$PGM_OS_USER" PGDATABASE="$PGM_DB"

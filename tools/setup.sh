@@ -80,9 +80,10 @@ fi
 # again).
 version="$(sed -n "s/^default_version = '\(.*\)'/\1/p" "$("$PG_CONFIG" --sharedir)/extension/pg_motion.control")"
 installed="$("$PG_BIN/psql" -Atqc "SELECT extversion FROM pg_extension WHERE extname = 'pg_motion'")"
-script="$("$PG_CONFIG" --sharedir)/extension/pg_motion--$version.sql"
+# What the install script is made of: the hand-written SQL and the order schema.rs gives it
+# (pgrx's generated script orders its parts differently from build to build).
 stamp="$PGM_CLUSTER_DIR/extension.md5"
-now="$version $(md5sum "$script" | cut -d' ' -f1)"
+now="$version $(cat "$PGM_REPO/src/postgres/schema.rs" $(ls "$PGM_REPO"/sql/*.sql | grep -v -- '--') | md5sum | cut -d' ' -f1)"
 if [ -n "$installed" ] && [ "$installed" != "$version" ]; then
   say "updating the extension in database $PGM_DB from $installed to $version"
   "$PG_BIN/psql" -q -v ON_ERROR_STOP=1 -c "ALTER EXTENSION pg_motion UPDATE" >/dev/null

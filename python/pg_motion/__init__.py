@@ -17,4 +17,4 @@ from .features import MotionFeatures
 from .loader import load as load_motions
 
 __all__ = ["register", "MotionFeatures", "load_motions"]
-__version__ = "0.6.0"
+__version__ = "0.7.0"

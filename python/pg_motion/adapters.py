@@ -5,6 +5,7 @@ import struct
 
 import numpy as np
 import psycopg
+from psycopg import sql
 from psycopg.adapt import Dumper, Loader
 from psycopg.pq import Format
 from psycopg.types import TypeInfo
@@ -54,15 +55,30 @@ class FeaturesTextLoader(_FeaturesLoader):
         return MotionFeatures.from_text(bytes(data).decode(), self.joints)
 
 
+def extension_schema(conn):
+    """The schema the pg_motion extension lives in (its functions and types are named with it)."""
+    row = conn.execute(
+        "SELECT n.nspname FROM pg_catalog.pg_extension e JOIN pg_catalog.pg_namespace n"
+        " ON n.oid OPERATOR(pg_catalog.=) e.extnamespace"
+        " WHERE e.extname OPERATOR(pg_catalog.=) 'pg_motion'").fetchone()
+    if row is None:
+        raise psycopg.ProgrammingError("the database has no pg_motion extension: CREATE EXTENSION pg_motion first")
+    return row[0]
+
+
 def register(context):
     """Registers the adapters on a connection or cursor (or anything with `adapters`) whose
     database has the extension. The joint names and the type's OID are read from the database,
     so a connection to another installation or schema works too."""
     conn = context if isinstance(context, psycopg.Connection) else context.connection
-    info = TypeInfo.fetch(conn, "motion_features")
-    if info is None:
-        raise psycopg.ProgrammingError("the database has no motion_features type: CREATE EXTENSION pg_motion first")
-    names = conn.execute("SELECT motion_joint_names()").fetchone()[0]
+    # The extension's own type and function, by their schema: never a look-alike on the path.
+    schema = extension_schema(conn)
+    oid, array_oid = conn.execute(
+        "SELECT t.oid, t.typarray FROM pg_catalog.pg_type t JOIN pg_catalog.pg_namespace n"
+        " ON n.oid OPERATOR(pg_catalog.=) t.typnamespace WHERE n.nspname OPERATOR(pg_catalog.=) %s"
+        " AND t.typname OPERATOR(pg_catalog.=) 'motion_features'", (schema,)).fetchone()
+    info = TypeInfo("motion_features", oid, array_oid)
+    names = conn.execute(sql.SQL("SELECT {}.motion_joint_names()").format(sql.Identifier(schema))).fetchone()[0]
     joints = tuple(names[1:])  # every joint but the root is coded
     adapters = context.adapters
     adapters.register_dumper(np.ndarray, JointsDumper)

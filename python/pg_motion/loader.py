@@ -3,21 +3,29 @@
     pg_motion.load_motions(conn, ["clips/"], table="motions", labels=["clips/clips.tsv"])
     python3 tools/load_motions.py FOLDER [FOLDER ...] [--table motions]
         [--labels clips.tsv | --label-pattern REGEX] [--fps 30] [--batch 200] [--batch-mb 2]
-        [--workers 2]
+        [--workers 2] [--follow-links]
 
-- Reads .bvh, .amc and their .gz. An .amc takes its skeleton from the TSV's `skeleton` column,
-  else from the .asf in its folder whose name starts its own (HDM_bd.asf for HDM_bd_*.amc), else
-  from the folder's only .asf.
+- Reads .bvh, .amc and their .gz below the folders, and nothing outside them: symbolic links are
+  reported and skipped unless --follow-links, and so are other files that are not regular files
+  (FIFOs, sockets, devices) and names that are not UTF-8. A compressed file stops inflating at the
+  size the server's importers read (motion_limits(): file_bytes) and is reported.
+- An .amc takes its skeleton from the TSV's `skeleton` column (a file in the same folder), else
+  from the .asf in its folder whose name starts its own (HDM_bd.asf for HDM_bd_*.amc), else from
+  the folder's only .asf.
 - Labels: from a TSV whose first column is the file name (a `class` or `label` column gives the
   label; every column also lands in `meta`), or from the file name by a regular expression with a
   group named `label`; by default the file name up to its first digit or `_NNN`.
-- Loads in batches (at most `batch` files and about `batch_mb` MB of text): one INSERT ... SELECT a
-  batch, its files sent as binary text[] parameters and parsed in the server
-  (motion_joints_from_bvh / _amc, once a file); the table's trigger computes the features. Files
-  are read, decompressed and hashed in a background thread while `workers` connections insert
-  batches side by side. Each batch is its own transaction; when one fails, its files are retried
-  one by one: a file that fails is reported with its reason and skipped, the rest load.
-- A rerun skips files whose content (SHA-256 of the uncompressed bytes) is already in the table.
+- Loads in batches (at most `batch` files and about `batch_mb` MB of text): each batch's files are
+  sent once, as binary text[] parameters of motion.load_files, which parses them in the server
+  (motion_joints_from_bvh / _amc, once a file) in one INSERT ... SELECT; the table's trigger
+  computes the features. Files are read, decompressed and hashed in a background thread while
+  `workers` connections insert batches side by side. Each batch is its own transaction; when its
+  INSERT fails, the server inserts its files one by one (nothing is sent again): a file that fails
+  is reported with its reason and skipped, the rest load.
+- A rerun skips files whose content (SHA-256 of the uncompressed bytes) is already in the table;
+  a copy of a file within one run loads as that file does, or fails as it fails.
+- Every statement names what it calls with its schema (the extension's functions and types, the
+  catalog's), so nothing on the caller's search_path can stand in for them.
 - Connects with the usual PG* variables (tools/cluster.sh env) or --dsn.
 """
 
@@ -29,6 +37,7 @@ import os
 import pathlib
 import queue
 import re
+import stat
 import sys
 import threading
 import time
@@ -39,17 +48,19 @@ from psycopg import postgres, sql
 from psycopg.adapt import Dumper
 from psycopg.pq import Format
 
+from .adapters import extension_schema
+
 try:
     # ISA-L's inflate reads gzip 3.6 times as fast as zlib's (Bandai-2's 119 MB of .bvh.gz: 1.18 s
     # against 4.25 s, bench/results/ingest_before_after.md), the same bytes out; zlib where it is
     # not installed.
-    from isal.igzip import decompress as gunzip
+    from isal.isal_zlib import decompressobj
     from isal.isal_zlib import error as InflateError
 except ImportError:  # platforms without ISA-L wheels
-    from gzip import decompress as gunzip
+    from zlib import decompressobj
     from zlib import error as InflateError
 
-# What reading a damaged or truncated file raises: the file is reported and skipped.
+# What reading a damaged, truncated or refused file raises: the file is reported and skipped.
 UNREADABLE = (OSError, ValueError, EOFError, InflateError)
 
 SUFFIXES = (".bvh", ".amc", ".bvh.gz", ".amc.gz")
@@ -61,26 +72,25 @@ READ_AHEAD = 400
 # 2 MB 103,100, 4 MB 102,600, 8 MB 90,700 (bench/results/ingest_batch_sweep.txt).
 BATCH_MB = 2.0
 
+# The loader's table, as the README describes it; {ext} is the extension's schema.
 TABLE_DDL = """
 CREATE TABLE IF NOT EXISTS {table} (
     id          bigserial PRIMARY KEY,
-    name        text NOT NULL,
-    label       text,
-    meta        jsonb NOT NULL DEFAULT '{{}}',
-    source_sha256 text UNIQUE,
-    fps         real NOT NULL,
-    joints      real[] NOT NULL,
-    features    motion_features,
-    loaded_at   timestamptz NOT NULL DEFAULT now()
-);
-DO $$ BEGIN
-    IF NOT EXISTS (SELECT 1 FROM pg_trigger WHERE tgrelid = {table_literal}::regclass
-                   AND tgname = 'motion_features_fill') THEN
-        CREATE TRIGGER motion_features_fill BEFORE INSERT OR UPDATE ON {table}
-            FOR EACH ROW EXECUTE FUNCTION motion_features_trigger('joints', 'fps', 'features');
-    END IF;
-END $$;
+    name        pg_catalog.text NOT NULL,
+    label       pg_catalog.text,
+    meta        pg_catalog.jsonb NOT NULL DEFAULT '{{}}',
+    source_sha256 pg_catalog.text UNIQUE,
+    fps         pg_catalog.float4 NOT NULL,
+    joints      pg_catalog.float4[] NOT NULL,
+    features    {ext}.motion_features,
+    loaded_at   pg_catalog.timestamptz NOT NULL DEFAULT pg_catalog.now()
+)
 """
+TRIGGER_DDL = """
+CREATE TRIGGER motion_features_fill BEFORE INSERT OR UPDATE ON {table}
+    FOR EACH ROW EXECUTE FUNCTION {ext}.motion_features_trigger('joints', 'fps', 'features')
+"""
+
 
 
 def file_kind(path):
@@ -109,11 +119,54 @@ class Utf8Dumper(Dumper):
         return obj
 
 
-def read_file(path):
-    """A mocap file's text as UTF-8 bytes, and the SHA-256 of its uncompressed bytes."""
-    data = path.read_bytes()
+class Unreadable(ValueError):
+    """A file the loader reports and skips without sending it."""
+
+
+def open_regular(path, follow_links=False):
+    """A binary file object of `path`, which must be a regular file (a FIFO would block the read,
+    a device never end) and, unless `follow_links`, not a symbolic link."""
+    flags = os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0)
+    if not follow_links:
+        flags |= getattr(os, "O_NOFOLLOW", 0)
+    try:
+        fd = os.open(path, flags)
+    except OSError as e:
+        if os.path.islink(path) and not follow_links:
+            raise Unreadable("a symbolic link (--follow-links reads what links point to)") from e
+        raise
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise Unreadable("not a regular file")
+    return os.fdopen(fd, "rb")
+
+
+def gunzip(data, limit):
+    """The bytes a gzip file (one member or several) inflates to, refused as soon as they pass
+    `limit`: inflating stops there, however far the file would go."""
+    out, size = [], 0
+    while data:
+        inflater = decompressobj(wbits=31)
+        chunk = inflater.decompress(data, limit + 1 - size)
+        size += len(chunk)
+        out.append(chunk)
+        if size > limit:
+            raise Unreadable(f"the file inflates to more than the {limit} bytes the importers read")
+        if not inflater.eof:
+            raise EOFError("the compressed file ends before its end-of-stream marker")
+        data = inflater.unused_data.lstrip(b"\x00")
+    return b"".join(out)
+
+
+def read_file(path, limit, follow_links=False):
+    """A mocap file's text as UTF-8 bytes, and the SHA-256 of its uncompressed bytes. A file, or
+    what a compressed one inflates to, over `limit` bytes is refused once that much is read."""
+    with open_regular(path, follow_links) as f:
+        data = f.read() if path.name.lower().endswith(".gz") else f.read(limit + 1)
     if path.name.lower().endswith(".gz"):
-        data = gunzip(data)
+        data = gunzip(data, limit)
+    elif len(data) > limit:
+        raise Unreadable(f"the file has more than the {limit} bytes the importers read")
     if b"\x00" in data:
         raise ValueError("the file contains a NUL byte: not a text mocap file")
     sha = hashlib.sha256(data).hexdigest()
@@ -142,9 +195,9 @@ def latin1_to_utf8(data):
     return data.decode("latin-1").encode("utf-8")
 
 
-def read_text(path):
+def read_text(path, limit, follow_links=False):
     """A mocap file's text, and the SHA-256 of its uncompressed bytes."""
-    data, sha = read_file(path)
+    data, sha = read_file(path, limit, follow_links)
     return data.decode("utf-8"), sha
 
 
@@ -192,59 +245,126 @@ class Progress:
         self.stream.flush()
 
 
-def find_skeleton(path, row, asf_cache):
+def find_skeleton(path, row, asf_cache, limits, follow_links=False):
+    """The ASF text of an AMC file: a file of the AMC's own folder, never one outside it."""
     folder = path.parent
     if row and row.get("skeleton"):
-        candidate = folder / row["skeleton"]
+        name = row["skeleton"]
+        if pathlib.PurePath(name).name != name or name in (".", ".."):
+            raise Unreadable(f"the skeleton {name!r} of the TSV is not a file name in the AMC's folder")
+        candidate = folder / name
     else:
-        asfs = sorted(folder.glob("*.asf"))
+        asfs = sorted(p for p in folder.glob("*.asf") if follow_links or not p.is_symlink())
         matches = [a for a in asfs if path.name.startswith(a.stem)]
         candidate = matches[0] if matches else (asfs[0] if len(asfs) == 1 else None)
-    if candidate is None or not candidate.exists():
-        raise ValueError("no ASF skeleton found for this AMC (give a TSV with a skeleton column)")
+    if candidate is None or not os.path.lexists(candidate):
+        raise Unreadable("no ASF skeleton found for this AMC (give a TSV with a skeleton column)")
     if candidate not in asf_cache:
-        asf_cache[candidate] = read_text(candidate)[0]
+        try:
+            asf_cache[candidate] = read_text(candidate, limits["skeleton_bytes"], follow_links)[0]
+        except (*UNREADABLE, UnicodeDecodeError) as e:
+            asf_cache[candidate] = Unreadable(f"its skeleton {candidate.name}: {e}")
+    if isinstance(asf_cache[candidate], Exception):
+        raise asf_cache[candidate]
     return asf_cache[candidate]
 
 
-def collect(folders):
-    files = []
+def display(path):
+    """A path as a report shows it, whatever bytes its name holds."""
+    return os.fsencode(path).decode("utf-8", "backslashreplace")
+
+
+def collect(folders, follow_links=False):
+    """The mocap files below `folders` (each folder given, or a file given), in order, and what
+    was skipped, as (path, reason). Unless `follow_links`, a symbolic link below the folders is
+    not followed: one named as a mocap file or pointing to a folder is reported. Files that are
+    not regular files (FIFOs, sockets, devices) and names that are not UTF-8 are reported too; a
+    folder reached twice (through links) is walked once."""
+    files, skipped, seen = [], [], set()
+    link_reason = "a symbolic link (--follow-links reads what links point to)"
+
+    def visit(path, top):
+        mocap = path.name.lower().endswith(SUFFIXES)
+        try:
+            st = os.stat(path) if (top or follow_links) else os.lstat(path)
+        except FileNotFoundError:
+            if os.path.islink(path):
+                if mocap:
+                    skipped.append((path, "a broken symbolic link"))
+            else:
+                skipped.append((path, "does not exist"))
+            return
+        except OSError as e:
+            skipped.append((path, f"cannot be read: {e.strerror}"))
+            return
+        if stat.S_ISLNK(st.st_mode):
+            if not os.path.exists(path):
+                if mocap:
+                    skipped.append((path, "a broken symbolic link"))
+            elif mocap or os.path.isdir(path):
+                skipped.append((path, link_reason))
+            return
+        if stat.S_ISDIR(st.st_mode):
+            if (st.st_dev, st.st_ino) in seen:
+                return
+            seen.add((st.st_dev, st.st_ino))
+            try:
+                entries = sorted(os.scandir(path), key=lambda e: os.fsencode(e.name))
+            except OSError as e:
+                skipped.append((path, f"cannot be read: {e.strerror}"))
+                return
+            for entry in entries:
+                visit(pathlib.Path(entry.path), False)
+            return
+        if not (mocap or top):
+            return
+        try:
+            os.fsencode(path.name).decode("utf-8")
+        except UnicodeDecodeError:
+            skipped.append((path, "its name is not UTF-8"))
+            return
+        if stat.S_ISREG(st.st_mode):
+            # A file named by the caller may be a link: the file it points to is the one meant.
+            files.append(pathlib.Path(os.path.realpath(path)) if top else path)
+        else:
+            skipped.append((path, "not a regular file"))
+
     for folder in folders:
-        folder = pathlib.Path(folder)
-        if folder.is_file():
-            files.append(folder)
-            continue
-        for path in sorted(folder.rglob("*")):
-            if path.is_file() and path.name.lower().endswith(SUFFIXES):
-                files.append(path)
-    return files
+        visit(pathlib.Path(folder), True)
+    return files, skipped
 
 
-def insert_sql(table, target_fps):
-    joints = "(c).joints" if target_fps is None else "motion_resample((c).joints, (c).fps, {fps})"
-    fps = "(c).fps" if target_fps is None else "{fps}"
-    # OFFSET 0 keeps the parsing subquery from being folded into the outer query, which would
-    # parse each file once for every reference to its result.
-    return sql.SQL(
-        "INSERT INTO {table} (name, label, meta, source_sha256, fps, joints) "
-        "SELECT name, label, meta::jsonb, sha, " + fps + ", " + joints + " FROM ("
-        "  SELECT s.name, s.label, s.meta, s.sha, CASE s.kind WHEN 'bvh' THEN motion_joints_from_bvh(s.body)"
-        "         ELSE motion_joints_from_amc(s.asf, s.body, s.source_fps) END AS c"
-        "  FROM unnest(%b::text[], %b::text[], %b::text[], %b::text[], %b::text[], %b::text[], %b::text[],"
-        "              %b::real[]) AS s(name, label, meta, sha, kind, body, asf, source_fps)"
-        "  OFFSET 0) parsed"
-        " ON CONFLICT (source_sha256) DO NOTHING"
-    ).format(table=sql.Identifier(*table.split(".")), fps=sql.Literal(target_fps))
+# A batch's insert: motion.load_files parses and inserts the files, sent once as arrays, and when
+# the batch fails inserts them one by one from the same arguments, naming each broken file.
+LOAD_SQL = (
+    "SELECT motion.load_files(%s::pg_catalog.regclass, %b::pg_catalog.text[], %b::pg_catalog.text[],"
+    " %b::pg_catalog.text[], %b::pg_catalog.text[], %b::pg_catalog.text[], %b::pg_catalog.text[],"
+    " %b::pg_catalog.text[], %b::pg_catalog.float4[], %s::pg_catalog.float4)")
 
 
-def read_all(paths, timing, workers=1):
+def server_limits(conn, ext):
+    """The extension's limits by name (motion_limits())."""
+    return dict(conn.execute(sql.SQL("SELECT l.name, l.value FROM {ext}.motion_limits() l").format(ext=ext)).fetchall())
+
+
+def qualified_table(conn, table):
+    """The table `table` names on the caller's search path, as a qualified name, so that later
+    statements reach the same table whatever the path holds by then."""
+    row = conn.execute(
+        "SELECT pg_catalog.format('%%I.%%I', n.nspname, c.relname) FROM pg_catalog.pg_class c"
+        " JOIN pg_catalog.pg_namespace n ON n.oid OPERATOR(pg_catalog.=) c.relnamespace"
+        " WHERE c.oid OPERATOR(pg_catalog.=) pg_catalog.to_regclass(%s)", (table,)).fetchone()
+    return sql.SQL(row[0])
+
+
+def read_all(paths, timing, limit, follow_links=False, workers=1):
     """(path, text, sha or the error) for each path, in order, read ahead in a background thread
     (zlib and hashing release the GIL, so reading overlaps the server's work). Adds the reading
     time to `timing["read_seconds"]`."""
     def read(path):
         started = time.monotonic()
         try:
-            return path, *read_file(path)
+            return path, *read_file(path, limit, follow_links)
         except UNREADABLE as e:
             return path, None, e
         finally:
@@ -269,72 +389,80 @@ def same_server(conn):
 
 
 def load(conn, folders, table="motions", labels=None, label_pattern=None, target_fps=None,
-         batch=200, amc_fps=120.0, workers=2, out=sys.stderr, batch_mb=BATCH_MB):
+         batch=200, amc_fps=120.0, workers=2, out=sys.stderr, batch_mb=BATCH_MB, follow_links=False):
     """Loads the files below `folders` into `table` (made with its ingest trigger if absent);
     returns a summary dict: files, loaded, already_loaded, failed [(path, reason)], frames (in the
     table), seconds, and where they went: read_seconds (reading, decompressing and hashing files,
     in the background) and server_seconds (the inserts: parsing, features, storing, summed over
     the workers). With `workers` > 1, that many connections (`conn` and others to the same
     database as the same user) insert batches side by side, each batch its own transaction; a
-    batch holds at most `batch` files and closes once its text reaches `batch_mb` MB."""
+    batch holds at most `batch` files and closes once its text reaches `batch_mb` MB. Nothing
+    outside `folders` is read unless `follow_links`."""
     started = time.monotonic()
-    ident = sql.Identifier(*table.split("."))
+    ext = sql.Identifier(extension_schema(conn))
+    limits = server_limits(conn, ext)
     with conn.transaction():
-        created = conn.execute("SELECT to_regclass(%s) IS NULL", (table,)).fetchone()[0]
-        conn.execute(sql.SQL(TABLE_DDL).format(table=ident, table_literal=sql.Literal(table)))
+        created = conn.execute("SELECT pg_catalog.to_regclass(%s) IS NULL", (table,)).fetchone()[0]
+        conn.execute(sql.SQL(TABLE_DDL).format(table=sql.Identifier(*table.split(".")), ext=ext))
+        target = qualified_table(conn, table)
+        has_trigger = conn.execute(
+            "SELECT EXISTS (SELECT FROM pg_catalog.pg_trigger t WHERE t.tgrelid OPERATOR(pg_catalog.=)"
+            " pg_catalog.to_regclass(%s) AND t.tgname OPERATOR(pg_catalog.=) 'motion_features_fill')",
+            (target.as_string(conn),)).fetchone()[0]
+        if not has_trigger:
+            conn.execute(sql.SQL(TRIGGER_DDL).format(table=target, ext=ext))
         if created:
             # Positions do not compress (pglz saved nothing on 78 MB of them and cost a tenth of
             # the ingest time, perf): keep them out of line, uncompressed. Nor do their statistics
             # serve any query, and ANALYZE spent 3.8 s of a core on them for Bandai-2's 2,902
             # clips (19 ms without), each time autovacuum analyzed the growing table.
             conn.execute(sql.SQL("ALTER TABLE {t} ALTER COLUMN joints SET STORAGE EXTERNAL,"
-                                 " ALTER COLUMN joints SET STATISTICS 0").format(t=ident))
-    known = {r[0] for r in conn.execute(sql.SQL("SELECT source_sha256 FROM {t} WHERE source_sha256 IS NOT NULL").format(t=ident))}
+                                 " ALTER COLUMN joints SET STATISTICS 0").format(t=target))
+    known = {r[0] for r in conn.execute(sql.SQL("SELECT t.source_sha256 FROM {t} t WHERE t.source_sha256 IS NOT NULL").format(t=target))}
     tsv = {}
     for path in labels or []:
         tsv.update(read_tsv(path))
     pattern = re.compile(label_pattern) if label_pattern else None
-    files = collect(folders)
+    files, skipped = collect(folders, follow_links)
     progress = Progress(len(files), out)
-    summary = {"files": len(files), "loaded": 0, "already_loaded": 0, "failed": [], "frames": 0,
+    summary = {"files": len(files) + len(skipped), "loaded": 0, "already_loaded": 0,
+               "failed": [(display(p), reason) for p, reason in skipped], "frames": 0,
                "read_seconds": 0.0, "server_seconds": 0.0}
     asf_cache = {}
-    statement = insert_sql(table, target_fps)
+    target_name = target.as_string(conn)
     pending = []
     pending_bytes = 0
     lock = threading.Lock()
     batches = queue.Queue(maxsize=max(1, workers))
     failures = []
+    # Content already sent in this run, by hash: the first file's path, and the copies met since.
+    sent = {}
+    # The hashes whose first file failed, with its reason.
+    failed_content = {}
 
-    def insert(cur, rows):
-        columns = list(zip(*(row[1:] for row in rows)))
-        started = time.monotonic()
-        try:
-            cur.execute(statement, [list(c) for c in columns])
-        finally:
-            with lock:
-                summary["server_seconds"] += time.monotonic() - started
+    def fail(path, reason, sha=None):
         with lock:
-            summary["loaded"] += cur.rowcount
+            summary["failed"].append((display(path), reason))
+            if sha is not None:
+                failed_content[sha] = reason
 
     def insert_batch(c, rows):
         with c.cursor() as cur:
             cur.adapters.register_dumper(Utf8, Utf8Dumper)
+            began = time.monotonic()
             try:
+                columns = [list(col) for col in zip(*(row[1:] for row in rows))]
                 with c.transaction():
-                    insert(cur, rows)
-            except psycopg.Error:
-                # One by one, to load the good files and name the broken ones.
-                for row in rows:
-                    try:
-                        with c.transaction():
-                            insert(cur, [row])
-                    except psycopg.Error as e:
-                        reason = e.diag.message_primary or str(e)
-                        with lock:
-                            summary["failed"].append((str(row[0]), f"{e.sqlstate}: {reason}"))
-        with lock:
-            progress.step(len(rows))
+                    result = cur.execute(LOAD_SQL, [target_name, *columns, target_fps]).fetchone()[0]
+            finally:
+                with lock:
+                    summary["server_seconds"] += time.monotonic() - began
+            for k, state, message in result["failed"]:
+                row = rows[k - 1]
+                fail(row[0], f"{state}: {message}", row[4])
+            with lock:
+                summary["loaded"] += result["loaded"]
+                progress.step(len(rows))
 
     def work(c):
         while (rows := batches.get()) is not None:
@@ -356,16 +484,20 @@ def load(conn, folders, table="motions", labels=None, label_pattern=None, target
             pending.clear()
         pending_bytes = 0
 
-    for path, text, sha in read_all(files, summary):
+    for path, text, sha in read_all(files, summary, limits["file_bytes"], follow_links):
         if text is None:
-            summary["failed"].append((str(path), str(sha)))
+            fail(path, str(sha))
             progress.step()
             continue
         if sha in known:
             summary["already_loaded"] += 1
             progress.step()
             continue
-        known.add(sha)
+        if sha in sent:
+            # A copy of a file of this run: it loads, or fails, as that file does.
+            sent[sha][1].append(path)
+            progress.step()
+            continue
         row = tsv.get(path.name) or tsv.get(stem(path))
         if row and (row.get("class") or row.get("label")):
             label = row.get("class") or row.get("label")
@@ -378,11 +510,12 @@ def load(conn, folders, table="motions", labels=None, label_pattern=None, target
         asf = None
         if kind == "amc":
             try:
-                asf = find_skeleton(path, row, asf_cache)
-            except ValueError as e:
-                summary["failed"].append((str(path), str(e)))
+                asf = find_skeleton(path, row, asf_cache, limits, follow_links)
+            except Unreadable as e:
+                fail(path, str(e))
                 progress.step()
                 continue
+        sent[sha] = (path, [])
         meta = dict(row or {})
         meta.setdefault("file", path.name)
         meta.setdefault("folder", path.parent.name)
@@ -399,9 +532,16 @@ def load(conn, folders, table="motions", labels=None, label_pattern=None, target
         c.close()
     if failures:
         raise failures[0]
+    for sha, (first, copies) in sent.items():
+        for copy in copies:
+            if sha in failed_content:
+                summary["failed"].append((display(copy), f"the same content as {display(first)}, which failed: {failed_content[sha]}"))
+            else:
+                summary["already_loaded"] += 1
     summary["seconds"] = time.monotonic() - started
     summary["frames"] = conn.execute(
-        sql.SQL("SELECT coalesce(sum(motion_frame_count(features)), 0) FROM {t}").format(t=ident)).fetchone()[0]
+        sql.SQL("SELECT coalesce(pg_catalog.sum({ext}.motion_frame_count(t.features)), 0) FROM {t} t").format(
+            ext=ext, t=target)).fetchone()[0]
     return summary
 
 
@@ -418,10 +558,12 @@ def main():
     ap.add_argument("--workers", type=int, default=2, help="connections inserting side by side (default 2: on 2 cores, 99,000 frames/s against 69,400 with one, bench/results/ingest_before_after.md)")
     ap.add_argument("--dsn", default=os.environ.get("PGM_DSN", ""))
     ap.add_argument("--fail-on-error", action="store_true", help="exit 1 when a file failed")
+    ap.add_argument("--follow-links", action="store_true",
+                    help="follow symbolic links below the folders (by default they are reported and skipped)")
     args = ap.parse_args()
     with psycopg.connect(args.dsn, autocommit=True) as conn:
         s = load(conn, args.folders, args.table, args.labels, args.label_pattern, args.fps, args.batch, args.amc_fps,
-                 args.workers, batch_mb=args.batch_mb)
+                 args.workers, batch_mb=args.batch_mb, follow_links=args.follow_links)
     print(f"{s['files']} files: {s['loaded']} loaded, {s['already_loaded']} already loaded, "
           f"{len(s['failed'])} failed, in {s['seconds']:.1f} s "
           f"({s['loaded'] / max(s['seconds'], 1e-9):.1f} clips/s); table {args.table} holds {s['frames']} frames")

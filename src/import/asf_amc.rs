@@ -611,6 +611,7 @@ pub fn import(
     joint_map: Option<&serde_json::Value>,
 ) -> Result<Clip> {
     crate::method::features::check_fps(fps)?;
+    super::check_file_size("AMC", amc_text)?;
     let overrides = parse_overrides(joint_map)?;
     let asf = Asf::parse(asf_text)?;
     let chosen = resolve(

@@ -333,6 +333,7 @@ pub fn fps_of_frame_time(frame_time: f64) -> f32 {
 /// Memory grows with the clip (51 values a frame, at most `MAX_FRAMES` frames), never with what
 /// the file declares: each frame line becomes positions as it is read.
 pub fn import(text: &str, joint_map: Option<&serde_json::Value>) -> Result<Clip> {
+    super::check_file_size("BVH", text)?;
     let overrides = parse_overrides(joint_map)?;
     let mut lines = text.lines().enumerate();
     let (hierarchy, motion_at) = Hierarchy::parse(&mut lines)?;

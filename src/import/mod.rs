@@ -197,6 +197,26 @@ pub(crate) fn at_line(line: usize) -> String {
     format!("line {line}")
 }
 
+/// The largest BVH or AMC file the importers read: 512 MiB holds 100,000 frames (the most a clip
+/// may have) of a rig of some 80 joints with six channels each, written with 11 characters a
+/// number; the bulk loader stops inflating a compressed file at this size.
+pub const MAX_FILE_BYTES: usize = 512 << 20;
+
+/// Refuses a file over `MAX_FILE_BYTES` before any of it is read (`what`: "BVH", "AMC").
+pub(crate) fn check_file_size(what: &str, text: &str) -> crate::error::Result<()> {
+    if text.len() > MAX_FILE_BYTES {
+        return Err(crate::error::MotionError::new(
+            crate::error::ErrorKind::TooLarge,
+            format!(
+                "a {what} file may have at most {MAX_FILE_BYTES} bytes, this one has {}",
+                text.len()
+            ),
+        )
+        .with_hint("Cut the recording into files of at most 100,000 frames."));
+    }
+    Ok(())
+}
+
 /// The most joints (BVH) or bones (ASF) a rig may have: production rigs with fingers and faces
 /// run to a few hundred, and forward kinematics visits up to this many a frame.
 pub const MAX_RIG_JOINTS: usize = 1_000;

@@ -426,6 +426,16 @@ impl<'a> Recording<'a> {
                 "the legs have no length (hip, knee and ankle coincide): cannot scale the body",
             ));
         }
+        // A value stores its body scale as `real`: one that would not fit would be written and
+        // then refused by every reader.
+        let stored_scale = scale as f32;
+        if !(stored_scale.is_finite() && stored_scale > 0.0) {
+            return Err(MotionError::new(
+                ErrorKind::OutOfRange,
+                format!("the body scale {scale} (mean leg length) is out of the range of real"),
+            )
+            .with_hint("Give the joint positions in a unit such as metres or centimetres."));
+        }
         let scales = RuleScales {
             lambda_scale: params.lambda_scale as f64,
             speed_threshold_scale: params.speed_threshold_scale as f64,

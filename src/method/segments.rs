@@ -4,7 +4,10 @@
 //! query clip finds the window that spans one occurrence of its action about as it spans the
 //! query.
 
-use super::features::{FeatureParams, Recorded, Recording, MIN_FRAMES};
+use super::features::{
+    check_fps, check_frame_count, FeatureParams, Recorded, Recording, MAX_FRAMES, MIN_FRAMES,
+};
+use super::skeleton::VALUES_PER_FRAME;
 use crate::error::{ErrorKind, MotionError, Result};
 
 /// The window ladder of `motion_segments(...)`.
@@ -36,6 +39,8 @@ impl Default for WindowParams {
 
 /// Most durations a ladder may have: a step of 1.1 from 0.1 s to 10 minutes needs 92.
 pub const MAX_DURATIONS: usize = 100;
+/// Most hits one `motion_search` may ask for.
+pub const MAX_SEARCH_HITS: usize = 10_000;
 /// Most segments one take may give: at the defaults a 9-hour take gives 440,000.
 pub const MAX_SEGMENTS: usize = 5_000_000;
 
@@ -154,6 +159,39 @@ pub fn window_count(frames: usize, fps: f32, params: &WindowParams) -> usize {
     count.max(usize::from(frames >= MIN_FRAMES))
 }
 
+/// Checks what a ladder makes of a take of `frames` frames at `fps`: at most `MAX_SEGMENTS`
+/// windows, none longer than the `MAX_FRAMES` a `motion_features` value may hold (every window
+/// the function writes must read back).
+pub fn check_windows(frames: usize, fps: f32, ladder: &WindowParams) -> Result<()> {
+    let count = window_count(frames, fps, ladder);
+    if count > MAX_SEGMENTS {
+        return Err(MotionError::new(
+            ErrorKind::TooLarge,
+            format!(
+                "this ladder cuts the take into {count} segments, more than the {MAX_SEGMENTS} one take may have"
+            ),
+        )
+        .with_hint("Use a larger hop or step, or cut the take in parts."));
+    }
+    let longest = lengths(frames, fps, ladder)
+        .map(|(length, _)| length)
+        .max()
+        .unwrap_or(frames);
+    if longest > MAX_FRAMES {
+        return Err(MotionError::new(
+            ErrorKind::TooLarge,
+            format!(
+                "this ladder makes windows of {longest} frames at {fps} fps, more than the {MAX_FRAMES} a motion_features value may hold"
+            ),
+        )
+        .with_hint(format!(
+            "Keep longest_seconds at or below {:.1} s at this frame rate, or cut the take into shorter takes.",
+            MAX_FRAMES as f64 / fps as f64
+        )));
+    }
+    Ok(())
+}
+
 /// A take cut into its segments: each step gives one window and its features, encoded.
 pub struct Segments<'a> {
     recording: Recording<'a>,
@@ -169,18 +207,15 @@ impl<'a> Segments<'a> {
         features: FeatureParams,
         ladder: WindowParams,
     ) -> Result<Self> {
+        let values = values.into();
         ladder.validate()?;
+        check_fps(fps)?;
+        // What the ladder makes of a take of this length is known before the take is coded, so
+        // a ladder too fine for it, or windows longer than a value may be, cost no work.
+        let frames = values.len() / VALUES_PER_FRAME;
+        check_frame_count(frames, Recorded::Take)?;
+        check_windows(frames, fps, &ladder)?;
         let recording = Recording::new(values, fps, features, Recorded::Take)?;
-        let count = window_count(recording.frames(), fps, &ladder);
-        if count > MAX_SEGMENTS {
-            return Err(MotionError::new(
-                ErrorKind::TooLarge,
-                format!(
-                    "this ladder cuts the take into {count} segments, more than the {MAX_SEGMENTS} one take may have"
-                ),
-            )
-            .with_hint("Use a larger hop or step, or cut the take in parts."));
-        }
         let windows = windows(recording.frames(), fps, &ladder);
         Ok(Segments {
             recording,
@@ -311,6 +346,30 @@ mod tests {
             hop: 0.05,
         };
         assert!(window_count(MAX_TAKE_FRAMES, 120.0, &fine) > MAX_SEGMENTS);
+        // ... before its values are read: a take of NaN gets the ladder's error, not the NaN's.
+        let unread = vec![f32::NAN; MAX_TAKE_FRAMES * VALUES_PER_FRAME];
+        let too_many = WindowParams {
+            longest: 30.0,
+            ..fine
+        };
+        assert!(too_many.validate().is_ok());
+        let e = Segments::new(&unread, 120.0, FeatureParams::default(), too_many)
+            .err()
+            .unwrap();
+        assert_eq!(e.kind, ErrorKind::TooLarge, "{}", e.message);
+        let long = WindowParams {
+            shortest: 1000.0,
+            longest: 1000.0,
+            ..ok
+        };
+        let e = Segments::new(&unread, 120.0, FeatureParams::default(), long)
+            .err()
+            .unwrap();
+        assert!(
+            e.kind == ErrorKind::TooLarge && e.message.contains("a motion_features value may hold"),
+            "{}",
+            e.message
+        );
     }
 
     #[test]

@@ -1,4 +1,5 @@
-//! Building multi-dimensional `real[]` values (pgrx's `Vec<f32>` makes only 1-D arrays).
+//! Building multi-dimensional `real[]` values (pgrx's `Vec<f32>` makes only 1-D arrays), and
+//! the conversion of `double precision` to `real` that the functions taking client numbers use.
 
 use pgrx::prelude::*;
 use pgrx::{impl_sql_translatable, IntoDatum};
@@ -87,4 +88,18 @@ unsafe impl pgrx::callconv::BoxRet for RealArray {
             None => fcinfo.return_null(),
         }
     }
+}
+
+/// A `double precision` as `real`, as Postgres' own cast converts it: NaN and infinities pass
+/// through (the method refuses them with 22000), a finite value beyond `real`'s range or one that
+/// underflows to zero is 22003, naming `what`.
+pub fn to_real(value: f64, what: impl FnOnce() -> String) -> crate::error::Result<f32> {
+    let real = value as f32;
+    if (real.is_infinite() && value.is_finite()) || (real == 0.0 && value != 0.0) {
+        return Err(crate::error::MotionError::new(
+            crate::error::ErrorKind::OutOfRange,
+            format!("{} is {value}, out of the range of real", what()),
+        ));
+    }
+    Ok(real)
 }

@@ -16,9 +16,11 @@ fn sqlstate(kind: ErrorKind) -> PgSqlErrorCode {
         ErrorKind::InvalidBinary => ERRCODE_INVALID_BINARY_REPRESENTATION,
         ErrorKind::Corrupted => ERRCODE_DATA_CORRUPTED,
         ErrorKind::UndefinedObject => ERRCODE_UNDEFINED_OBJECT,
+        ErrorKind::UndefinedTable => ERRCODE_UNDEFINED_TABLE,
         ErrorKind::UndefinedColumn => ERRCODE_UNDEFINED_COLUMN,
         ErrorKind::DatatypeMismatch => ERRCODE_DATATYPE_MISMATCH,
         ErrorKind::NotReady => ERRCODE_OBJECT_NOT_IN_PREREQUISITE_STATE,
+        ErrorKind::OutOfRange => ERRCODE_NUMERIC_VALUE_OUT_OF_RANGE,
     }
 }
 
@@ -31,6 +33,17 @@ pub fn raise(error: MotionError) -> ! {
     }
     report.report(PgLogLevel::ERROR);
     unreachable!("an ERROR report does not return")
+}
+
+/// Sends a `NOTICE` with a hint to the client.
+pub fn notice(message: String, hint: &str) {
+    ErrorReport::new(
+        PgSqlErrorCode::ERRCODE_SUCCESSFUL_COMPLETION,
+        message,
+        "pg_motion",
+    )
+    .set_hint(hint)
+    .report(PgLogLevel::NOTICE);
 }
 
 /// Unwraps a result, raising its error as a Postgres `ERROR`.

@@ -1,9 +1,12 @@
 //! SQL functions over joint arrays and `motion_features` values.
 
 use pgrx::array::RawArray;
+use pgrx::array::Scalar;
+use pgrx::datum::UnboxDatum;
 use pgrx::iter::TableIterator;
 use pgrx::prelude::*;
 
+use super::arrays::to_real;
 use super::errors::{raise, OrRaise};
 use super::motion_features_type::stored;
 use crate::error::{ErrorKind, MotionError};
@@ -15,32 +18,73 @@ use crate::method::skeleton::{coded_joint, JOINT_NAMES, VALUES_PER_FRAME};
 
 /// The flat values of a joint array after its shape and elements are checked:
 /// `[frames][17][3]` or `[frames][51]`, no NULLs, at most `kind`'s frames. Also returns the
-/// array's rank (3 or 2).
-pub fn joint_values(joints: Array<'_, f32>, kind: Recorded) -> (Vec<f32>, usize) {
+/// array's rank (3 or 2). `to_real` turns each element into the `real` the method reads (None:
+/// out of `real`'s range, 22003); the copy checks for interrupts as it goes, so that a take of a
+/// million frames (51 million values) can be cancelled while it is read.
+pub fn joint_values<T>(
+    joints: Array<'_, T>,
+    kind: Recorded,
+    to_real: impl Fn(T) -> Option<f32>,
+) -> (Vec<f32>, usize)
+where
+    T: Scalar + UnboxDatum + Copy + std::fmt::Display,
+{
     // Too many values for any shape is refused before they are copied.
     if joints.len() > kind.max_frames() * VALUES_PER_FRAME {
         check_frame_count(joints.len() / VALUES_PER_FRAME, kind).or_raise();
     }
+    let place = |i: usize| {
+        format!(
+            "element {} (frame {}, joint {})",
+            i + 1,
+            i / VALUES_PER_FRAME + 1,
+            JOINT_NAMES[(i % VALUES_PER_FRAME) / 3]
+        )
+    };
     if joints.contains_nulls() {
         let first = joints.iter().position(|v| v.is_none()).unwrap_or(0);
         raise(MotionError::new(
             ErrorKind::NullValue,
-            format!(
-                "joint array contains NULL: element {} (frame {}, joint {})",
-                first + 1,
-                first / VALUES_PER_FRAME + 1,
-                JOINT_NAMES[(first % VALUES_PER_FRAME) / 3]
-            ),
+            format!("joint array contains NULL: {}", place(first)),
         ));
     }
-    let values = joints
-        .as_slice()
-        .expect("NULLs were refused above")
-        .to_vec();
+    let elements = joints.as_slice().expect("NULLs were refused above");
+    let mut values = Vec::with_capacity(elements.len());
+    for (k, chunk) in elements.chunks(crate::interrupt::STRIDE * 64).enumerate() {
+        crate::interrupt::check();
+        for (j, &v) in chunk.iter().enumerate() {
+            match to_real(v) {
+                Some(real) => values.push(real),
+                None => {
+                    let i = k * crate::interrupt::STRIDE * 64 + j;
+                    raise(MotionError::new(
+                        ErrorKind::OutOfRange,
+                        format!("joint array {} is {v}, out of the range of real", place(i)),
+                    ))
+                }
+            }
+        }
+    }
     // SAFETY: `joints` came from Postgres as a valid array.
     let raw = unsafe { RawArray::from_array(joints) }.expect("a non-null array");
     frames_of_shape(raw.dims(), kind).or_raise();
     (values, raw.dims().len())
+}
+
+/// `joint_values` of a `real[]`.
+pub fn real_joints(joints: Array<'_, f32>, kind: Recorded) -> (Vec<f32>, usize) {
+    joint_values(joints, kind, Some)
+}
+
+/// `joint_values` of a `double precision[]`, each value converted as Postgres' cast to `real`
+/// converts it.
+pub fn double_joints(joints: Array<'_, f64>, kind: Recorded) -> (Vec<f32>, usize) {
+    joint_values(joints, kind, |v| to_real(v, String::new).ok())
+}
+
+/// A `double precision` argument as `real` (NULL stays NULL), or 22003 naming it.
+pub fn real_arg(value: Option<f64>, name: &str) -> Option<f32> {
+    value.map(|v| to_real(v, || name.to_string()).or_raise())
 }
 
 /// `motion_features(joints, fps, ...)`: NULL joints or fps give NULL; a NULL parameter (the SQL
@@ -53,7 +97,47 @@ fn motion_features_from_joints(
     noise_epsilon: Option<f32>,
     speed_threshold_scale: Option<f32>,
 ) -> Option<Vec<u8>> {
-    let (values, _) = joint_values(joints?, Recorded::Clip);
+    let (values, _) = real_joints(joints?, Recorded::Clip);
+    features_of(
+        values,
+        fps?,
+        lambda_scale,
+        noise_epsilon,
+        speed_threshold_scale,
+    )
+}
+
+/// `motion_features(joints, fps, ...)` for `double precision` arguments, as client libraries send
+/// them: converted to `real` as Postgres' cast converts them (out of range: 22003).
+#[pg_extern(sql = false)]
+fn motion_features_from_double_joints(
+    joints: Option<Array<'_, f64>>,
+    fps: Option<f64>,
+    lambda_scale: Option<f64>,
+    noise_epsilon: Option<f64>,
+    speed_threshold_scale: Option<f64>,
+) -> Option<Vec<u8>> {
+    let fps = real_arg(fps, "fps");
+    let lambda_scale = real_arg(lambda_scale, "lambda_scale");
+    let noise_epsilon = real_arg(noise_epsilon, "noise_epsilon");
+    let speed_threshold_scale = real_arg(speed_threshold_scale, "speed_threshold_scale");
+    let (values, _) = double_joints(joints?, Recorded::Clip);
+    features_of(
+        values,
+        fps?,
+        lambda_scale,
+        noise_epsilon,
+        speed_threshold_scale,
+    )
+}
+
+fn features_of(
+    values: Vec<f32>,
+    fps: f32,
+    lambda_scale: Option<f32>,
+    noise_epsilon: Option<f32>,
+    speed_threshold_scale: Option<f32>,
+) -> Option<Vec<u8>> {
     let d = FeatureParams::default();
     let params = FeatureParams {
         lambda_scale: lambda_scale.unwrap_or(d.lambda_scale),
@@ -61,7 +145,7 @@ fn motion_features_from_joints(
         noise_epsilon: noise_epsilon.unwrap_or(d.noise_epsilon),
     };
     Some(
-        MotionFeatures::compute(&values, fps?, params)
+        MotionFeatures::compute(&values, fps, params)
             .or_raise()
             .encode(),
     )
@@ -126,4 +210,71 @@ fn motion_overall_speed(features: &[u8]) -> f64 {
 fn motion_noise_fraction(features: &[u8], joint: &str) -> f64 {
     let slot = coded_joint(joint).or_raise();
     stored(features).noise[slot] as f64
+}
+
+/// `motion_limits()`: every limit the extension enforces, from the constants that enforce them.
+#[pg_extern(sql = false)]
+fn motion_limits() -> TableIterator<
+    'static,
+    (
+        name!(name, &'static str),
+        name!(value, i64),
+        name!(description, &'static str),
+    ),
+> {
+    use crate::import::{asf_amc::MAX_SKELETON_BYTES, MAX_FILE_BYTES, MAX_RIG_JOINTS};
+    use crate::method::features::{MAX_FPS, MAX_FRAMES, MAX_TAKE_FRAMES};
+    use crate::method::segments::{MAX_DURATIONS, MAX_SEARCH_HITS, MAX_SEGMENTS};
+    TableIterator::new(vec![
+        (
+            "clip_frames",
+            MAX_FRAMES as i64,
+            "frames of a clip or motion_features value",
+        ),
+        (
+            "take_frames",
+            MAX_TAKE_FRAMES as i64,
+            "frames of a take (motion_segments, motion_resample, motion_variation)",
+        ),
+        (
+            "take_segments",
+            MAX_SEGMENTS as i64,
+            "segments one take may give",
+        ),
+        (
+            "ladder_durations",
+            MAX_DURATIONS as i64,
+            "durations of a window ladder",
+        ),
+        (
+            "fps",
+            MAX_FPS as i64,
+            "frame rate, frames per second (above 0)",
+        ),
+        (
+            "rig_joints",
+            MAX_RIG_JOINTS as i64,
+            "joints of a BVH rig, bones of an ASF skeleton",
+        ),
+        (
+            "skeleton_bytes",
+            MAX_SKELETON_BYTES as i64,
+            "bytes of an ASF skeleton",
+        ),
+        (
+            "file_bytes",
+            MAX_FILE_BYTES as i64,
+            "bytes of a BVH or AMC file",
+        ),
+        (
+            "training_pairs",
+            crate::method::tree::MAX_PAIRS,
+            "training pairs of a retrain (at least 20)",
+        ),
+        (
+            "search_hits",
+            MAX_SEARCH_HITS as i64,
+            "hits one motion_search may ask for (k)",
+        ),
+    ])
 }

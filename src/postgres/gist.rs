@@ -13,7 +13,9 @@ use pgrx::{FromDatum, Internal, IntoDatum, PgMemoryContexts};
 
 use super::errors::OrRaise;
 use crate::method::features_view::FeaturesView;
-use crate::method::index_key::{leaf_key, pick_split, IndexKey, PreparedQuery};
+use crate::method::index_key::{
+    growth_of, leaf_key, pick_split, union_of, IndexKey, PreparedQuery,
+};
 
 /// The strategy of the radius operator `<~|` (strategy 1, `<~>`, is the ordering operator).
 const WITHIN_RADIUS: i16 = 2;
@@ -152,15 +154,11 @@ fn motion_gist_compress(entry_in: Internal) -> Internal {
 #[pg_extern(sql = false)]
 fn motion_gist_union(vector: Internal, mut size: Internal) -> Vec<u8> {
     // SAFETY: GiST passes a GistEntryVector of keys of this class.
-    let keys: Vec<IndexKey> = unsafe { entries(&vector) }
-        .into_iter()
-        .map(|d| unsafe { key_of(d) })
-        .collect();
-    let union = keys
-        .iter()
-        .skip(1)
-        .fold(keys[0].clone(), |acc, k| acc.union(k))
-        .encode();
+    let union = union_of(
+        unsafe { entries(&vector) }
+            .into_iter()
+            .map(|d| unsafe { key_bytes(d) }),
+    );
     // SAFETY: GiST passes an int * for the size.
     unsafe { set(&mut size, (union.len() + pg_sys::VARHDRSZ) as i32) };
     union
@@ -172,7 +170,7 @@ fn motion_gist_union(vector: Internal, mut size: Internal) -> Vec<u8> {
 fn motion_gist_penalty(original: Internal, new: Internal, mut result: Internal) -> Internal {
     // SAFETY: GiST passes two GISTENTRYs holding keys of this class, and a float *.
     unsafe {
-        let growth = key_of(entry(&original).key).growth(&key_of(entry(&new).key));
+        let growth = growth_of(key_bytes(entry(&original).key), key_bytes(entry(&new).key));
         set(
             &mut result,
             if growth.is_finite() {
@@ -204,11 +202,9 @@ fn motion_gist_picksplit(vector: Internal, mut split: Internal) -> Internal {
             // SAFETY: k < group.len(), within the allocation.
             unsafe { *offsets.add(k) = (i + 1) as pg_sys::OffsetNumber };
         }
-        let union = group
-            .iter()
-            .skip(1)
-            .fold(keys[group[0]].clone(), |acc, &i| acc.union(&keys[i]));
-        (offsets, union.encode().into_datum().expect("a key datum"))
+        // SAFETY: the group's entries are keys of this class, valid for the call.
+        let union = union_of(group.iter().map(|&i| unsafe { key_bytes(datums[i + 1]) }));
+        (offsets, union.into_datum().expect("a key datum"))
     };
     let (l, ld) = side(&left);
     let (r, rd) = side(&right);

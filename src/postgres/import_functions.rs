@@ -7,13 +7,21 @@ use pgrx::AnyElement;
 
 use super::arrays::RealArray;
 use super::errors::{raise, OrRaise};
-use super::feature_functions::joint_values;
+use super::feature_functions::{double_joints, real_arg, real_joints};
 use crate::error::MotionError;
 use crate::import::{asf_amc, bvh, resample::resample, Clip};
 use crate::method::features::Recorded;
 
-fn clip_record(clip: Clip) -> pgrx::composite_type!('static, "motion_clip") {
-    let mut record = PgHeapTuple::new_composite_type("motion_clip")
+/// An imported clip as a `motion_clip` value: the extension's own type, found beside the function
+/// that returns it (never by its name on the caller's search path).
+fn clip_record(
+    clip: Clip,
+    fcinfo: pg_sys::FunctionCallInfo,
+) -> pgrx::composite_type!('static, "motion_clip") {
+    // SAFETY: Postgres passes a valid fcinfo with the function's flinfo.
+    let function = unsafe { (*(*fcinfo).flinfo).fn_oid };
+    let oid = super::motion_features_type::extension_type(function, c"motion_clip");
+    let mut record = PgHeapTuple::new_composite_type_by_oid(oid)
         .unwrap_or_else(|e| raise(MotionError::invalid(format!("type motion_clip: {e}"))));
     record
         .set_by_name("fps", clip.fps)
@@ -51,9 +59,10 @@ fn joint_map_of(arg: Option<AnyElement>) -> Option<serde_json::Value> {
 fn motion_joints_from_bvh(
     bvh: Option<&str>,
     joint_map: Option<AnyElement>,
+    fcinfo: pg_sys::FunctionCallInfo,
 ) -> Option<pgrx::composite_type!('static, "motion_clip")> {
     let clip = bvh::import(bvh?, joint_map_of(joint_map).as_ref()).or_raise();
-    Some(clip_record(clip))
+    Some(clip_record(clip, fcinfo))
 }
 
 #[pg_extern(sql = false)]
@@ -62,14 +71,27 @@ fn motion_joints_from_amc(
     amc: Option<&str>,
     fps: Option<f32>,
     joint_map: Option<AnyElement>,
+    fcinfo: pg_sys::FunctionCallInfo,
 ) -> Option<pgrx::composite_type!('static, "motion_clip")> {
     let clip = asf_amc::import(asf?, amc?, fps?, joint_map_of(joint_map).as_ref()).or_raise();
-    Some(clip_record(clip))
+    Some(clip_record(clip, fcinfo))
 }
 
 #[pg_extern(sql = false)]
 fn motion_resample(joints: Array<'_, f32>, from_fps: f32, to_fps: f32) -> RealArray {
-    let (values, rank) = joint_values(joints, Recorded::Take);
+    resampled(real_joints(joints, Recorded::Take), from_fps, to_fps)
+}
+
+/// `motion_resample` for `double precision` arguments, converted to `real` as Postgres' cast
+/// converts them.
+#[pg_extern(sql = false)]
+fn motion_resample_double(joints: Array<'_, f64>, from_fps: f64, to_fps: f64) -> RealArray {
+    let from_fps = real_arg(Some(from_fps), "from_fps").expect("not NULL");
+    let to_fps = real_arg(Some(to_fps), "to_fps").expect("not NULL");
+    resampled(double_joints(joints, Recorded::Take), from_fps, to_fps)
+}
+
+fn resampled((values, rank): (Vec<f32>, usize), from_fps: f32, to_fps: f32) -> RealArray {
     let width = crate::method::skeleton::VALUES_PER_FRAME;
     joints_like(resample(&values, width, from_fps, to_fps).or_raise(), rank)
 }
@@ -89,7 +111,17 @@ fn joints_like(values: Vec<f32>, rank: usize) -> RealArray {
 
 #[pg_extern(sql = false)]
 fn motion_variation(joints: Array<'_, f32>, seed: i64, mirror: bool) -> RealArray {
-    let (values, rank) = joint_values(joints, Recorded::Take);
+    varied(real_joints(joints, Recorded::Take), seed, mirror)
+}
+
+/// `motion_variation` for a `double precision` joint array, converted to `real` as Postgres'
+/// cast converts it.
+#[pg_extern(sql = false)]
+fn motion_variation_double(joints: Array<'_, f64>, seed: i64, mirror: bool) -> RealArray {
+    varied(double_joints(joints, Recorded::Take), seed, mirror)
+}
+
+fn varied((values, rank): (Vec<f32>, usize), seed: i64, mirror: bool) -> RealArray {
     crate::method::features::check_finite(&values).or_raise();
     joints_like(
         crate::method::augment::variation(&values, seed as u64, mirror),

@@ -7,13 +7,17 @@ mod errors;
 mod feature_functions;
 mod gist;
 mod import_functions;
+mod loader;
 mod model_tables;
 mod motion_features_type;
 mod radius;
 mod retrain;
+mod rows;
 mod schema;
+mod search;
 mod segments;
 mod similarity;
+mod spi;
 mod trigger;
 
 /// Runs when Postgres loads the library: long loops of the method and the importers check for

@@ -95,20 +95,20 @@ fn model_tables() -> ModelTables {
     // name of this node's copy of its shard (NULL when this node holds none).
     const QUERY: &str = "WITH t AS ( \
           SELECT t.name, pg_catalog.format('motion.%I', t.name OPERATOR(pg_catalog.||) '_' \
-                     OPERATOR(pg_catalog.||) s.shardid::text) AS shard \
+                     OPERATOR(pg_catalog.||) s.shardid::pg_catalog.text) AS shard \
           FROM (VALUES ('models'), ('model_nodes')) t(name) \
           JOIN pg_catalog.pg_dist_partition p \
             ON p.logicalrelid OPERATOR(pg_catalog.=) pg_catalog.to_regclass('motion.' OPERATOR(pg_catalog.||) t.name) \
            AND p.partmethod OPERATOR(pg_catalog.=) 'n' AND p.repmodel OPERATOR(pg_catalog.=) 't' \
           JOIN pg_catalog.pg_dist_shard s ON s.logicalrelid OPERATOR(pg_catalog.=) p.logicalrelid) \
-        SELECT (SELECT count(*) FROM pg_catalog.pg_dist_node n \
+        SELECT (SELECT pg_catalog.count(*) FROM pg_catalog.pg_dist_node n \
                 WHERE n.noderole OPERATOR(pg_catalog.=) 'primary' AND n.groupid OPERATOR(pg_catalog.<>) 0), \
-               (SELECT count(*) FROM t) OPERATOR(pg_catalog.=) 2, \
+               (SELECT pg_catalog.count(*) FROM t) OPERATOR(pg_catalog.=) 2, \
                (SELECT t.shard FROM t WHERE t.name OPERATOR(pg_catalog.=) 'models' \
                   AND pg_catalog.to_regclass(t.shard) IS NOT NULL), \
                (SELECT t.shard FROM t WHERE t.name OPERATOR(pg_catalog.=) 'model_nodes' \
                   AND pg_catalog.to_regclass(t.shard) IS NOT NULL)";
-    let (workers, shared, models, nodes) = Spi::connect(|client| {
+    let (workers, shared, models, nodes) = super::spi::read(|client| {
         let row = client.select(QUERY, Some(1), &[])?.first();
         Ok::<_, pgrx::spi::SpiError>((
             row.get::<i64>(1)?.unwrap_or(0),
@@ -151,7 +151,7 @@ fn model_key_where(
     condition: &str,
     args: &[pgrx::datum::DatumWithOid],
 ) -> Option<ModelKey> {
-    Spi::connect(|client| {
+    super::spi::read(|client| {
         let rows = client.select(
             &format!(
                 "SELECT {KEY_COLUMNS} FROM {} WHERE {condition}",
@@ -183,12 +183,12 @@ fn active_model_key() -> ModelKey {
 fn read_model(key: ModelKey) -> LoadedModel {
     let id = key.id;
     let tables = model_tables();
-    let (rows, weights) = Spi::connect(|client| {
+    let (rows, weights) = super::spi::read(|client| {
         let args = [id.into()];
         let mut weights = None;
         for row in client.select(
             &format!(
-                "SELECT joint_weights FROM {} WHERE model_id OPERATOR(pg_catalog.=) $1",
+                "SELECT m.joint_weights FROM {} m WHERE m.model_id OPERATOR(pg_catalog.=) $1",
                 tables.models
             ),
             Some(1),
@@ -199,7 +199,7 @@ fn read_model(key: ModelKey) -> LoadedModel {
         let mut rows = Vec::new();
         for row in client.select(
             &format!(
-                "SELECT to_jsonb(n) FROM {} n WHERE model_id OPERATOR(pg_catalog.=) $1 ORDER BY node_id",
+                "SELECT pg_catalog.to_jsonb(n) FROM {} n WHERE n.model_id OPERATOR(pg_catalog.=) $1 ORDER BY n.node_id",
                 tables.nodes
             ),
             None,

@@ -67,43 +67,44 @@ fn motion_features_ne(a: &[u8], b: &[u8]) -> bool {
 }
 
 thread_local! {
-    /// (pg_motion's extension OID, the OID of its motion_features type), read once per
-    /// installation of the extension.
-    static TYPE_OID: std::cell::Cell<(pg_sys::Oid, pg_sys::Oid)> =
-        const { std::cell::Cell::new((pg_sys::InvalidOid, pg_sys::InvalidOid)) };
+    /// Types found by `extension_type`: (function OID, type name, type OID).
+    static SIBLING_TYPES: std::cell::RefCell<Vec<(pg_sys::Oid, &'static CStr, pg_sys::Oid)>> =
+        const { std::cell::RefCell::new(Vec::new()) };
 }
 
-/// The OID of this installation's `motion_features` type: found through the extension's own
-/// schema, never by a name on the search path, so a user's type of the same name is not it.
-pub fn motion_features_oid() -> pg_sys::Oid {
-    // SAFETY: a catalog lookup by a NUL-terminated name; with missing_ok false a missing
-    // extension is an ERROR, not a return.
-    let extension = unsafe { pg_sys::get_extension_oid(c"pg_motion".as_ptr(), false) };
-    let (cached_for, oid) = TYPE_OID.with(|c| c.get());
-    if cached_for == extension && oid != pg_sys::InvalidOid {
+/// The OID of this installation's type `name`, found as a sibling of the extension function
+/// `function` (same schema, same extension), never by a name on the search path, so a user's type
+/// of the same name is not it. Kept per function OID: a recreated extension has new functions.
+pub fn extension_type(function: pg_sys::Oid, name: &'static CStr) -> pg_sys::Oid {
+    let cached = SIBLING_TYPES.with(|c| {
+        c.borrow()
+            .iter()
+            .find(|(f, n, _)| *f == function && *n == name)
+            .map(|(_, _, oid)| *oid)
+    });
+    if let Some(oid) = cached {
         return oid;
     }
-    let oid = Spi::get_one_with_args::<pg_sys::Oid>(
-        "SELECT t.oid FROM pg_catalog.pg_type t JOIN pg_catalog.pg_extension e \
-         ON t.typnamespace OPERATOR(pg_catalog.=) e.extnamespace \
-         WHERE e.oid OPERATOR(pg_catalog.=) $1 AND t.typname OPERATOR(pg_catalog.=) 'motion_features'",
-        &[extension.into()],
-    )
-    .ok()
-    .flatten()
-    .unwrap_or_else(|| {
+    // SAFETY: a catalog lookup by OID and a NUL-terminated name; it returns InvalidOid when the
+    // function is not a member of an extension or the extension has no such type.
+    let oid = unsafe { pg_sys::get_function_sibling_type(function, name.as_ptr()) };
+    if oid == pg_sys::InvalidOid {
         super::errors::raise(MotionError::new(
             ErrorKind::UndefinedObject,
-            "pg_motion's type motion_features is missing",
-        ))
+            format!("pg_motion's type {} is missing", name.to_string_lossy()),
+        ));
+    }
+    SIBLING_TYPES.with(|c| {
+        let mut c = c.borrow_mut();
+        c.truncate(15);
+        c.insert(0, (function, name, oid));
     });
-    TYPE_OID.with(|c| c.set((extension, oid)));
     oid
 }
 
 /// Whether a column or value of type `oid` holds `motion_features` values: the type itself or
-/// a domain over it.
-pub fn is_motion_features(oid: pg_sys::Oid) -> bool {
+/// a domain over it (`function`: the extension function asking, whose schema holds the type).
+pub fn is_motion_features(oid: pg_sys::Oid, function: pg_sys::Oid) -> bool {
     // SAFETY: getBaseType looks the type up in the syscache; an unknown oid is an ERROR.
-    unsafe { pg_sys::getBaseType(oid) == motion_features_oid() }
+    unsafe { pg_sys::getBaseType(oid) == extension_type(function, c"motion_features") }
 }

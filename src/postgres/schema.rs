@@ -26,6 +26,11 @@ pgrx::extension_sql_file!(
     requires = ["trigger"]
 );
 pgrx::extension_sql_file!(
+    "../../sql/loader.sql",
+    name = "loader",
+    requires = ["model_tables"]
+);
+pgrx::extension_sql_file!(
     "../../sql/similarity.sql",
     name = "similarity",
     requires = ["model_tables"]

@@ -2,86 +2,26 @@
 //! `motion_features` column from a joint array and a frame rate on INSERT, and on UPDATE when
 //! either changed. Columns are found by name in the row, never spliced into SQL.
 
-use std::ffi::CStr;
 use std::num::NonZeroUsize;
 
-use pgrx::heap_tuple::PgHeapTuple;
 use pgrx::prelude::*;
-use pgrx::{AllocatedByPostgres, IntoDatum};
+use pgrx::{FromDatum, IntoDatum};
 
 use super::errors::{raise, OrRaise};
-use super::feature_functions::joint_values;
+use super::feature_functions::real_joints;
 use super::motion_features_type::is_motion_features;
-use crate::error::short;
-use crate::error::{ErrorKind, MotionError};
+use super::rows::{base_type, mismatch, same_varlena, Column, Row, TriggerRows};
+use crate::error::MotionError;
 use crate::method::features::{FeatureParams, MotionFeatures, Recorded};
 
-fn column(
-    tuple: &PgHeapTuple<'_, AllocatedByPostgres>,
-    name: &str,
-    role: &str,
-) -> (NonZeroUsize, pg_sys::Oid) {
-    match tuple.get_attribute_by_name(name) {
-        Some((attno, att)) if !att.attisdropped => (attno, att.atttypid),
-        _ => raise(MotionError::new(
-            ErrorKind::UndefinedColumn,
-            format!(
-                "motion_features_trigger: the {role} column \"{}\" does not exist",
-                short(name)
-            ),
-        )),
-    }
-}
+const TRIGGER: &str = "motion_features_trigger";
 
-fn type_name(oid: pg_sys::Oid) -> String {
-    // SAFETY: format_type_be returns a palloc'd C string for any type oid.
-    unsafe { CStr::from_ptr(pg_sys::format_type_be(oid)) }
-        .to_string_lossy()
-        .into_owned()
-}
-
-fn mismatch(role: &str, name: &str, oid: pg_sys::Oid, wanted: &str) -> ! {
-    raise(MotionError::new(
-        ErrorKind::DatatypeMismatch,
-        format!(
-            "motion_features_trigger: the {role} column \"{}\" is {}, not {wanted}",
-            short(name),
-            type_name(oid)
-        ),
-    ))
-}
-
-fn fps_of(
-    tuple: &PgHeapTuple<'_, AllocatedByPostgres>,
-    attno: NonZeroUsize,
-    oid: pg_sys::Oid,
-    name: &str,
-) -> Option<f32> {
-    // SAFETY: getBaseType reads the syscache for a type the row has.
-    let got = match unsafe { pg_sys::getBaseType(oid) } {
-        pg_sys::FLOAT4OID => tuple.get_by_index::<f32>(attno),
-        pg_sys::FLOAT8OID => tuple
-            .get_by_index::<f64>(attno)
-            .map(|v| v.map(|x| x as f32)),
-        pg_sys::INT4OID => tuple
-            .get_by_index::<i32>(attno)
-            .map(|v| v.map(|x| x as f32)),
-        pg_sys::INT2OID => tuple
-            .get_by_index::<i16>(attno)
-            .map(|v| v.map(|x| x as f32)),
-        _ => mismatch("fps", name, oid, "real, double precision or integer"),
-    };
-    got.unwrap_or_else(|e| raise(MotionError::invalid(e.to_string())))
-}
-
-fn joints_of(
-    tuple: &PgHeapTuple<'_, AllocatedByPostgres>,
-    attno: NonZeroUsize,
-) -> Option<Vec<f32>> {
-    tuple
-        .get_by_index::<Array<'_, f32>>(attno)
-        .unwrap_or_else(|e| raise(MotionError::invalid(e.to_string())))
-        .map(|a| joint_values(a, Recorded::Clip).0)
+/// The joints of a row as the method reads them (None for NULL).
+fn joints_of(row: &Row, column: Column) -> Option<Vec<f32>> {
+    let datum = row.raw(column)?;
+    // SAFETY: the column was checked to hold real[] (or a domain over it) values.
+    let array = unsafe { Array::<f32>::from_datum(datum, false) }.expect("not NULL");
+    Some(real_joints(array, Recorded::Clip).0)
 }
 
 #[pg_trigger(sql = false)]
@@ -113,28 +53,47 @@ fn motion_features_trigger<'a>(
         );
     };
     let (joints_name, fps_name, features_name) = (&args[0], &args[1], &args[2]);
-    let (joints_at, joints_type) = column(&new, joints_name, "joints");
-    let (fps_at, fps_type) = column(&new, fps_name, "fps");
-    let (features_at, features_type) = column(&new, features_name, "features");
+    // SAFETY: the TriggerData of this call.
+    let rows = unsafe { TriggerRows::of(trigger.trigger_data()) };
+    // The row that will be stored: the inserted one, or the new one of an UPDATE.
+    let (stored, old) = match &rows.new {
+        Some(new) => (*new, Some(rows.row)),
+        None => (rows.row, None),
+    };
+    let joints_column = stored.column(TRIGGER, "joints", joints_name);
+    let fps_column = stored.column(TRIGGER, "fps", fps_name);
+    let features_column = stored.column(TRIGGER, "features", features_name);
+    let features_type = features_column.type_oid;
     // Types by identity (a domain counts as its base type), never by name.
-    // SAFETY: getBaseType reads the syscache for a type the row has.
-    if unsafe { pg_sys::getBaseType(joints_type) } != pg_sys::FLOAT4ARRAYOID {
-        mismatch("joints", joints_name, joints_type, "real[]");
+    if base_type(joints_column.type_oid) != pg_sys::FLOAT4ARRAYOID {
+        mismatch(
+            TRIGGER,
+            "joints",
+            joints_name,
+            joints_column.type_oid,
+            "real[]",
+        );
     }
-    if !is_motion_features(features_type) {
-        mismatch("features", features_name, features_type, "motion_features");
+    if !is_motion_features(features_type, trigger.trigger().tgfoid) {
+        mismatch(
+            TRIGGER,
+            "features",
+            features_name,
+            features_type,
+            "motion_features",
+        );
     }
-
-    let joints = joints_of(&new, joints_at);
-    let fps = fps_of(&new, fps_at, fps_type, fps_name);
-    if let Some(old) = trigger.old() {
-        // An UPDATE that leaves the joints and the frame rate alone keeps its features.
-        let unchanged =
-            joints_of(&old, joints_at) == joints && fps_of(&old, fps_at, fps_type, fps_name) == fps;
-        if unchanged {
+    let fps = stored.fps(TRIGGER, fps_name, fps_column);
+    if let Some(old) = old {
+        // An UPDATE that leaves the joints and the frame rate alone keeps its features (and
+        // reads neither: the same stored joints compare by their raw form).
+        if old.fps(TRIGGER, fps_name, fps_column) == fps
+            && same_varlena(&old, &stored, joints_column)
+        {
             return Ok(Some(new.into_owned()));
         }
     }
+    let joints = joints_of(&stored, joints_column);
     let datum = match (joints, fps) {
         (Some(values), Some(fps)) => {
             let features = MotionFeatures::compute(&values, fps, FeatureParams::default())
@@ -162,6 +121,8 @@ fn motion_features_trigger<'a>(
         }
     }
     let mut row = new.into_owned();
+    let features_at =
+        NonZeroUsize::new(features_column.attno as usize).expect("columns count from 1");
     // SAFETY: the column was checked to be of type motion_features (or a domain over it, whose
     // constraints domain_check applied above), whose values are exactly the varlena bytes
     // `encode` writes.

@@ -39,6 +39,9 @@ impl Default for TrainParams {
     }
 }
 
+/// Most training pairs a retrain may draw: about 20 s a million on one core, cancellable.
+pub const MAX_PAIRS: i64 = 1_000_000;
+
 /// What `motion_retrain` (or `motion.train_model`) was given: each `None` (SQL NULL) takes the
 /// default of [`TrainParams`]. These are the one home of the defaults and ranges.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -98,7 +101,7 @@ impl TrainParams {
                 )?,
                 seed: o.seed.map(|s| s as u64).unwrap_or(d.grow.seed),
             },
-            pairs: whole(o.pairs, d.pairs, 20, 1_000_000, "pairs")?,
+            pairs: whole(o.pairs, d.pairs, 20, MAX_PAIRS, "pairs")?,
             held_out_share: d.held_out_share,
         })
     }

@@ -1,0 +1,406 @@
+-- pg_motion 0.6.0 -> 0.7.0. Stored values, models and indexes stay as they are.
+-- - Every PL/pgSQL function and procedure runs with search_path pinned to pg_catalog, pg_temp and
+--   names the extension's own objects with their schema (the queries the library runs do the
+--   same), so a schema first on a caller's path holds nothing that can stand in for them.
+-- - The double precision overloads convert to real in C, checking for interrupts (a take may
+--   hold 51 million numbers); the segments trigger and motion_search are C functions: an update
+--   that leaves a take's id, joints and frame rate alone reads none of them, and the search keeps
+--   its hits in a map.
+-- - motion_limits() lists every limit; BVH and AMC files may have at most 512 MiB.
+-- - motion.load_files is the bulk loader's insert: each file is sent once, and a batch that fails
+--   is inserted file by file in the server.
+-- - The index's upper boxes may be kept at half the time resolution (key version 3): every index of
+--   motion_features_ops is rebuilt in place, under its name, definition and comment, holding each
+--   table's lock while its index builds (a 100,000-row library's in about 5 s on 2 cores).
+\echo Use "ALTER EXTENSION pg_motion UPDATE TO '0.7.0'" to load this file. \quit
+
+CREATE OR REPLACE FUNCTION motion_features(
+    joints double precision[],
+    fps double precision,
+    lambda_scale double precision DEFAULT NULL,
+    noise_epsilon double precision DEFAULT NULL,
+    speed_threshold_scale double precision DEFAULT NULL
+) RETURNS motion_features
+    IMMUTABLE PARALLEL SAFE LANGUAGE c
+    AS 'MODULE_PATHNAME', 'motion_features_from_double_joints_wrapper';
+COMMENT ON FUNCTION motion_features(double precision[], double precision, double precision, double precision, double precision) IS
+    'motion_features for double precision (and numeric or integer) arguments, as client libraries send them: converted to real (a value beyond real''s range is an error, 22003).';
+
+CREATE OR REPLACE FUNCTION motion_resample(joints double precision[], from_fps double precision, to_fps double precision)
+    RETURNS real[]
+    IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_resample_double_wrapper';
+COMMENT ON FUNCTION motion_resample(double precision[], double precision, double precision) IS
+    'motion_resample for double precision (and numeric or integer) arguments, as client libraries send them: converted to real.';
+
+CREATE OR REPLACE FUNCTION motion_variation(joints double precision[], seed bigint, mirror boolean DEFAULT false)
+    RETURNS real[]
+    IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_variation_double_wrapper';
+COMMENT ON FUNCTION motion_variation(double precision[], bigint, boolean) IS
+    'motion_variation for a double precision (or numeric or integer) joint array, as client libraries send it: converted to real.';
+
+CREATE OR REPLACE FUNCTION motion.models_keep_one_active() RETURNS trigger
+    LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp AS $$
+BEGIN
+    IF NEW.is_active THEN
+        UPDATE motion.models m SET is_active = false WHERE m.is_active AND m.model_id <> NEW.model_id;
+    END IF;
+    IF NEW.model_id = 1 AND EXISTS (SELECT 1 FROM motion.models m WHERE m.model_id = 1) THEN
+        UPDATE motion.models m SET is_active = NEW.is_active WHERE m.model_id = 1;
+        RETURN NULL;
+    END IF;
+    RETURN NEW;
+END
+$$;
+COMMENT ON FUNCTION motion.models_keep_one_active() IS
+    'Trigger function: a model inserted as active deactivates the others; a restored copy of the default model only sets whether it is active.';
+
+CREATE OR REPLACE FUNCTION motion.store_model(tree jsonb, source text, params jsonb, activate boolean)
+    RETURNS integer
+    VOLATILE LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp AS $$
+DECLARE
+    new_id integer;
+    tree_joint_order text[] := ARRAY(SELECT jsonb_array_elements_text(tree->'joint_order'));
+    tree_joint_weights float8[] := ARRAY(SELECT jsonb_array_elements_text(tree->'joint_weights')::float8);
+BEGIN
+    -- Plain values: Citus refuses subqueries in an INSERT into a reference table.
+    INSERT INTO motion.models (source, params, motions, classes, pairs, held_out_pairs,
+                                  held_out_accuracy, tree_nodes, tree_leaves, joint_order,
+                                  joint_weights, training_seconds)
+    VALUES (source, params, (tree->>'motions')::int, (tree->>'classes')::int, (tree->>'pairs')::int,
+            (tree->>'held_out_pairs')::int, (tree->>'held_out_accuracy')::float8,
+            (tree->>'tree_nodes')::int, (tree->>'tree_leaves')::int, tree_joint_order, tree_joint_weights,
+            (tree->>'seconds')::float8)
+    RETURNING model_id INTO new_id;
+    -- The nodes by the table's own column names (the names the trainer's rows use).
+    INSERT INTO motion.model_nodes
+    SELECT (jsonb_populate_record(NULL::motion.model_nodes, n || jsonb_build_object('model_id', new_id))).*
+    FROM jsonb_array_elements(tree->'nodes') n;
+    IF activate THEN
+        PERFORM motion.activate_model(new_id);
+    END IF;
+    RETURN new_id;
+END
+$$;
+COMMENT ON FUNCTION motion.store_model(jsonb, text, jsonb, boolean) IS
+    'Writes a tree returned by motion.train_model into the model tables; activates it if asked.';
+
+CREATE OR REPLACE FUNCTION motion.activate_model(model_id integer) RETURNS void
+    VOLATILE LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp AS $$
+BEGIN
+    -- One activation at a time: a second retrain waits here, then sees the first one's model.
+    LOCK TABLE motion.models IN SHARE ROW EXCLUSIVE MODE;
+    IF NOT EXISTS (SELECT 1 FROM motion.models m WHERE m.model_id = activate_model.model_id) THEN
+        RAISE EXCEPTION 'pg_motion has no model %', activate_model.model_id USING ERRCODE = '42704';
+    END IF;
+    UPDATE motion.models m SET is_active = false WHERE m.is_active AND m.model_id <> activate_model.model_id;
+    UPDATE motion.models m SET is_active = true WHERE m.model_id = activate_model.model_id;
+END
+$$;
+COMMENT ON FUNCTION motion.activate_model(integer) IS
+    'Makes a model the one <~> uses (statements that started before keep the model they began with).';
+
+CREATE OR REPLACE PROCEDURE motion_retrain(
+    source regclass,
+    features_column name,
+    label_column name,
+    r integer DEFAULT NULL,
+    pairs integer DEFAULT NULL,
+    min_leaf integer DEFAULT NULL,
+    max_depth integer DEFAULT NULL,
+    accept_share double precision DEFAULT NULL,
+    threshold_slack double precision DEFAULT NULL,
+    seed bigint DEFAULT NULL,
+    activate boolean DEFAULT true
+) LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp AS $$
+DECLARE
+    started timestamptz := clock_timestamp();
+    feature_type regtype;
+    base_type regtype;
+    total bigint;
+    null_labels bigint;
+    null_features bigint;
+    feats @extschema@.motion_features[];
+    labels text[];
+    tree jsonb;
+    new_id integer;
+BEGIN
+    IF source IS NULL OR features_column IS NULL OR label_column IS NULL THEN
+        RAISE EXCEPTION 'motion_retrain: source, features_column and label_column must not be NULL'
+            USING ERRCODE = '22004';
+    END IF;
+    SELECT a.atttypid::regtype INTO feature_type FROM pg_attribute a
+    WHERE a.attrelid = source AND a.attname = features_column AND a.attnum > 0 AND NOT a.attisdropped;
+    IF NOT FOUND THEN
+        RAISE EXCEPTION 'motion_retrain: % has no column %', source, quote_ident(features_column)
+            USING ERRCODE = '42703';
+    END IF;
+    -- By identity: this extension's type, or a domain over it.
+    base_type := feature_type;
+    WHILE (SELECT t.typtype FROM pg_type t WHERE t.oid = base_type) = 'd' LOOP
+        SELECT t.typbasetype INTO base_type FROM pg_type t WHERE t.oid = base_type;
+    END LOOP;
+    IF base_type <> '@extschema@.motion_features'::regtype THEN
+        RAISE EXCEPTION 'motion_retrain: column % of % is %, not motion_features',
+            quote_ident(features_column), source, feature_type USING ERRCODE = '42804';
+    END IF;
+    PERFORM 1 FROM pg_attribute a
+    WHERE a.attrelid = source AND a.attname = label_column AND a.attnum > 0 AND NOT a.attisdropped;
+    IF NOT FOUND THEN
+        RAISE EXCEPTION 'motion_retrain: % has no column %', source, quote_ident(label_column)
+            USING ERRCODE = '42703';
+    END IF;
+    -- On a Citus cluster the rows are read over one connection per node: the model tables are
+    -- reference tables tied by a foreign key, and Citus writes them only in a transaction that has
+    -- not read a distributed table over several connections to a node (the rest of the caller's
+    -- transaction keeps the setting).
+    IF EXISTS (SELECT 1 FROM pg_extension e WHERE e.extname = 'citus') THEN
+        PERFORM set_config('citus.multi_shard_modify_mode', 'sequential', true);
+    END IF;
+    EXECUTE format('SELECT count(*), count(*) FILTER (WHERE %1$I IS NULL), count(*) FILTER (WHERE %2$I IS NULL) FROM %3$s',
+                   label_column, features_column, source)
+        INTO total, null_labels, null_features;
+    IF null_labels > 0 THEN
+        RAISE EXCEPTION 'motion_retrain: % of the % rows of % have a NULL %', null_labels, total, source,
+            quote_ident(label_column) USING ERRCODE = '22004',
+            HINT = 'Label every row, or train on a view that leaves the unlabelled ones out.';
+    END IF;
+    IF null_features > 0 THEN
+        RAISE EXCEPTION 'motion_retrain: % of the % rows of % have NULL %', null_features, total, source,
+            quote_ident(features_column) USING ERRCODE = '22004';
+    END IF;
+    -- A fixed order (by label, then by content), so the same rows and seed give the same tree
+    -- whatever the physical order of the table.
+    EXECUTE format('SELECT array_agg(%1$I ORDER BY %2$I::text, md5(@extschema@.motion_features_send(%1$I))),'
+                   ' array_agg(%2$I::text ORDER BY %2$I::text, md5(@extschema@.motion_features_send(%1$I))) FROM %3$s',
+                   features_column, label_column, source)
+        INTO feats, labels;
+    tree := motion.train_model(coalesce(feats, '{}'), coalesce(labels, '{}'), r, pairs, min_leaf,
+                                  max_depth, accept_share, threshold_slack, seed);
+    -- The parameters as training used them, defaults filled in.
+    new_id := motion.store_model(tree, format('%s (%I, %I)', source, features_column, label_column),
+                                    tree->'params', activate);
+    RAISE NOTICE 'motion_retrain: model % from % motions in % classes: held-out accuracy %, % leaves (% nodes), joint order %, % s',
+        new_id, tree->>'motions', tree->>'classes',
+        round((tree->>'held_out_accuracy')::numeric, 3), tree->>'tree_leaves', tree->>'tree_nodes',
+        array_to_string(ARRAY(SELECT jsonb_array_elements_text(tree->'joint_order')), ' > '),
+        round(extract(epoch FROM clock_timestamp() - started)::numeric, 2)
+        USING HINT = 'Retrain when the library gains performers, rigs, frame rates or classes the model was not trained on; motion_model_fit tells how well the active model fits a labelled table.';
+END
+$$;
+COMMENT ON PROCEDURE motion_retrain(regclass, name, name, integer, integer, integer, integer, double precision, double precision, bigint, boolean) IS
+    'Learns a new LSID3 tree (r = 0 is ID3) from balanced same-class / different-class pairs of the labelled rows, stores it in motion.models and, unless activate => false, makes it the one <~> uses, in one transaction. Parameters left NULL take their defaults (r 2, pairs 4000, min_leaf 40, max_depth 6, accept_share 0.2, threshold_slack 1.1, seed 1). Reports accuracy on held-out pairs, tree size, joint order and time with a NOTICE.';
+
+CREATE OR REPLACE FUNCTION motion_model_fit(
+    source regclass,
+    features_column name,
+    label_column name,
+    queries integer DEFAULT 200
+) RETURNS TABLE (
+    model_id integer,
+    labelled_rows bigint,
+    classes bigint,
+    queries_used bigint,
+    precision_at_10 double precision,
+    same_class_accepted double precision,
+    other_class_rejected double precision
+) STABLE PARALLEL RESTRICTED LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp
+AS $function$
+DECLARE
+    query record;
+    nearest_labels text[];
+    nearest_digests text[];
+    kept integer;
+    hits integer;
+    skipped boolean;
+    shares float8 := 0;
+    scored integer := 0;
+    same bigint := 0;
+    same_accepted bigint := 0;
+    other bigint := 0;
+    other_rejected bigint := 0;
+    counts bigint[];
+BEGIN
+    IF queries IS NULL OR queries NOT BETWEEN 1 AND 100000 THEN
+        RAISE EXCEPTION 'motion_model_fit: queries must be from 1 to 100000, not %', coalesce(queries::text, 'NULL')
+            USING ERRCODE = 'invalid_parameter_value';
+    END IF;
+    model_id := (SELECT m.model_id FROM motion.models m WHERE m.is_active);
+    EXECUTE format('SELECT count(*), count(DISTINCT %2$I) FROM %3$s WHERE %1$I IS NOT NULL AND %2$I IS NOT NULL',
+                   features_column, label_column, source)
+        INTO labelled_rows, classes;
+    queries_used := 0;
+    -- The queries: a fixed sample of the labelled rows (by content, so the same rows give the same
+    -- figures), each compared with every other labelled row. One query at a time, each a plain
+    -- scan with the query as a parameter, so that a Citus table answers it on its shards. The
+    -- query's own row is among its nearest and among its pairs: one copy of it is left out of each.
+    FOR query IN EXECUTE format(
+        'SELECT %1$I AS f, %2$I::text AS l, md5(@extschema@.motion_features_send(%1$I)) AS digest FROM %3$s'
+        ' WHERE %1$I IS NOT NULL AND %2$I IS NOT NULL ORDER BY 3, 2 LIMIT $1',
+        features_column, label_column, source) USING queries
+    LOOP
+        queries_used := queries_used + 1;
+        EXECUTE format($q$
+            SELECT array_agg(x.l ORDER BY x.d), array_agg(x.digest ORDER BY x.d) FROM (
+                SELECT s.%2$I::text AS l, md5(@extschema@.motion_features_send(s.%1$I)) AS digest,
+                       s.%1$I OPERATOR(@extschema@.<~>) $1 AS d
+                FROM %3$s s WHERE s.%1$I IS NOT NULL AND s.%2$I IS NOT NULL
+                ORDER BY s.%1$I OPERATOR(@extschema@.<~>) $1 LIMIT 11) x
+            $q$, features_column, label_column, source)
+            INTO nearest_labels, nearest_digests USING query.f;
+        kept := 0;
+        hits := 0;
+        skipped := false;
+        FOR i IN 1 .. coalesce(array_length(nearest_labels, 1), 0) LOOP
+            IF NOT skipped AND nearest_digests[i] = query.digest THEN
+                skipped := true;
+                CONTINUE;
+            END IF;
+            EXIT WHEN kept = 10;
+            kept := kept + 1;
+            hits := hits + (nearest_labels[i] = query.l)::int;
+        END LOOP;
+        IF kept > 0 THEN
+            shares := shares + hits::float8 / kept;
+            scored := scored + 1;
+        END IF;
+        EXECUTE format($q$
+            SELECT ARRAY[count(*) FILTER (WHERE y.same), count(*) FILTER (WHERE y.same AND y.d < 1),
+                         count(*) FILTER (WHERE NOT y.same), count(*) FILTER (WHERE NOT y.same AND y.d >= 1)]
+            FROM (SELECT s.%2$I::text = $2 AS same, s.%1$I OPERATOR(@extschema@.<~>) $1 AS d
+                  FROM %3$s s WHERE s.%1$I IS NOT NULL AND s.%2$I IS NOT NULL) y
+            $q$, features_column, label_column, source)
+            INTO counts USING query.f, query.l;
+        same := same + counts[1] - 1;
+        same_accepted := same_accepted + counts[2] - ((query.f OPERATOR(@extschema@.<~>) query.f) < 1)::int;
+        other := other + counts[3];
+        other_rejected := other_rejected + counts[4];
+    END LOOP;
+    precision_at_10 := shares / nullif(scored, 0);
+    same_class_accepted := same_accepted::float8 / nullif(same, 0);
+    other_class_rejected := other_rejected::float8 / nullif(other, 0);
+    RETURN NEXT;
+END
+$function$;
+COMMENT ON FUNCTION motion_model_fit(regclass, name, name, integer) IS
+    'How well the active model fits a table''s labelled rows: for a fixed sample of up to queries rows (default 200), the share of its 10 nearest other rows under <~> that have its label (precision_at_10), and over its pairs with every other labelled row the share of same-label pairs the tree accepts (score below 1) and of other-label pairs it rejects. Costs queries x rows comparisons. Compare the figures before and after CALL motion_retrain(..., activate => false) and motion.activate_model.';
+
+CREATE OR REPLACE PROCEDURE motion_scale_out()
+    LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp AS $$
+DECLARE
+    shared integer;
+    failed text;
+    messages text := current_setting('client_min_messages');
+BEGIN
+    IF NOT EXISTS (SELECT 1 FROM pg_extension e WHERE e.extname = 'citus') THEN
+        RAISE EXCEPTION 'motion_scale_out: Citus is not installed in this database'
+            USING ERRCODE = 'object_not_in_prerequisite_state',
+                  HINT = 'CREATE EXTENSION citus on the coordinator and add the workers first; on one server there is nothing to share.';
+    END IF;
+    IF NOT citus_is_coordinator() THEN
+        RAISE EXCEPTION 'motion_scale_out: this node is not the coordinator of its Citus cluster'
+            USING ERRCODE = 'object_not_in_prerequisite_state',
+                  HINT = 'Connect to the coordinator and run it there.';
+    END IF;
+    SELECT count(*) INTO shared FROM pg_dist_partition p
+    WHERE p.logicalrelid IN ('motion.models'::regclass, 'motion.model_nodes'::regclass)
+      AND p.partmethod = 'n' AND p.repmodel = 't';
+    IF shared = 2 THEN
+        RAISE NOTICE 'motion_scale_out: the model tables are already shared by every node';
+        RETURN;
+    END IF;
+    -- The workers' own copies of the tables are left as Citus' shells of the reference tables:
+    -- they take no writes, and their definition follows the coordinator's.
+    SELECT string_agg(format('%s:%s: %s', r.nodename, r.nodeport, r.result), '; ') INTO failed
+    FROM run_command_on_workers($c$
+        ALTER TABLE motion.model_nodes DROP CONSTRAINT IF EXISTS model_nodes_model_id_fkey;
+        DROP TRIGGER IF EXISTS models_keep_one_active ON motion.models$c$) r
+    WHERE NOT r.success;
+    IF failed IS NOT NULL THEN
+        RAISE EXCEPTION 'motion_scale_out: the model tables of a worker cannot be prepared: %', failed
+            USING ERRCODE = 'object_not_in_prerequisite_state',
+                  HINT = 'Every worker needs CREATE EXTENSION pg_motion at the coordinator''s version.';
+    END IF;
+    ALTER TABLE motion.model_nodes DROP CONSTRAINT IF EXISTS model_nodes_model_id_fkey;
+    DROP TRIGGER IF EXISTS models_keep_one_active ON motion.models;
+    -- Citus' notices about copying the rows and the local data it leaves behind are about its
+    -- own bookkeeping of the tables.
+    PERFORM set_config('client_min_messages', 'warning', true);
+    PERFORM create_reference_table('motion.models');
+    PERFORM create_reference_table('motion.model_nodes');
+    PERFORM set_config('client_min_messages', messages, true);
+    ALTER TABLE motion.model_nodes ADD CONSTRAINT model_nodes_model_id_fkey
+        FOREIGN KEY (model_id) REFERENCES motion.models ON DELETE CASCADE;
+    RAISE NOTICE 'motion_scale_out: every node now ranks with the coordinator''s models (model % active)',
+        (SELECT m.model_id FROM motion.models m WHERE m.is_active);
+END
+$$;
+COMMENT ON PROCEDURE motion_scale_out() IS
+    'On the coordinator of a Citus cluster: makes motion.models and motion.model_nodes reference tables, so that every node ranks with the same models and every retrain or activation reaches all nodes in one transaction. Run once after CREATE EXTENSION; running it again does nothing.';
+
+CREATE OR REPLACE FUNCTION motion_segments(
+    joints double precision[],
+    fps double precision,
+    shortest_seconds double precision DEFAULT NULL,
+    longest_seconds double precision DEFAULT NULL,
+    step double precision DEFAULT NULL,
+    hop double precision DEFAULT NULL
+) RETURNS TABLE (start_frame integer, end_frame integer, features motion_features)
+    IMMUTABLE PARALLEL SAFE LANGUAGE c ROWS 500
+    AS 'MODULE_PATHNAME', 'motion_segments_double_wrapper';
+COMMENT ON FUNCTION motion_segments(double precision[], double precision, double precision, double precision, double precision, double precision) IS
+    'motion_segments for double precision (and numeric or integer) arguments, as client libraries send them: converted to real as the cast converts them (out of range: 22003).';
+
+CREATE OR REPLACE FUNCTION motion_segments_trigger() RETURNS trigger
+    LANGUAGE c AS 'MODULE_PATHNAME', 'motion_segments_trigger_wrapper';
+COMMENT ON FUNCTION motion_segments_trigger() IS
+    'AFTER INSERT OR UPDATE OR DELETE ... FOR EACH ROW EXECUTE FUNCTION motion_segments_trigger(''segments table'', ''take id column'', ''joints column'', ''fps column'' [, shortest_seconds, longest_seconds, step, hop]) (an unqualified segments table is in the takes table''s schema): keeps a segments table (take_id, start_frame, end_frame, features) in step with a takes table: a new take is cut by motion_segments, a changed take is cut anew, a deleted one loses its segments. Bad input rejects the take.';
+
+CREATE OR REPLACE FUNCTION motion_search(
+    segments regclass,
+    query motion_features,
+    k integer DEFAULT 10,
+    takes bigint[] DEFAULT NULL,
+    length_ratio double precision DEFAULT 2
+) RETURNS TABLE (take_id bigint, start_frame integer, end_frame integer, score double precision)
+    STABLE PARALLEL RESTRICTED LANGUAGE c ROWS 10
+    AS 'MODULE_PATHNAME', 'motion_search_wrapper';
+COMMENT ON FUNCTION motion_search(regclass, motion_features, integer, bigint[], double precision) IS
+    'The k best non-overlapping hits of a query clip in a segments table (take_id, start_frame, end_frame, features; see motion_segments_trigger): its windows that last from 1/length_ratio to length_ratio times the query''s duration (in seconds, so frame rates may differ) are read in order of features <~> query, through its GiST index, and each window that clashes no better hit of its take is a hit, scored by its <~> score (lower is more similar). takes limits the search to those take ids. No window of a fitting duration gives no rows and a NOTICE.';
+
+CREATE FUNCTION motion_limits() RETURNS TABLE (name text, value bigint, description text)
+    IMMUTABLE PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_limits_wrapper';
+COMMENT ON FUNCTION motion_limits() IS
+    'Every limit pg_motion enforces (frames, segments, frame rate, rig and file sizes, training pairs, search hits): its name, value and what it bounds. Going over one is an error, 54000 for sizes, 22023 for parameters.';
+
+CREATE FUNCTION motion.load_files(
+    target regclass,
+    names text[],
+    labels text[],
+    metas text[],
+    shas text[],
+    kinds text[],
+    bodies text[],
+    skeletons text[],
+    source_fps real[],
+    target_fps real DEFAULT NULL
+) RETURNS jsonb
+    VOLATILE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_load_files_wrapper';
+COMMENT ON FUNCTION motion.load_files(regclass, text[], text[], text[], text[], text[], text[], text[], real[], real) IS
+    'The bulk loader''s insert: the files of a batch (names, labels, meta as JSON text, content hashes, kinds ''bvh'' or ''amc'', their text, ASF skeletons, AMC frame rates) parsed and inserted into target (columns name, label, meta, source_sha256, fps, joints; a file whose hash is there already is skipped), resampled to target_fps if given, with the caller''s rights. When the batch fails, its files are inserted one by one. Returns {"loaded": n, "failed": [[file, sqlstate, message], ...]}, files counted from 1.';
+
+-- The keys of every index of the operator class, in the layout this release reads.
+DO $$
+DECLARE
+    ix regclass;
+BEGIN
+    FOR ix IN
+        SELECT DISTINCT i.indexrelid::regclass
+        FROM pg_catalog.pg_index i
+        JOIN pg_catalog.pg_opclass c ON c.oid OPERATOR(pg_catalog.=) ANY (i.indclass::pg_catalog.oid[])
+        WHERE c.opcname OPERATOR(pg_catalog.=) 'motion_features_ops'
+          AND c.opcnamespace OPERATOR(pg_catalog.=) '@extschema@'::pg_catalog.regnamespace
+    LOOP
+        EXECUTE pg_catalog.format('REINDEX INDEX %s', ix);
+    END LOOP;
+END
+$$;
