@@ -5,9 +5,9 @@
 //! - a fixed-length embedding of the same positions (resampled to 32 frames, flattened), compared
 //!   by L2, what a pgvector user would do.
 
-use pg_motion::method::body_frame::{body_frames, body_scale, Positions};
-use pg_motion::method::joint_distance::BAND_FRACTION;
-use pg_motion::method::trajectory::{normalised_positions, resample_rows, SAMPLE_WIDTH};
+use pg_motion::method::coding::body_frame::{body_frames, body_scale, Positions};
+use pg_motion::method::distance::joint::BAND_FRACTION;
+use pg_motion::method::value::trajectory::{normalised_positions, resample_rows, SAMPLE_WIDTH};
 
 /// Frames of the embedding.
 pub const EMBEDDING_FRAMES: usize = 32;

@@ -14,8 +14,8 @@ use std::time::Instant;
 
 mod shared_files;
 
-use pg_motion::import::{asf_amc, bvh};
-use pg_motion::method::features::MotionFeatures;
+use pg_motion::import::{amc, bvh};
+use pg_motion::method::value::features::MotionFeatures;
 use shared_files::gunzip;
 
 fn files(dir: &Path, suffix: &str) -> Vec<PathBuf> {
@@ -103,7 +103,7 @@ fn main() {
         "ASF/AMC (HDM05)",
         amc_bytes,
         &|i| {
-            asf_amc::import(&amc_texts[i].0, &amc_texts[i].1, 120.0, None)
+            amc::import(&amc_texts[i].0, &amc_texts[i].1, 120.0, None)
                 .unwrap()
                 .positions
         },

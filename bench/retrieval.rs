@@ -22,12 +22,12 @@ mod baselines;
 mod shared_files;
 
 use baselines::{embedding, l2, position_dtw, positions_for_dtw};
-use pg_motion::import::{asf_amc, bvh, resample::resample};
-use pg_motion::method::cascade::{all_joint_distance, walk};
-use pg_motion::method::features::MotionFeatures;
-use pg_motion::method::features_view::FeaturesView;
-use pg_motion::method::skeleton::VALUES_PER_FRAME;
+use pg_motion::import::{amc, bvh, resample::resample};
+use pg_motion::method::coding::skeleton::VALUES_PER_FRAME;
+use pg_motion::method::distance::cascade::{all_joint_distance, walk};
 use pg_motion::method::tree::{train, Model, TrainOptions, TrainParams};
+use pg_motion::method::value::features::MotionFeatures;
+use pg_motion::method::value::view::FeaturesView;
 use shared_files::gunzip;
 
 struct Clip {
@@ -85,7 +85,7 @@ fn load_hdm05(dir: &Path) -> Vec<Clip> {
             .entry(row["skeleton"].clone())
             .or_insert_with(|| std::fs::read_to_string(dir.join(&row["skeleton"])).unwrap())
             .clone();
-        let c = asf_amc::import(&asf, &gunzip(&dir.join(&row["file"])), 120.0, None).unwrap();
+        let c = amc::import(&asf, &gunzip(&dir.join(&row["file"])), 120.0, None).unwrap();
         out.push(clip(c.positions, c.fps, &row["class"], &row["actor"]));
     }
     out
@@ -181,11 +181,11 @@ struct Fold<'a> {
 fn score(method: Method, fold: &Fold, q: &Clip, g: &Clip) -> f64 {
     match method {
         Method::Cascade => {
-            pg_motion::method::cascade::score(&fold.model, &q.view, &g.view).unwrap()
+            pg_motion::method::distance::cascade::score(&fold.model, &q.view, &g.view).unwrap()
         }
         Method::DefaultModel => {
             let model = fold.default_model.as_ref().expect("--default-model");
-            pg_motion::method::cascade::score(model, &q.view, &g.view).unwrap()
+            pg_motion::method::distance::cascade::score(model, &q.view, &g.view).unwrap()
         }
         Method::AllJoint => all_joint_distance(&fold.weights, &q.view, &g.view),
         Method::PositionDtw => position_dtw(&q.positions, &g.positions),
@@ -371,7 +371,8 @@ fn timing(fold: &Fold, n: usize, queries: usize) -> BTreeMap<String, f64> {
 
 /// Nanoseconds per call of each building block, over every pair of the first 60 clips.
 fn micro(clips: &[Clip]) {
-    use pg_motion::method::joint_distance::*;
+    use pg_motion::method::distance::joint::*;
+    use pg_motion::method::distance::trajectory::trajectory_distance;
     let c: Vec<&Clip> = clips.iter().take(60).collect();
     let pairs = (c.len() * c.len()) as f64;
     let time = |name: &str, f: &dyn Fn(&Clip, &Clip) -> f64| {

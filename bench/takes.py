@@ -28,80 +28,25 @@ import json
 import pathlib
 import random
 import statistics
-import struct
 import time
 
 import numpy as np
 import psycopg
-from psycopg.adapt import Loader
-from psycopg.pq import Format
 
 from pg_motion import register
+from pg_motion.takes import TRANSITION, join_clips
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 FPS = 30.0
 CLIPS_PER_TAKE = 20
-TRANSITION = 10
 IOU = 0.5
 SEED = 5
 
 
-class Float4ArrayLoader(Loader):
-    """real[] in binary, straight into a float32 numpy array of its shape."""
-
-    format = Format.BINARY
-
-    def load(self, data):
-        data = bytes(data)
-        ndim, _, _ = struct.unpack_from(">iii", data)
-        dims = struct.unpack_from(f">{2 * ndim}i", data, 12)[::2]
-        body = np.frombuffer(data, dtype=[("length", ">i4"), ("value", ">f4")], offset=12 + 8 * ndim)
-        return body["value"].astype(np.float32).reshape(dims)
-
-
 def connect():
     c = psycopg.connect(autocommit=True)
-    register(c)
-    c.adapters.register_loader(1021, Float4ArrayLoader)
+    register(c, arrays=True)
     return c
-
-
-def yaw(v):
-    return np.arctan2(v[0], v[2])
-
-
-def turned(joints, angle, pivot):
-    """Turns every frame about the vertical through `pivot` by `angle` (radians)."""
-    c, s = np.cos(angle), np.sin(angle)
-    out = joints - pivot
-    x, z = out[..., 0].copy(), out[..., 2].copy()
-    out[..., 0] = c * x + s * z
-    out[..., 2] = -s * x + c * z
-    return out + pivot
-
-
-def join(clips, names):
-    """One take from clips (frames x 17 x 3 each): returns the joints and where each clip lies."""
-    root, lhip, rhip = names.index("root"), names.index("lhip"), names.index("rhip")
-    parts, spans, at = [], [], 0
-    for k, clip in enumerate(clips):
-        clip = clip.astype(np.float64)
-        if parts:
-            last = parts[-1][-1]
-            left_prev = last[lhip] - last[rhip]
-            left_next = clip[0, lhip] - clip[0, rhip]
-            pivot = clip[0, root] * np.array([1, 0, 1])
-            clip = turned(clip, yaw(left_next) - yaw(left_prev), pivot)
-            clip = clip + (last[root] - clip[0, root]) * np.array([1, 0, 1])
-            ease = (np.arange(1, TRANSITION + 1) / (TRANSITION + 1))[:, None, None]
-            ease = ease * ease * (3 - 2 * ease)
-            bridge = (1 - ease) * last[None] + ease * clip[0][None]
-            parts.append(bridge)
-            at += TRANSITION
-        parts.append(clip)
-        spans.append((at, at + len(clip)))
-        at += len(clip)
-    return np.concatenate(parts).astype(np.float32), spans
 
 
 def arrange(rows, rng):
@@ -121,7 +66,7 @@ def build_takes(c, fold, rows, names, rng, ladder):
     take_ids, frames, seconds = [], 0, 0.0
     for i in range(0, len(rows), CLIPS_PER_TAKE):
         group = rows[i:i + CLIPS_PER_TAKE]
-        joints, spans = join([r["joints"] for r in group], names)
+        joints, spans = join_clips([r["joints"] for r in group], names)
         started = time.perf_counter()
         take_id = c.execute("INSERT INTO bench_takes (fold, fps, joints) VALUES (%s, %s, %b) RETURNING id",
                             (fold, FPS, joints)).fetchone()[0]

@@ -24,7 +24,8 @@ import statistics
 import threading
 import time
 
-from takes import CLIPS_PER_TAKE, FPS, arrange, connect, join
+from takes import CLIPS_PER_TAKE, FPS, arrange, connect
+from pg_motion.takes import join_clips
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 HELD_OUT = "coalesce(meta->>'style' = 'normal' OR meta->>'actor' = 'dg', false)"
@@ -67,7 +68,7 @@ def build(c, args, rng):
     # The base takes; then variations of them until the hours are reached, cut to whole takes.
     order = arrange(rows, rng)
     for i in range(0, len(order), CLIPS_PER_TAKE):
-        joints, _ = join([r["joints"] for r in order[i:i + CLIPS_PER_TAKE]], names)
+        joints, _ = join_clips([r["joints"] for r in order[i:i + CLIPS_PER_TAKE]], names)
         c.execute("INSERT INTO bench_scale_source (fps, joints) VALUES (%s, %b)", (FPS, joints))
     base_takes, base = c.execute("SELECT count(*), sum(array_length(joints, 1)) FROM bench_scale_source").fetchone()
     want = int(args.hours * 3600 * FPS)

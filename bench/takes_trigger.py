@@ -6,7 +6,7 @@ timeout.
     .venv/bin/python bench/takes_trigger.py [--timeout-ms 300]
 
 Takes are joined from real clips of the `motions` table (tools/run.sh loads them; generated clips
-where it is absent), as bench/takes.py joins them, into a takes table whose segments table has the
+where it is absent) by pg_motion.join_clips, into a takes table whose segments table has the
 README's primary key and foreign key (ON UPDATE CASCADE ON DELETE CASCADE):
 - a take of 1,000,000 frames (9.3 hours at 30 fps): its insert, an update of its name (segments
   untouched), a change of its id, a change of its joints, its delete;
@@ -31,10 +31,8 @@ import numpy as np
 import psycopg
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "bench"))
 sys.path.insert(0, str(ROOT / "tools"))
-from takes import Float4ArrayLoader, join  # noqa: E402
-from pg_motion import register  # noqa: E402
+from pg_motion import join_clips, register  # noqa: E402
 
 TAKE_FRAMES = 1_000_000
 HOUR_FRAMES = 108_000
@@ -64,7 +62,7 @@ def take_of(joints, names, frames, rng):
         total += len(joints[i]) + 10
         if total > frames:
             break
-    return join(picked, names)[0][:frames]
+    return join_clips(picked, names)[0][:frames]
 
 
 def copy_take(c, table, take_id, take):
@@ -103,8 +101,7 @@ def main():
     rng = np.random.default_rng(7)
     out = {"command": f"python bench/takes_trigger.py --timeout-ms {args.timeout_ms}"}
     with psycopg.connect(autocommit=True) as c:
-        register(c)
-        c.adapters.register_loader(1021, Float4ArrayLoader)
+        register(c, arrays=True)
         joints, names = clips(c)
         # One long take.
         fresh_tables(c, index=False)

@@ -74,14 +74,6 @@ impl std::error::Error for MotionError {}
 
 pub type Result<T> = std::result::Result<T, MotionError>;
 
-/// The error for a joint name that is not one of the 17 canonical joints.
-pub fn unknown_joint(name: &str) -> MotionError {
-    MotionError::invalid(format!("unknown joint \"{}\"", short(name))).with_hint(format!(
-        "The joints are: {}.",
-        crate::method::skeleton::JOINT_NAMES.join(", ")
-    ))
-}
-
 /// Longest token quoted in an error message, in characters.
 const QUOTED_CHARS: usize = 40;
 

@@ -17,10 +17,24 @@ SHARED_DATA = pathlib.Path(os.environ.get("PGM_SHARED_DATA", ROOT.parent / "shar
 TEST_DB = os.environ.get("PGM_TEST_DB", "pg_motion_test")
 
 sys.path.insert(0, str(ROOT / "tools"))
-sys.path.insert(0, str(ROOT / "bench"))
 import generate_motions  # noqa: E402
 import load_motions  # noqa: E402
-from load import by_index_and_by_scan  # noqa: E402,F401 - for the tests
+
+
+def by_index_and_by_scan(conn, sql, params=None):
+    """The rows of `sql` planned with the index (sequential scans off) and without it (index
+    scans off), on one connection."""
+    conn.execute("SET enable_seqscan = off")
+    try:
+        by_index = conn.execute(sql, params).fetchall()
+    finally:
+        conn.execute("RESET enable_seqscan")
+    conn.execute("SET enable_indexscan = off")
+    try:
+        by_scan = conn.execute(sql, params).fetchall()
+    finally:
+        conn.execute("RESET enable_indexscan")
+    return by_index, by_scan
 
 
 def load_generated(conn, folder, table, per_class, seed):

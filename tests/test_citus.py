@@ -18,10 +18,9 @@ import pytest
 
 from conftest import load_generated, real_array_literal, restore_default_model, sqlstate_of
 from pg_motion import register
-import citus
-from citus import CLUSTER_SCRIPT, PORTS, drop_database, fresh_database, start_cluster, stop_cluster
-from citus import node as citus_node
-from takes import Float4ArrayLoader
+import citus_cluster as citus
+from citus_cluster import CLUSTER_SCRIPT, PORTS, drop_database, fresh_database, start_cluster, stop_cluster
+from citus_cluster import node as citus_node
 
 PG_CONFIG = os.environ.get("PG_CONFIG", "/usr/lib/postgresql/15/bin/pg_config")
 DB = "pg_motion_citus_test"
@@ -36,7 +35,7 @@ def _citus_missing():
     return None
 
 
-pytestmark = pytest.mark.skipif(_citus_missing() is not None, reason=_citus_missing() or "")
+pytestmark = [pytest.mark.citus, pytest.mark.skipif(_citus_missing() is not None, reason=_citus_missing() or "")]
 
 
 def node(port, dbname=DB):
@@ -220,7 +219,7 @@ def test_the_ingest_trigger_fills_features_on_the_shards(one, cc):
 
 
 def test_long_takes_are_searched_on_distributed_segments(one, cc, library):
-    one.adapters.register_loader(1021, Float4ArrayLoader)
+    register(one, arrays=True)
     clips = one.execute("SELECT joints FROM cl_lib ORDER BY id LIMIT 9", binary=True).fetchall()
     take = np.concatenate([c[0] for c in clips])
     for c in (one, cc):

@@ -387,10 +387,10 @@ def test_a_compressed_file_stops_inflating_at_the_limit():
         gunzip(one, len(payload) - 1)
     with pytest.raises(EOFError):
         gunzip(one[: len(one) // 2], len(payload))
-    # A bomb: a few kilobytes that would inflate to a gigabyte stop after the limit.
+    # A bomb: a few kilobytes that would inflate to 64 MiB stop after the limit.
     squeeze = zlib.compressobj(9, zlib.DEFLATED, 31)
-    bomb = b"".join(squeeze.compress(bytes(1 << 20)) for _ in range(1024)) + squeeze.flush()
-    assert len(bomb) < 2 << 20
+    bomb = b"".join(squeeze.compress(bytes(1 << 20)) for _ in range(64)) + squeeze.flush()
+    assert len(bomb) < 1 << 20
     with pytest.raises(Unreadable):
         gunzip(bomb, 1 << 20)
 

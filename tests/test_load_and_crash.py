@@ -9,7 +9,7 @@ import psycopg
 import pytest
 
 from conftest import ROOT, by_index_and_by_scan, load_generated, restore_default_model
-import load
+import concurrency
 
 
 def crash():
@@ -27,7 +27,7 @@ def source(database, tmp_path_factory):
 
 
 def test_concurrent_ingest_queries_and_retrains_lose_nothing(database, source):
-    report = load.run(database, seconds=8, ingesters=2, queriers=2, retrainers=1, source_table=source)
+    report = concurrency.run(database, seconds=8, ingesters=2, queriers=2, retrainers=1, source_table=source)
     assert report["errors"] == []
     assert all(report["transactions"][k] > 0 for k in ("ingest", "query", "retrain")), report
     assert report["rows_found"] == report["rows_inserted"] > 0

@@ -137,9 +137,9 @@ def test_optional_thresholds_change_the_codes(conn, walk):
     assert fast == 0
 
 
-def test_every_function_has_the_volatility_strictness_and_parallel_safety_the_readme_promises(conn):
-    readme = (ROOT / "README.md").read_text()
-    section = readme.split("### Every function's volatility, strictness and parallel safety", 1)[1].split("\n## ", 1)[0]
+def test_every_function_has_the_volatility_strictness_and_parallel_safety_the_reference_promises(conn):
+    reference = (ROOT / "docs" / "reference.md").read_text()
+    section = reference.split("## Every function's volatility, strictness and parallel safety", 1)[1].split("\n## ", 1)[0]
     words = {"immutable": "i", "stable": "s", "volatile": "v", "yes": True, "no": False,
              "safe": "s", "restricted": "r", "unsafe": "u"}
     promised = set()
@@ -156,9 +156,9 @@ def test_every_function_has_the_volatility_strictness_and_parallel_safety_the_re
 
 
 def test_the_documented_limits_are_the_ones_enforced(conn):
-    readme = (ROOT / "README.md").read_text()
+    reference = (ROOT / "docs" / "reference.md").read_text()
     documented = {}
-    for line in readme.splitlines():
+    for line in reference.splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
         if len(cells) == 4 and re.fullmatch(r"`[a-z_]+`", cells[0]) and re.match(r"[\d,]+", cells[1]):
             documented[cells[0].strip("`")] = int(re.match(r"[\d,]+", cells[1]).group(0).replace(",", ""))

@@ -36,7 +36,7 @@ SYNTAX = {"select", "values", "array", "exists", "in", "any", "all", "row", "row
 def source_texts():
     """The SQL the extension and its tools run: the install SQL, the string literals of the C
     functions' Rust, and the Python client's and loader's."""
-    texts = [p.read_text() for p in sorted((ROOT / "sql").glob("*.sql")) if "--" not in p.stem]
+    texts = [p.read_text() for p in sorted((ROOT / "sql" / "install").glob("*.sql"))]
     for pattern in ("src/postgres/*.rs", "python/pg_motion/*.py"):
         for path in sorted(ROOT.glob(pattern)):
             texts.append(path.read_text())

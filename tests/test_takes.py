@@ -8,7 +8,7 @@ import pytest
 
 from conftest import by_index_and_by_scan, load_generated, sqlstate_of
 from pg_motion import register
-from takes import Float4ArrayLoader, join
+from pg_motion import join_clips
 
 DURATIONS_AT_30 = [21, 30, 42, 60, 85, 120, 170, 240]  # 0.71 s to 8 s in steps of sqrt 2
 
@@ -18,7 +18,7 @@ def clips(database, tmp_path_factory):
     """Generated clips (six classes, 30 fps) in table `take_clips`, joints as numpy arrays."""
     with psycopg.connect(dbname=database, autocommit=True) as c:
         load_generated(c, tmp_path_factory.mktemp("clips"), "take_clips", per_class=6, seed=23)
-        c.adapters.register_loader(1021, Float4ArrayLoader)
+        register(c, arrays=True)
         rows = c.execute("SELECT id, label, fps, joints FROM take_clips ORDER BY id", binary=True).fetchall()
     return [dict(zip(("id", "label", "fps", "joints"), r)) for r in rows]
 
@@ -174,7 +174,7 @@ def test_search_finds_where_the_action_happens_through_the_index(takes, clips):
     half = len(placed) // 2
     where = []
     for take_id, group in [(1, placed[:half]), (2, placed[half:])]:
-        joints, spans = join([c["joints"] for c in group], names(conn))
+        joints, spans = join_clips([c["joints"] for c in group], names(conn))
         conn.execute("INSERT INTO t_takes VALUES (%s, 30, %b)", (take_id, joints))
         where += [(take_id, s, e, c["label"]) for c, (s, e) in zip(group, spans)]
     conn.execute("ANALYZE t_segments")

@@ -1,7 +1,12 @@
-"""Upgrades keep users' data: a database made with each earlier release (stored motions, a GiST
-index, a trained and active model) is updated in place with ALTER EXTENSION pg_motion UPDATE; every
-value still reads, queries give the same answers through the (rebuilt) index and a scan, the model
-is still active, and the extension's objects are exactly those of a fresh install."""
+"""Upgrades keep users' data and end where a fresh install is.
+
+- Every earlier release, in the fast tier: its install script (frozen in sql/releases/) installed
+  with this build's library and updated with ALTER EXTENSION pg_motion UPDATE leaves the
+  extension's objects exactly as a fresh install makes them.
+- The previous release, in the slow tier: built from its commit (cached outside the work tree), a
+  database it made (stored motions, a GiST index, a trained and active model) is updated in place;
+  every value still reads, queries give the same answers through the rebuilt index and a scan, and
+  the model is still active."""
 
 import os
 import pathlib
@@ -13,9 +18,14 @@ import pytest
 
 from conftest import ROOT, by_index_and_by_scan, generate_motions
 
-# Every earlier release, by the commit it was built from.
-RELEASES = {"0.1.0": "a29981e", "0.2.0": "33ab98a", "0.3.0": "6838e65", "0.4.0": "2d9c2f8", "0.5.0": "5ea2395",
-            "0.6.0": "1c603db"}
+# The previous release, by the commit it was built from (its data-carrying update runs in the slow
+# tier); every earlier one's install script is frozen in sql/releases/.
+PREVIOUS = ("0.6.0", "1c603db")
+FROZEN = sorted((ROOT / "sql" / "releases").glob("pg_motion--*.sql"))
+# Builds of earlier releases, kept across clones and runs.
+CACHE = pathlib.Path(os.environ.get("PGM_RELEASE_CACHE",
+                                    pathlib.Path(os.environ.get("XDG_CACHE_HOME", pathlib.Path.home() / ".cache"))
+                                    / "pg_motion" / "releases"))
 PG_CONFIG = os.environ.get("PG_CONFIG", "/usr/lib/postgresql/15/bin/pg_config")
 
 
@@ -23,19 +33,24 @@ def pg_config(flag):
     return pathlib.Path(subprocess.run([PG_CONFIG, flag], check=True, capture_output=True, text=True).stdout.strip())
 
 
-@pytest.fixture(scope="module", params=sorted(RELEASES))
-def release(request):
-    """An earlier release built from its commit (tools/package_commit.sh; cached in target/)."""
-    version = request.param
-    commit = RELEASES[version]
+def extension_dirs(what):
+    libdir, extdir = pg_config("--pkglibdir"), pg_config("--sharedir") / "extension"
+    if not os.access(libdir, os.W_OK) or not os.access(extdir, os.W_OK):
+        pytest.skip(f"{what} needs write access to {libdir} and {extdir}")
+    return libdir, extdir
+
+
+@pytest.fixture(scope="module")
+def release():
+    """The previous release built from its commit (tools/package_commit.sh; cached in CACHE)."""
+    version, commit = PREVIOUS
     has_commit = subprocess.run(["git", "-C", str(ROOT), "cat-file", "-e", f"{commit}^{{commit}}"],
                                 capture_output=True).returncode == 0
     if not has_commit:
         pytest.skip(f"this clone lacks commit {commit} (release {version}): clone with its history")
-    libdir, extdir = pg_config("--pkglibdir"), pg_config("--sharedir") / "extension"
-    if not os.access(libdir, os.W_OK) or not os.access(extdir, os.W_OK):
-        pytest.skip(f"installing release {version} beside this build needs write access to {libdir} and {extdir}")
-    out = ROOT / "target" / f"release-{commit}"
+    libdir, extdir = extension_dirs(f"installing release {version} beside this build")
+    out = CACHE / commit
+    out.parent.mkdir(parents=True, exist_ok=True)
     subprocess.run(["bash", str(ROOT / "tools" / "package_commit.sh"), commit, str(out)], check=True)
     return version, out, libdir, extdir
 
@@ -96,7 +111,49 @@ def drop_database(name):
         admin.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
 
 
-def test_a_database_of_an_earlier_release_updates_in_place_and_keeps_its_data(database, release, tmp_path):
+def assert_catalog_of_a_fresh_install(upgraded_catalog, fresh):
+    """Installs the current version afresh in database `fresh` and checks that an updated
+    extension's catalog (CATALOG's rows) is that one, object for object."""
+    fresh_database(fresh)
+    with psycopg.connect(dbname=fresh, autocommit=True) as c:
+        c.execute("CREATE EXTENSION pg_motion")
+        fresh_catalog = c.execute(CATALOG).fetchall()
+    missing = sorted(set(fresh_catalog) - set(upgraded_catalog))
+    extra = sorted(set(upgraded_catalog) - set(fresh_catalog))
+    assert (missing, extra) == ([], []), "the update scripts leave the extension as a fresh install makes it"
+
+
+@pytest.mark.parametrize("frozen", FROZEN, ids=lambda p: p.stem.split("--")[1])
+def test_every_release_updates_to_the_catalog_of_a_fresh_install(database, frozen):
+    version = frozen.stem.split("--")[1]
+    _, extdir = extension_dirs(f"installing the frozen script of {version}")
+    tag = version.replace(".", "_")
+    upgraded, fresh = f"{database}_chain_{tag}", f"{database}_fresh_{tag}"
+    installed = extdir / frozen.name
+    shutil.copyfile(frozen, installed)
+    try:
+        fresh_database(upgraded)
+        with psycopg.connect(dbname=upgraded, autocommit=True) as c:
+            c.execute(f"CREATE EXTENSION pg_motion VERSION '{version}'")
+            c.execute("ALTER EXTENSION pg_motion UPDATE")
+            upgraded_catalog = c.execute(CATALOG).fetchall()
+        assert_catalog_of_a_fresh_install(upgraded_catalog, fresh)
+    finally:
+        installed.unlink(missing_ok=True)
+        drop_database(upgraded)
+        drop_database(fresh)
+
+
+def test_every_earlier_release_is_frozen_and_every_update_has_a_script():
+    """Each version an update script starts from has its install script frozen, so that the chain
+    test above covers it; a release adds its own when the next one begins (CONTRIBUTING.md)."""
+    versions = {p.stem.split("--")[1] for p in FROZEN}
+    starts = {p.stem.split("--")[1] for p in (ROOT / "sql").glob("pg_motion--*--*.sql")}
+    assert starts <= versions and PREVIOUS[0] in versions
+
+
+@pytest.mark.slow
+def test_a_database_of_the_previous_release_updates_in_place_and_keeps_its_data(database, release, tmp_path):
     version, old, libdir, extdir = release
     tag = version.replace(".", "_")
     upgraded, fresh = f"{database}_from_{tag}", f"{database}_fresh"
@@ -139,13 +196,7 @@ def test_a_database_of_an_earlier_release_updates_in_place_and_keeps_its_data(da
                              " (SELECT atttypid::regtype::text FROM pg_attribute WHERE attrelid = 'up_features'::regclass)"
                              ).fetchone() == ("kept by upgrades", "motion_index_key")
             upgraded_catalog = c.execute(CATALOG).fetchall()
-        fresh_database(fresh)
-        with psycopg.connect(dbname=fresh, autocommit=True) as c:
-            c.execute("CREATE EXTENSION pg_motion")
-            fresh_catalog = c.execute(CATALOG).fetchall()
-        missing = sorted(set(fresh_catalog) - set(upgraded_catalog))
-        extra = sorted(set(upgraded_catalog) - set(fresh_catalog))
-        assert (missing, extra) == ([], []), "the upgrade script leaves the extension as a fresh install makes it"
+        assert_catalog_of_a_fresh_install(upgraded_catalog, fresh)
     finally:
         drop_database(upgraded)
         drop_database(fresh)

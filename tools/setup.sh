@@ -2,7 +2,8 @@
 # Sets everything up from nothing; quick and harmless to run again.
 #   Debian packages (server headers, clang for bindgen), cargo-pgrx 0.18.1, pgrx initialised against
 #   the system pg_config, the extension built (release) and installed, a Python venv with pytest and
-#   psycopg, the private cluster started and a database with the extension in it.
+#   psycopg, the private cluster started and a database with the extension in it; Citus with
+#   PGM_CITUS=1.
 set -euo pipefail
 source "$(dirname "$0")/env.sh"
 cd "$PGM_REPO"
@@ -42,11 +43,11 @@ else
   cargo pgrx install --release --sudo --pg-config "$PG_CONFIG" >/dev/null
 fi
 
-# Citus, for the scale-out tests and bench/citus.py: built from the vendored source where the
-# build script is at hand (about 10 minutes, once per machine, as root). PGM_CITUS=0 skips it; the
-# scale-out tests then skip too.
+# Citus, for the scale-out tests and bench/citus.py, only when asked (PGM_CITUS=1, as
+# `tools/test.sh --all` does): built from the vendored source by ../shared/tools/build_citus.sh
+# (about 10 minutes, once per machine, as root). The main job and the fast tests never use it.
 citus_tools="${PGM_CITUS_TOOLS:-$PGM_REPO/../shared/tools}"
-if [ "${PGM_CITUS:-1}" != 0 ] && [ ! -f "$("$PG_CONFIG" --pkglibdir)/citus.so" ]; then
+if [ "${PGM_CITUS:-0}" = 1 ] && [ ! -f "$("$PG_CONFIG" --pkglibdir)/citus.so" ]; then
   if [ -f "$citus_tools/build_citus.sh" ] && [ "$(id -u)" = 0 ]; then
     say "building Citus 13.2.2 into $("$PG_CONFIG" --pkglibdir) (about 10 minutes, once)"
     PG_CONFIG="$PG_CONFIG" bash "$citus_tools/build_citus.sh"
@@ -83,7 +84,7 @@ installed="$("$PG_BIN/psql" -Atqc "SELECT extversion FROM pg_extension WHERE ext
 # What the install script is made of: the hand-written SQL and the order schema.rs gives it
 # (pgrx's generated script orders its parts differently from build to build).
 stamp="$PGM_CLUSTER_DIR/extension.md5"
-now="$version $(cat "$PGM_REPO/src/postgres/schema.rs" $(ls "$PGM_REPO"/sql/*.sql | grep -v -- '--') | md5sum | cut -d' ' -f1)"
+now="$version $(cat "$PGM_REPO/src/postgres/schema.rs" "$PGM_REPO"/sql/install/*.sql | md5sum | cut -d' ' -f1)"
 if [ -n "$installed" ] && [ "$installed" != "$version" ]; then
   say "updating the extension in database $PGM_DB from $installed to $version"
   "$PG_BIN/psql" -q -v ON_ERROR_STOP=1 -c "ALTER EXTENSION pg_motion UPDATE" >/dev/null

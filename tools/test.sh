@@ -1,11 +1,30 @@
 #!/usr/bin/env bash
-# Runs every test: the plain-Rust unit tests (no Postgres) and the end-to-end tests against the
-# private cluster (set up first if needed). Extra arguments go to pytest.
+# The tests, in two tiers (CONTRIBUTING.md, "Tests"):
+#   bash tools/test.sh          the fast tier: the method's cargo tests, and the end-to-end tests
+#                               against the private cluster but the slow and the Citus ones
+#   bash tools/test.sh --all    every test: the fast tier, then the slow tests (an update of the
+#                               previous release's database, million-frame takes, ...) and the
+#                               Citus ones (Citus is built first where it is missing)
+# Sets everything up first when needed (tools/setup.sh). Other arguments go to pytest.
 set -euo pipefail
 source "$(dirname "$0")/env.sh"
 cd "$PGM_REPO"
-"$PGM_REPO/tools/setup.sh"
+tier=fast
+if [ "${1:-}" = --all ]; then
+  tier=all
+  shift
+fi
+if [ "$tier" = all ]; then
+  PGM_CITUS=1 "$PGM_REPO/tools/setup.sh"
+else
+  "$PGM_REPO/tools/setup.sh"
+fi
 say "cargo test (the method, without Postgres)"
 cargo test --release --no-default-features
-say "pytest (the extension, against the running server)"
-"$PGM_VENV/bin/python" -m pytest -q tests "$@"
+if [ "$tier" = all ]; then
+  say "pytest, every test (the extension, against the running server)"
+  "$PGM_VENV/bin/python" -m pytest -q tests "$@"
+else
+  say "pytest, the fast tier (bash tools/test.sh --all runs the slow and Citus tests too)"
+  "$PGM_VENV/bin/python" -m pytest -q tests -m "not slow and not citus" "$@"
+fi

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Rebuilds sql/default_model.sql: the model CREATE EXTENSION installs, so that <~> works before
+"""Rebuilds sql/install/default_model.sql: the model CREATE EXTENSION installs, so that <~> works before
 any retrain.
 
     bash tools/setup.sh && eval "$(bash tools/cluster.sh env)"
@@ -61,8 +61,8 @@ def main():
         f"SELECT motion.store_model($model${json.dumps(tree, sort_keys=True)}$model$::jsonb,\n"
         f"    '{source}', '{json.dumps(params)}'::jsonb, true);\n"
     )
-    (ROOT / "sql" / "default_model.sql").write_text(text)
-    print(f"wrote sql/default_model.sql: {tree['tree_leaves']} leaves, held-out accuracy {tree['held_out_accuracy']:.3f}, "
+    (ROOT / "sql" / "install" / "default_model.sql").write_text(text)
+    print(f"wrote sql/install/default_model.sql: {tree['tree_leaves']} leaves, held-out accuracy {tree['held_out_accuracy']:.3f}, "
           f"joint order {' > '.join(tree['joint_order'])}")
 
 

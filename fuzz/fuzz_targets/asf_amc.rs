@@ -3,7 +3,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use pg_motion::import::asf_amc;
+use pg_motion::import::amc;
 
 const TINY_ASF: &str = include_str!("../../tests/fixtures/tiny.asf");
 
@@ -13,7 +13,7 @@ fuzz_target!(|data: &[u8]| {
         Some((asf, amc)) => (asf.to_string(), amc.to_string()),
         None => (TINY_ASF.to_string(), text.into_owned()),
     };
-    if let Ok(clip) = asf_amc::import(&asf, &amc, 120.0, None) {
+    if let Ok(clip) = amc::import(&asf, &amc, 120.0, None) {
         assert!(clip.frames() >= 1);
         assert_eq!(clip.positions.len(), clip.frames() * 51);
     }

@@ -5,11 +5,12 @@
 
 use libfuzzer_sys::fuzz_target;
 use pg_motion::error::ErrorKind;
-use pg_motion::method::cascade::score;
-use pg_motion::method::features::{FeatureParams, MotionFeatures};
-use pg_motion::method::features_text::{from_text, to_text};
-use pg_motion::method::features_view::FeaturesView;
-use pg_motion::method::index_key::IndexKey;
+use pg_motion::method::distance::cascade::score;
+use pg_motion::method::value::features::{MotionFeatures};
+use pg_motion::method::value::params::{FeatureParams};
+use pg_motion::method::value::text::{from_text, to_text};
+use pg_motion::method::value::view::FeaturesView;
+use pg_motion::method::index::IndexKey;
 use pg_motion::method::tree::{Model, Node};
 
 fn reference() -> Vec<u8> {

@@ -4,8 +4,8 @@
 
 use libfuzzer_sys::fuzz_target;
 use pg_motion::error::ErrorKind;
-use pg_motion::method::features::MotionFeatures;
-use pg_motion::method::features_text::{from_text, to_text};
+use pg_motion::method::value::features::MotionFeatures;
+use pg_motion::method::value::text::{from_text, to_text};
 
 fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else {

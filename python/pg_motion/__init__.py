@@ -9,12 +9,14 @@
 
 `register` makes numpy arrays go to the server as real[] in binary, and motion_features values
 come back as `MotionFeatures` objects (decoded from the binary form the server sends, or from its
-text form). `load_motions` loads folders of BVH and ASF/AMC files into a table.
+text form); `register(conn, arrays=True)` brings real[] back as numpy arrays too. `load_motions`
+loads folders of BVH and ASF/AMC files into a table; `join_clips` joins clips into a long take.
 """
 
-from .adapters import register
+from .adapters import JointsLoader, register
 from .features import MotionFeatures
 from .loader import load as load_motions
+from .takes import join_clips
 
-__all__ = ["register", "MotionFeatures", "load_motions"]
+__all__ = ["register", "JointsLoader", "MotionFeatures", "load_motions", "join_clips"]
 __version__ = "0.7.0"

@@ -37,6 +37,24 @@ class JointsDumper(Dumper):
         return header + body.tobytes()
 
 
+class JointsLoader(Loader):
+    """real[] in binary, straight into a float32 numpy array of its shape (`register(conn,
+    arrays=True)`; results fetched with `binary=True`)."""
+
+    format = Format.BINARY
+
+    def load(self, data):
+        data = bytes(data)
+        ndim, _, _ = struct.unpack_from(">iii", data)
+        if ndim == 0:
+            return np.zeros(0, np.float32)
+        dims = struct.unpack_from(f">{2 * ndim}i", data, 12)[::2]
+        body = np.frombuffer(data, dtype=[("length", ">i4"), ("value", ">f4")], offset=12 + 8 * ndim)
+        if (body["length"] < 0).any():
+            raise psycopg.DataError("a real[] with NULL elements cannot be a numpy array")
+        return body["value"].astype(np.float32).reshape(dims)
+
+
 class _FeaturesLoader(Loader):
     joints = ()
 
@@ -66,10 +84,11 @@ def extension_schema(conn):
     return row[0]
 
 
-def register(context):
+def register(context, arrays=False):
     """Registers the adapters on a connection or cursor (or anything with `adapters`) whose
     database has the extension. The joint names and the type's OID are read from the database,
-    so a connection to another installation or schema works too."""
+    so a connection to another installation or schema works too. With `arrays`, real[] values
+    fetched in binary (`binary=True`) come back as float32 numpy arrays of their shape."""
     conn = context if isinstance(context, psycopg.Connection) else context.connection
     # The extension's own type and function, by their schema: never a look-alike on the path.
     schema = extension_schema(conn)
@@ -82,6 +101,8 @@ def register(context):
     joints = tuple(names[1:])  # every joint but the root is coded
     adapters = context.adapters
     adapters.register_dumper(np.ndarray, JointsDumper)
+    if arrays:
+        adapters.register_loader(FLOAT4_ARRAY_OID, JointsLoader)
     for base in (FeaturesBinaryLoader, FeaturesTextLoader):
         adapters.register_loader(info.oid, type(base.__name__, (base,), {"joints": joints}))
     info.register(context)

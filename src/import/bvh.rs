@@ -10,10 +10,10 @@ use super::joint_map::{parse_overrides, resolve, BVH_CANDIDATES};
 use super::rotation::{add, apply, turn_moving, Axis, Mat3, Vec3, IDENTITY};
 use std::collections::HashSet;
 
-use super::{Clip, MAX_RIG_JOINTS};
+use super::Clip;
 use crate::error::{short, ErrorKind, MotionError, Result};
-use crate::method::features::MAX_FRAMES;
-use crate::method::skeleton::JOINT_COUNT;
+use crate::limits::{check_file_size, MAX_FRAMES, MAX_RIG_JOINTS};
+use crate::method::coding::skeleton::JOINT_COUNT;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Channel {
@@ -112,7 +112,7 @@ impl<'a, 'l> Tokens<'a, 'l> {
 }
 
 fn parse_number(tok: &str, line: usize, what: &str) -> Result<f64> {
-    super::finite_number(tok, line, what, err)
+    super::numbers::finite_number(tok, line, what, err)
 }
 
 fn parse_channel(tok: &str, line: usize) -> Result<Channel> {
@@ -333,7 +333,7 @@ pub fn fps_of_frame_time(frame_time: f64) -> f32 {
 /// Memory grows with the clip (51 values a frame, at most `MAX_FRAMES` frames), never with what
 /// the file declares: each frame line becomes positions as it is read.
 pub fn import(text: &str, joint_map: Option<&serde_json::Value>) -> Result<Clip> {
-    super::check_file_size("BVH", text)?;
+    check_file_size("BVH", text)?;
     let overrides = parse_overrides(joint_map)?;
     let mut lines = text.lines().enumerate();
     let (hierarchy, motion_at) = Hierarchy::parse(&mut lines)?;
@@ -409,7 +409,7 @@ pub fn import(text: &str, joint_map: Option<&serde_json::Value>) -> Result<Clip>
                 format!("more frame lines than \"Frames: {frames}\" says"),
             ));
         }
-        let got = super::line_values(line, &mut values, i + 1, "channel value", err)?;
+        let got = super::numbers::line_values(line, &mut values, i + 1, "channel value", err)?;
         if got < channel_count && rest.peek().is_none() {
             return Err(err(
                 i + 1,

@@ -6,8 +6,9 @@ use serde_json::Value;
 
 use super::some_names;
 use crate::error::short;
-use crate::error::{unknown_joint, ErrorKind, MotionError, Result};
-use crate::method::skeleton::{joint_index, JOINT_COUNT, JOINT_NAMES};
+use crate::error::{ErrorKind, MotionError, Result};
+use crate::method::coding::skeleton::unknown_joint;
+use crate::method::coding::skeleton::{joint_index, JOINT_COUNT, JOINT_NAMES};
 
 /// Candidate BVH joint names for each canonical joint, tried in order (case-insensitive).
 /// First the Bandai Namco dataset's names, then Mixamo-style, then CMU's BVH conversion.

@@ -1,7 +1,7 @@
 //! Changing a clip's frame rate by linear interpolation between neighbouring frames.
 
 use crate::error::{MotionError, Result};
-use crate::method::features::{check_fps, check_frame_count, Recorded};
+use crate::limits::{check_fps, check_frame_count, Recorded};
 
 /// Resamples `frames x width` values from `from_fps` to `to_fps`. The recording (a clip or a take)
 /// keeps its duration: output frame `k` is at time `k / to_fps`, for every such time within the

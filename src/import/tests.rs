@@ -1,9 +1,9 @@
 //! Importers on synthetic files written from known positions, on broken files, and (where
 //! `../shared/data` exists) on every clip of the real data sets.
 
-use super::{asf_amc, bvh, Clip};
+use super::{amc, bvh, Clip};
 use crate::error::ErrorKind;
-use crate::method::skeleton::*;
+use crate::method::coding::skeleton::*;
 
 fn point(clip: &Clip, frame: usize, joint: usize) -> [f64; 3] {
     let i = frame * VALUES_PER_FRAME + joint * 3;
@@ -205,7 +205,7 @@ pub mod acclaim {
 
 #[test]
 fn a_tiny_asf_amc_imports_with_known_positions() {
-    let clip = asf_amc::import(acclaim::ASF, acclaim::AMC, 120.0, None).unwrap();
+    let clip = amc::import(acclaim::ASF, acclaim::AMC, 120.0, None).unwrap();
     assert_eq!(clip.frames(), 3);
     let m = 0.0254 / 0.45;
     // Frame 1: rest pose with the root at (0, 10, 0): the left knee is at the end of lfemur,
@@ -227,7 +227,7 @@ fn a_tiny_asf_amc_imports_with_known_positions() {
 #[test]
 fn asf_amc_errors_name_the_position_and_cause() {
     let check = |asf: &str, amc: &str, words: &str| {
-        let e = asf_amc::import(asf, amc, 120.0, None).unwrap_err();
+        let e = amc::import(asf, amc, 120.0, None).unwrap_err();
         assert!(e.message.contains(words), "{} lacks {words}", e.message);
     };
     // An AMC frame that lacks a bone.
@@ -325,7 +325,7 @@ fn every_bandai_clip_imports_with_rigid_bones() {
         assert_eq!(clip.fps, 30.0);
         worst = worst.max(bone_length_drift(&clip));
         if row[1] == "walk" {
-            let f = crate::method::features::MotionFeatures::compute(
+            let f = crate::method::value::features::MotionFeatures::compute(
                 &clip.positions,
                 clip.fps,
                 Default::default(),
@@ -349,12 +349,12 @@ fn every_hdm05_clip_imports_with_rigid_bones() {
     let mut worst = 0.0f64;
     for row in &rows {
         let asf = std::fs::read_to_string(dir.join("hdm05").join(&row[1])).unwrap();
-        let clip = asf_amc::import(&asf, &gunzip(&dir.join("hdm05").join(&row[0])), 120.0, None)
+        let clip = amc::import(&asf, &gunzip(&dir.join("hdm05").join(&row[0])), 120.0, None)
             .unwrap_or_else(|e| panic!("{}: {e}", row[0]));
         assert_eq!(clip.frames().to_string(), row[5], "{}", row[0]);
         worst = worst.max(bone_length_drift(&clip));
         if row[2].starts_with("sneak") || row[2].starts_with("jog") {
-            let f = crate::method::features::MotionFeatures::compute(
+            let f = crate::method::value::features::MotionFeatures::compute(
                 &clip.positions,
                 clip.fps,
                 Default::default(),
@@ -370,8 +370,8 @@ fn every_hdm05_clip_imports_with_rigid_bones() {
 /// memory follows the input, and no step is quadratic in the rig's size.
 mod hostile {
     use super::*;
-    use crate::import::MAX_RIG_JOINTS;
-    use crate::method::features::MAX_FRAMES;
+    use crate::limits::MAX_FRAMES;
+    use crate::limits::MAX_RIG_JOINTS;
 
     /// A BVH rig: the walking rig with `extra` more joints (six channels each) in a chain under
     /// the head, declaring `frames` frames and holding `lines` frame lines.
@@ -488,23 +488,23 @@ mod hostile {
         for k in 1..=MAX_FRAMES {
             amc += &format!("{k}\n{body}");
         }
-        let clip = asf_amc::import(&asf, &amc, 120.0, None).unwrap();
+        let clip = amc::import(&asf, &amc, 120.0, None).unwrap();
         assert_eq!(clip.frames(), MAX_FRAMES);
         amc += &format!("{}\n{body}", MAX_FRAMES + 1);
-        let e = asf_amc::import(&asf, &amc, 120.0, None).unwrap_err();
+        let e = amc::import(&asf, &amc, 120.0, None).unwrap_err();
         assert_eq!(e.kind, ErrorKind::TooLarge, "{}", e.message);
     }
 
     #[test]
     fn skeletons_over_the_limits_are_program_limits() {
-        let e = asf_amc::import(&big_asf(MAX_RIG_JOINTS), acclaim::AMC, 120.0, None).unwrap_err();
+        let e = amc::import(&big_asf(MAX_RIG_JOINTS), acclaim::AMC, 120.0, None).unwrap_err();
         assert_eq!(e.kind, ErrorKind::TooLarge, "{}", e.message);
         let huge = format!(
             "{}\n# {}",
             acclaim::ASF,
-            "x".repeat(asf_amc::MAX_SKELETON_BYTES)
+            "x".repeat(crate::limits::MAX_SKELETON_BYTES)
         );
-        let e = asf_amc::import(&huge, acclaim::AMC, 120.0, None).unwrap_err();
+        let e = amc::import(&huge, acclaim::AMC, 120.0, None).unwrap_err();
         assert_eq!(e.kind, ErrorKind::TooLarge, "{}", e.message);
     }
 }

@@ -1,20 +1,20 @@
-//! The paper's method in plain Rust (no Postgres): `cargo test` covers all of it.
+//! The paper's method in plain Rust (no Postgres): `cargo test` covers all of it. Its rooms, in
+//! the order a clip goes through them:
+//!
+//! - `coding`: from joint positions to space codes and their runs (docs/method.md, "Spatial
+//!   transformation features", "Time properties");
+//! - `value`: the `motion_features` value, its stored, text and zero-copy forms;
+//! - `distance`: per-joint distances, the re-ranking trajectory DTW, and the cascade's score;
+//! - `tree`: learning the joint-order tree from labelled pairs;
+//! - `index`: the GiST keys, the bound they give, the page split;
+//! - `segments`: long takes cut into windows.
 
-pub mod augment;
-pub mod body_frame;
-pub mod cascade;
-pub mod features;
-pub mod features_text;
-pub mod features_view;
-pub mod format;
-pub mod index_key;
-pub mod joint_distance;
-pub mod relations;
-pub mod runs;
+pub mod coding;
+pub mod distance;
+pub mod index;
 pub mod segments;
-pub mod skeleton;
-pub mod trajectory;
 pub mod tree;
+pub mod value;
 
 #[cfg(test)]
 pub mod test_poses;

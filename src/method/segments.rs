@@ -4,11 +4,13 @@
 //! query clip finds the window that spans one occurrence of its action about as it spans the
 //! query.
 
-use super::features::{
-    check_fps, check_frame_count, FeatureParams, Recorded, Recording, MAX_FRAMES, MIN_FRAMES,
-};
-use super::skeleton::VALUES_PER_FRAME;
 use crate::error::{ErrorKind, MotionError, Result};
+use crate::limits::{
+    check_fps, check_frame_count, Recorded, MAX_DURATIONS, MAX_FRAMES, MAX_SEGMENTS, MIN_FRAMES,
+};
+use crate::method::coding::skeleton::VALUES_PER_FRAME;
+use crate::method::value::params::FeatureParams;
+use crate::method::value::recording::Recording;
 
 /// The window ladder of `motion_segments(...)`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -36,13 +38,6 @@ impl Default for WindowParams {
         }
     }
 }
-
-/// Most durations a ladder may have: a step of 1.1 from 0.1 s to 10 minutes needs 92.
-pub const MAX_DURATIONS: usize = 100;
-/// Most hits one `motion_search` may ask for.
-pub const MAX_SEARCH_HITS: usize = 10_000;
-/// Most segments one take may give: at the defaults a 9-hour take gives 440,000.
-pub const MAX_SEGMENTS: usize = 5_000_000;
 
 impl WindowParams {
     pub fn validate(&self) -> Result<()> {
@@ -244,10 +239,10 @@ impl Iterator for Segments<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::method::features::MotionFeatures;
-    use crate::method::features::MAX_TAKE_FRAMES;
-    use crate::method::skeleton::VALUES_PER_FRAME;
+    use crate::limits::MAX_TAKE_FRAMES;
+    use crate::method::coding::skeleton::VALUES_PER_FRAME;
     use crate::method::test_poses::walk_clip;
+    use crate::method::value::features::MotionFeatures;
 
     #[test]
     fn the_default_ladder_runs_from_0_71_seconds_to_eight() {

@@ -1,6 +1,6 @@
 //! Hand-built poses and a small procedural walk, for the unit tests of the method.
 
-use super::skeleton::*;
+use crate::method::coding::skeleton::*;
 
 /// A person standing upright at the origin, facing +Z (left = +X), in metres.
 pub fn standing_frame() -> [[f32; 3]; JOINT_COUNT] {

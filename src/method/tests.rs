@@ -1,9 +1,10 @@
 //! The rules on hand-built poses, and the invariances every rule must keep.
 
-use super::features::{FeatureParams, MotionFeatures};
-use super::relations::{BIT_FAR, BIT_FRONT, BIT_HIGH, BIT_LEFT};
-use super::skeleton::*;
-use super::test_poses::*;
+use crate::method::coding::relations::{BIT_FAR, BIT_FRONT, BIT_HIGH, BIT_LEFT};
+use crate::method::coding::skeleton::*;
+use crate::method::test_poses::*;
+use crate::method::value::features::MotionFeatures;
+use crate::method::value::params::FeatureParams;
 
 fn features(values: &[f32]) -> MotionFeatures {
     MotionFeatures::compute(values, 30.0, FeatureParams::default()).expect("valid clip")
@@ -177,7 +178,7 @@ fn binary_format_round_trips_and_rejects_damage() {
     assert!(MotionFeatures::decode_checked(&c, InvalidBinary).is_err());
     // A speed that does not follow from the codes.
     let mut s = bytes.clone();
-    s[super::format::HEADER_BYTES] ^= 1;
+    s[crate::method::value::format::HEADER_BYTES] ^= 1;
     assert!(MotionFeatures::decode_checked(&s, InvalidBinary).is_err());
     // Reserved field set.
     let mut r = bytes;
@@ -199,7 +200,7 @@ fn values_of_another_version_are_refused_with_a_hint() {
 
 #[test]
 fn text_format_round_trips_exactly() {
-    use super::features_text::{from_text, to_text};
+    use crate::method::value::text::{from_text, to_text};
     let f = features(&walk_clip(60, 30.0, 6));
     let text = to_text(&f);
     let back = from_text(&text).unwrap();
@@ -209,7 +210,7 @@ fn text_format_round_trips_exactly() {
 
 #[test]
 fn text_input_rejects_malformed_values() {
-    use super::features_text::{from_text, to_text};
+    use crate::method::value::text::{from_text, to_text};
     let f = features(&walk_clip(30, 30.0, 8));
     let text = to_text(&f);
     for broken in [
@@ -268,7 +269,8 @@ fn bad_clips_get_clear_errors() {
 
 #[test]
 fn shapes_are_checked() {
-    use super::features::{frames_of_shape, Recorded::Clip};
+    use crate::limits::frames_of_shape;
+    use crate::limits::Recorded::Clip;
     assert_eq!(frames_of_shape(&[10, 17, 3], Clip).unwrap(), 10);
     assert_eq!(frames_of_shape(&[10, 51], Clip).unwrap(), 10);
     assert!(frames_of_shape(&[10, 16, 3], Clip).is_err());
@@ -285,7 +287,7 @@ fn shapes_are_checked() {
 /// joints and the features computed here. Set `PGM_UPDATE_FIXTURES=1` to rewrite it.
 #[test]
 fn golden_fixture_matches_the_features_computed_here() {
-    use super::features_text::to_text;
+    use crate::method::value::text::to_text;
     let fps = 30.0f32;
     let clip = walk_clip(48, fps, 42);
     let f = features(&clip);
@@ -322,8 +324,8 @@ fn golden_fixture_matches_the_features_computed_here() {
 
 #[test]
 fn the_joint_lower_bound_never_exceeds_the_joint_distance() {
-    use super::features_view::FeaturesView;
-    use super::joint_distance::{joint_distance, joint_lower_bound};
+    use crate::method::distance::joint::{joint_distance, joint_lower_bound};
+    use crate::method::value::view::FeaturesView;
     let views: Vec<FeaturesView> = (0..6)
         .map(|s| FeaturesView::owned(features(&walk_clip(40 + 7 * s, 30.0, s as u64))))
         .collect();
@@ -341,12 +343,12 @@ fn the_joint_lower_bound_never_exceeds_the_joint_distance() {
 /// bound, and round-trip through both forms byte for byte.
 #[test]
 fn every_value_input_accepts_compares_symmetrically_and_round_trips() {
-    use super::cascade::score;
-    use super::features_text::{from_text, to_text};
-    use super::features_view::FeaturesView;
-    use super::index_key::{leaf_key, IndexKey, PreparedQuery};
-    use super::tree::{Model, Node};
     use crate::error::ErrorKind::InvalidBinary;
+    use crate::method::distance::cascade::score;
+    use crate::method::index::{leaf_key, IndexKey, PreparedQuery};
+    use crate::method::tree::{Model, Node};
+    use crate::method::value::text::{from_text, to_text};
+    use crate::method::value::view::FeaturesView;
 
     let leaf = |accepted| Node {
         joint: None,
@@ -424,11 +426,11 @@ fn every_value_input_accepts_compares_symmetrically_and_round_trips() {
 
 #[test]
 fn trajectories_of_another_length_or_quantum_are_refused() {
-    use super::features_text::{from_text, to_text};
+    use crate::method::value::text::{from_text, to_text};
     let f = features(&walk_clip(40, 30.0, 3));
     let text = to_text(&f);
     for samples in [0usize, 15, 17, 65, 65536] {
-        let hex = "00".repeat(samples * super::trajectory::SAMPLE_WIDTH);
+        let hex = "00".repeat(samples * crate::method::value::trajectory::SAMPLE_WIDTH);
         let start = text.find("\"trajectory\"").unwrap();
         let broken = format!(
             "{}\"trajectory\":{{\"samples\":{samples},\"quantum\":0.025,\"hex\":\"{hex}\"}}}}",
@@ -450,8 +452,8 @@ fn trajectories_of_another_length_or_quantum_are_refused() {
 /// as given and read back through the text form.
 #[test]
 fn inputs_the_fuzzers_found_are_refused_or_round_trip() {
-    use super::features_text::{from_text, to_text};
     use crate::error::ErrorKind::InvalidBinary;
+    use crate::method::value::text::{from_text, to_text};
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/fuzz");
     let files = |target: &str| -> Vec<Vec<u8>> {
         let mut out: Vec<Vec<u8>> = std::fs::read_dir(root.join(target))
@@ -488,7 +490,7 @@ fn inputs_the_fuzzers_found_are_refused_or_round_trip() {
     for text in files("asf_amc") {
         let text = String::from_utf8_lossy(&text);
         if let Some((asf, amc)) = text.split_once('\0') {
-            if let Ok(clip) = crate::import::asf_amc::import(asf, amc, 120.0, None) {
+            if let Ok(clip) = crate::import::amc::import(asf, amc, 120.0, None) {
                 assert_eq!(clip.positions.len(), clip.frames() * VALUES_PER_FRAME);
             }
         }
@@ -501,12 +503,12 @@ fn inputs_the_fuzzers_found_are_refused_or_round_trip() {
 /// change to the score's shape that the bound does not follow fails here, either way).
 #[test]
 fn the_index_bound_follows_the_score_the_cascade_gives() {
-    use super::cascade::{score, score_lower_bound, PATH_WEIGHT};
-    use super::features_view::FeaturesView;
-    use super::index_key::{leaf_key, IndexKey, PreparedQuery};
-    use super::joint_distance::trajectory_distance;
-    use super::trajectory::QUANTUM;
-    use super::tree::{Model, Node};
+    use crate::method::distance::cascade::{score, score_lower_bound, PATH_WEIGHT};
+    use crate::method::distance::trajectory::trajectory_distance;
+    use crate::method::index::{leaf_key, IndexKey, PreparedQuery};
+    use crate::method::tree::{Model, Node};
+    use crate::method::value::trajectory::QUANTUM;
+    use crate::method::value::view::FeaturesView;
 
     let leaf = |accepted, same_pairs| Node {
         joint: None,

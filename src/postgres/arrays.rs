@@ -13,10 +13,14 @@ pub struct RealArray {
 impl RealArray {
     /// `frames x 17 x 3`, the joint arrays' shape.
     pub fn joints(values: Vec<f32>) -> Self {
-        let frames = (values.len() / crate::method::skeleton::VALUES_PER_FRAME) as i32;
+        let frames = (values.len() / crate::method::coding::skeleton::VALUES_PER_FRAME) as i32;
         RealArray {
             values,
-            dims: vec![frames, crate::method::skeleton::JOINT_COUNT as i32, 3],
+            dims: vec![
+                frames,
+                crate::method::coding::skeleton::JOINT_COUNT as i32,
+                3,
+            ],
         }
     }
 }

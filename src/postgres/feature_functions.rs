@@ -10,11 +10,11 @@ use super::arrays::to_real;
 use super::errors::{raise, OrRaise};
 use super::motion_features_type::stored;
 use crate::error::{ErrorKind, MotionError};
-use crate::method::features::{
-    check_frame_count, frames_of_shape, FeatureParams, MotionFeatures, Recorded,
-};
-use crate::method::runs::runs;
-use crate::method::skeleton::{coded_joint, JOINT_NAMES, VALUES_PER_FRAME};
+use crate::limits::{check_frame_count, frames_of_shape, Recorded};
+use crate::method::coding::runs::runs;
+use crate::method::coding::skeleton::{coded_joint, JOINT_NAMES, VALUES_PER_FRAME};
+use crate::method::value::features::MotionFeatures;
+use crate::method::value::params::FeatureParams;
 
 /// The flat values of a joint array after its shape and elements are checked:
 /// `[frames][17][3]` or `[frames][51]`, no NULLs, at most `kind`'s frames. Also returns the
@@ -212,7 +212,7 @@ fn motion_noise_fraction(features: &[u8], joint: &str) -> f64 {
     stored(features).noise[slot] as f64
 }
 
-/// `motion_limits()`: every limit the extension enforces, from the constants that enforce them.
+/// `motion_limits()`: every limit the extension enforces, from the one table of them.
 #[pg_extern(sql = false)]
 fn motion_limits() -> TableIterator<
     'static,
@@ -222,59 +222,5 @@ fn motion_limits() -> TableIterator<
         name!(description, &'static str),
     ),
 > {
-    use crate::import::{asf_amc::MAX_SKELETON_BYTES, MAX_FILE_BYTES, MAX_RIG_JOINTS};
-    use crate::method::features::{MAX_FPS, MAX_FRAMES, MAX_TAKE_FRAMES};
-    use crate::method::segments::{MAX_DURATIONS, MAX_SEARCH_HITS, MAX_SEGMENTS};
-    TableIterator::new(vec![
-        (
-            "clip_frames",
-            MAX_FRAMES as i64,
-            "frames of a clip or motion_features value",
-        ),
-        (
-            "take_frames",
-            MAX_TAKE_FRAMES as i64,
-            "frames of a take (motion_segments, motion_resample, motion_variation)",
-        ),
-        (
-            "take_segments",
-            MAX_SEGMENTS as i64,
-            "segments one take may give",
-        ),
-        (
-            "ladder_durations",
-            MAX_DURATIONS as i64,
-            "durations of a window ladder",
-        ),
-        (
-            "fps",
-            MAX_FPS as i64,
-            "frame rate, frames per second (above 0)",
-        ),
-        (
-            "rig_joints",
-            MAX_RIG_JOINTS as i64,
-            "joints of a BVH rig, bones of an ASF skeleton",
-        ),
-        (
-            "skeleton_bytes",
-            MAX_SKELETON_BYTES as i64,
-            "bytes of an ASF skeleton",
-        ),
-        (
-            "file_bytes",
-            MAX_FILE_BYTES as i64,
-            "bytes of a BVH or AMC file",
-        ),
-        (
-            "training_pairs",
-            crate::method::tree::MAX_PAIRS,
-            "training pairs of a retrain (at least 20)",
-        ),
-        (
-            "search_hits",
-            MAX_SEARCH_HITS as i64,
-            "hits one motion_search may ask for (k)",
-        ),
-    ])
+    TableIterator::new(crate::limits::LIMITS)
 }

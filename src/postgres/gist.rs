@@ -12,10 +12,8 @@ use pgrx::prelude::*;
 use pgrx::{FromDatum, Internal, IntoDatum, PgMemoryContexts};
 
 use super::errors::OrRaise;
-use crate::method::features_view::FeaturesView;
-use crate::method::index_key::{
-    growth_of, leaf_key, pick_split, union_of, IndexKey, PreparedQuery,
-};
+use crate::method::index::{growth_of, leaf_key, pick_split, union_of, IndexKey, PreparedQuery};
+use crate::method::value::view::FeaturesView;
 
 /// The strategy of the radius operator `<~|` (strategy 1, `<~>`, is the ordering operator).
 const WITHIN_RADIUS: i16 = 2;

@@ -9,8 +9,8 @@ use super::arrays::RealArray;
 use super::errors::{raise, OrRaise};
 use super::feature_functions::{double_joints, real_arg, real_joints};
 use crate::error::MotionError;
-use crate::import::{asf_amc, bvh, resample::resample, Clip};
-use crate::method::features::Recorded;
+use crate::import::{amc, bvh, resample::resample, Clip};
+use crate::limits::Recorded;
 
 /// An imported clip as a `motion_clip` value: the extension's own type, found beside the function
 /// that returns it (never by its name on the caller's search path).
@@ -73,7 +73,7 @@ fn motion_joints_from_amc(
     joint_map: Option<AnyElement>,
     fcinfo: pg_sys::FunctionCallInfo,
 ) -> Option<pgrx::composite_type!('static, "motion_clip")> {
-    let clip = asf_amc::import(asf?, amc?, fps?, joint_map_of(joint_map).as_ref()).or_raise();
+    let clip = amc::import(asf?, amc?, fps?, joint_map_of(joint_map).as_ref()).or_raise();
     Some(clip_record(clip, fcinfo))
 }
 
@@ -92,7 +92,7 @@ fn motion_resample_double(joints: Array<'_, f64>, from_fps: f64, to_fps: f64) ->
 }
 
 fn resampled((values, rank): (Vec<f32>, usize), from_fps: f32, to_fps: f32) -> RealArray {
-    let width = crate::method::skeleton::VALUES_PER_FRAME;
+    let width = crate::method::coding::skeleton::VALUES_PER_FRAME;
     joints_like(resample(&values, width, from_fps, to_fps).or_raise(), rank)
 }
 
@@ -101,7 +101,7 @@ fn joints_like(values: Vec<f32>, rank: usize) -> RealArray {
     if rank == 3 {
         return RealArray::joints(values);
     }
-    let width = crate::method::skeleton::VALUES_PER_FRAME;
+    let width = crate::method::coding::skeleton::VALUES_PER_FRAME;
     let frames = (values.len() / width) as i32;
     RealArray {
         values,
@@ -122,9 +122,9 @@ fn motion_variation_double(joints: Array<'_, f64>, seed: i64, mirror: bool) -> R
 }
 
 fn varied((values, rank): (Vec<f32>, usize), seed: i64, mirror: bool) -> RealArray {
-    crate::method::features::check_finite(&values).or_raise();
+    crate::method::value::recording::check_finite(&values).or_raise();
     joints_like(
-        crate::method::augment::variation(&values, seed as u64, mirror),
+        crate::import::augment::variation(&values, seed as u64, mirror),
         rank,
     )
 }

@@ -160,7 +160,7 @@ unsafe fn attempt(
 }
 
 /// `motion.load_files(target, names, labels, metas, shas, kinds, bodies, skeletons, source_fps,
-/// target_fps)`: see sql/loader.sql.
+/// target_fps)`: see sql/install/loader.sql.
 #[pg_extern(sql = false)]
 fn motion_load_files(fcinfo: pg_sys::FunctionCallInfo) -> JsonB {
     // SAFETY: Postgres passes a valid fcinfo with the arguments the SQL declaration has.

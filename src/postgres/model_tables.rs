@@ -24,7 +24,7 @@ use pgrx::JsonB;
 
 use super::errors::raise;
 use crate::error::{ErrorKind, MotionError};
-use crate::method::skeleton::CODED_JOINT_COUNT;
+use crate::method::coding::skeleton::CODED_JOINT_COUNT;
 use crate::method::tree::model::NodeRow;
 use crate::method::tree::Model;
 

@@ -8,8 +8,8 @@ use pgrx::Internal;
 
 use super::errors::OrRaise;
 use crate::error::{ErrorKind, MotionError};
-use crate::method::features::MotionFeatures;
-use crate::method::features_text::{from_text, to_text};
+use crate::method::value::features::MotionFeatures;
+use crate::method::value::text::{from_text, to_text};
 
 /// Decodes a stored value (the layout is checked, the derived fields are trusted).
 pub fn stored(bytes: &[u8]) -> MotionFeatures {

@@ -43,5 +43,6 @@ fn motion_within_radius(
     let (q, radius) = unsafe { radius_query(query.unwrap().expect("a motion_radius")) };
     let model = statement_model(fcinfo);
     count_evaluation();
-    crate::method::cascade::score(&model.model, &view(features), &view(&q)).or_raise() < radius
+    crate::method::distance::cascade::score(&model.model, &view(features), &view(&q)).or_raise()
+        < radius
 }

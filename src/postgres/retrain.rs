@@ -1,5 +1,5 @@
 //! Learning a model from rows: the Rust half of `CALL motion_retrain(...)`, which reads the rows
-//! and writes the model's tables in plpgsql (`sql/retrain.sql`).
+//! and writes the model's tables in plpgsql (`sql/install/retrain.sql`).
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -10,8 +10,8 @@ use serde_json::json;
 
 use super::errors::{raise, OrRaise};
 use crate::error::{ErrorKind, MotionError};
-use crate::method::features_view::FeaturesView;
 use crate::method::tree::{train, TrainOptions, TrainParams};
+use crate::method::value::view::FeaturesView;
 
 #[allow(clippy::too_many_arguments)]
 #[pg_extern(sql = false)]

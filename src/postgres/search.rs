@@ -12,7 +12,7 @@ use super::segments::{extension_schema, relation_name};
 use super::similarity::view;
 use crate::error::{ErrorKind, MotionError};
 
-const MAX_K: i32 = crate::method::segments::MAX_SEARCH_HITS as i32;
+const MAX_K: i32 = crate::limits::MAX_SEARCH_HITS as i32;
 /// Rows fetched from the cursor at a time: a few hits' worth of candidates at the default ladder
 /// (some 30 windows of fitting durations overlap one occurrence).
 const FETCH: i64 = 256;

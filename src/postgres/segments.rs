@@ -11,8 +11,9 @@ use super::errors::{raise, OrRaise};
 use super::feature_functions::{double_joints, real_arg, real_joints};
 use super::rows::{base_type, mismatch, same_varlena, Column, Row, TriggerRows};
 use crate::error::{short, ErrorKind, MotionError};
-use crate::method::features::{FeatureParams, Recorded};
+use crate::limits::Recorded;
 use crate::method::segments::{Segments, WindowParams};
+use crate::method::value::params::FeatureParams;
 
 /// NULL joints or fps give no rows; a NULL ladder parameter (the SQL default) takes
 /// `WindowParams::default()`'s value.

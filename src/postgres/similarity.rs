@@ -8,10 +8,10 @@ use serde_json::json;
 
 use super::errors::OrRaise;
 use super::model_tables::{model_by_id, statement_model};
-use crate::method::cascade::{all_joint_distance, walk};
-use crate::method::features_view::FeaturesView;
-use crate::method::joint_distance::{joint_distance, joint_lower_bound};
-use crate::method::skeleton::{coded_joint, CODED_JOINT_COUNT, JOINT_NAMES};
+use crate::method::coding::skeleton::{coded_joint, CODED_JOINT_COUNT, JOINT_NAMES};
+use crate::method::distance::cascade::{all_joint_distance, walk};
+use crate::method::distance::joint::{joint_distance, joint_lower_bound};
+use crate::method::value::view::FeaturesView;
 
 thread_local! {
     /// Exact `<~>` evaluations and index entries bounded by this backend since it started.
@@ -42,7 +42,7 @@ pub fn view(bytes: &[u8]) -> FeaturesView<'_> {
 fn motion_similarity(a: &[u8], b: &[u8], fcinfo: pg_sys::FunctionCallInfo) -> f64 {
     let model = statement_model(fcinfo);
     count_evaluation();
-    crate::method::cascade::score(&model.model, &view(a), &view(b)).or_raise()
+    crate::method::distance::cascade::score(&model.model, &view(a), &view(b)).or_raise()
 }
 
 #[pg_extern(sql = false)]

@@ -12,7 +12,9 @@ use super::feature_functions::real_joints;
 use super::motion_features_type::is_motion_features;
 use super::rows::{base_type, mismatch, same_varlena, Column, Row, TriggerRows};
 use crate::error::MotionError;
-use crate::method::features::{FeatureParams, MotionFeatures, Recorded};
+use crate::limits::Recorded;
+use crate::method::value::features::MotionFeatures;
+use crate::method::value::params::FeatureParams;
 
 const TRIGGER: &str = "motion_features_trigger";
 

@@ -2,9 +2,9 @@
 //! LSID3's lookahead choice of attribute.
 
 use super::model::{Model, Node};
-use super::rng::Rng;
 use super::Example;
-use crate::method::skeleton::CODED_JOINT_COUNT;
+use crate::method::coding::skeleton::CODED_JOINT_COUNT;
+use crate::rng::Rng;
 
 /// How far a tree may grow.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -260,7 +260,7 @@ fn grow(
 
 /// Learns a tree from examples.
 pub fn learn(examples: &[Example], params: &GrowParams) -> Model {
-    let mut rng = super::rng::Rng::new(params.seed);
+    let mut rng = crate::rng::Rng::new(params.seed);
     let idx: Vec<u32> = (0..examples.len() as u32).collect();
     let mut nodes = Vec::new();
     grow(

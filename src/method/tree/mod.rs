@@ -5,7 +5,6 @@
 pub mod grow;
 pub mod model;
 pub mod pairs;
-pub mod rng;
 
 pub use grow::{learn, GrowParams};
 pub use model::{Model, Node};
@@ -14,7 +13,7 @@ pub use model::{Model, Node};
 /// the same class.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Example {
-    pub distances: [f32; crate::method::skeleton::CODED_JOINT_COUNT],
+    pub distances: [f32; crate::method::coding::skeleton::CODED_JOINT_COUNT],
     pub same: bool,
 }
 
@@ -38,9 +37,6 @@ impl Default for TrainParams {
         }
     }
 }
-
-/// Most training pairs a retrain may draw: about 20 s a million on one core, cancellable.
-pub const MAX_PAIRS: i64 = 1_000_000;
 
 /// What `motion_retrain` (or `motion.train_model`) was given: each `None` (SQL NULL) takes the
 /// default of [`TrainParams`]. These are the one home of the defaults and ranges.
@@ -101,7 +97,7 @@ impl TrainParams {
                 )?,
                 seed: o.seed.map(|s| s as u64).unwrap_or(d.grow.seed),
             },
-            pairs: whole(o.pairs, d.pairs, 20, MAX_PAIRS, "pairs")?,
+            pairs: whole(o.pairs, d.pairs, 20, crate::limits::MAX_PAIRS, "pairs")?,
             held_out_share: d.held_out_share,
         })
     }
@@ -134,7 +130,7 @@ pub struct Trained {
 /// and held-out ones, balanced pairs are drawn from each, the tree is grown on the training pairs
 /// and scored on the held-out ones.
 pub fn train(
-    motions: &[crate::method::features_view::FeaturesView],
+    motions: &[crate::method::value::view::FeaturesView],
     labels: &[u32],
     params: &TrainParams,
 ) -> crate::error::Result<Trained> {
@@ -152,7 +148,7 @@ pub fn train(
             motions.len()
         )));
     }
-    let mut rng = rng::Rng::new(params.grow.seed);
+    let mut rng = crate::rng::Rng::new(params.grow.seed);
     let mut order: Vec<usize> = (0..motions.len()).collect();
     for i in (1..order.len()).rev() {
         let j = rng.below(i + 1);

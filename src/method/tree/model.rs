@@ -1,7 +1,7 @@
 //! A learnt tree: its nodes, the joint order it implies, and the joint weights of the all-joint
 //! baseline.
 
-use crate::method::skeleton::{CODED_JOINT_COUNT, JOINT_NAMES};
+use crate::method::coding::skeleton::{CODED_JOINT_COUNT, JOINT_NAMES};
 
 /// One node. A split node compares joint `joint` and goes to `similar` when `d_j <= threshold`,
 /// else to `dissimilar`; a leaf has no joint. Every node keeps the training pairs that reached it.
@@ -236,9 +236,9 @@ impl Model {
                 ));
             }
             let joint = match &row.joint {
-                Some(name) => Some(crate::method::skeleton::coded_joint(name).map_err(|_| {
-                    format!("node {i} names joint \"{}\"", crate::error::short(name))
-                })?),
+                Some(name) => Some(crate::method::coding::skeleton::coded_joint(name).map_err(
+                    |_| format!("node {i} names joint \"{}\"", crate::error::short(name)),
+                )?),
                 None => None,
             };
             nodes.push(Node {

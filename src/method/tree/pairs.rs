@@ -1,10 +1,10 @@
 //! Training and held-out pairs: balanced same-class / different-class pairs of labelled motions,
 //! with the joint distances of each.
 
-use super::rng::Rng;
 use super::Example;
-use crate::method::features_view::FeaturesView;
-use crate::method::joint_distance::all_joint_distances;
+use crate::method::distance::joint::all_joint_distances;
+use crate::method::value::view::FeaturesView;
+use crate::rng::Rng;
 
 /// Balanced pairs among `members` (indices into `motions`): half same-class, half different, each
 /// drawn from classes chosen uniformly rather than by their size, so that a library's small classes

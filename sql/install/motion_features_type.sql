@@ -1,4 +1,4 @@
--- The motion_features type: a versioned binary value (see src/method/features.rs for the layout)
+-- The motion_features type: a versioned binary value (see src/method/value/format.rs for the layout)
 -- with a JSON text form that parses back to the same bytes.
 
 CREATE TYPE motion_features;

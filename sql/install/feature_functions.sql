@@ -1,7 +1,7 @@
 -- Computing features from joint arrays, and looking inside a motion_features value.
 
 -- The parameters default to NULL, which takes the extension's default (1, 0.03, 1: kept in one
--- place, FeatureParams in src/method/features.rs, which the ingest trigger uses too).
+-- place, FeatureParams in src/method/value/params.rs, which the ingest trigger uses too).
 CREATE FUNCTION motion_features(
     joints real[],
     fps real,

@@ -1,6 +1,6 @@
 //! The stored form of a `motion_features` value: little-endian, behind Postgres' varlena header.
 //! This module is its one owner: the owned decoder (`features`) and the zero-copy view the
-//! distances read (`features_view`) both parse the header here, and only here are offsets known.
+//! distances read (`view`) both parse the header here, and only here are offsets known.
 //!
 //! | offset | type | field |
 //! |---|---|---|
@@ -27,10 +27,11 @@
 //! size, so a scan never touches the runs. The sample counts and the quantum are written into every
 //! value so that a value of another build is refused rather than misread.
 
-use super::features::{FeatureParams, MAX_FRAMES};
-use super::skeleton::CODED_JOINT_COUNT;
-use super::trajectory::{QUANTUM, SAMPLE_WIDTH};
+use super::params::FeatureParams;
 use crate::error::{ErrorKind, MotionError, Result};
+use crate::limits::MAX_FRAMES;
+use crate::method::coding::skeleton::CODED_JOINT_COUNT;
+use crate::method::value::trajectory::{QUANTUM, SAMPLE_WIDTH};
 
 pub const FORMAT_VERSION: u16 = 2;
 /// Samples of each joint's cleaned code sequence the per-joint distance compares: the count every
@@ -182,11 +183,11 @@ pub fn joint_values(bytes: &[u8], at: usize) -> [f32; CODED_JOINT_COUNT] {
 /// frames; longer runs set the length bits to 7 and follow with `length - 8` in base-128 digits,
 /// lowest first, the high bit marking that another digit follows.
 pub fn encode_runs(codes: &[u8], out: &mut Vec<u8>) {
-    write_runs(&super::runs::runs(codes, 0), out);
+    write_runs(&crate::method::coding::runs::runs(codes, 0), out);
 }
 
 /// Writes runs as `encode_runs` does (their noise flags play no part).
-pub fn write_runs(runs: &[super::runs::Run], out: &mut Vec<u8>) {
+pub fn write_runs(runs: &[crate::method::coding::runs::Run], out: &mut Vec<u8>) {
     for run in runs {
         let len = run.frames;
         if len <= 7 {

@@ -1,9 +1,9 @@
 //! Documented variations of a clip, for growing a benchmark library from real clips while keeping
 //! their labels: a smooth time warp, a little positional noise, and optionally a left/right mirror.
 
-use super::body_frame::{body_scale, Positions};
-use super::skeleton::{mirror_joint, JOINT_COUNT, VALUES_PER_FRAME};
-use super::tree::rng::Rng;
+use crate::method::coding::body_frame::{body_scale, Positions};
+use crate::method::coding::skeleton::{mirror_joint, JOINT_COUNT, VALUES_PER_FRAME};
+use crate::rng::Rng;
 
 /// How strongly a variation warps time: output time `t` reads input time
 /// `t + WARP * a * sin(pi t)` (normalised time), `a` uniform in [-1, 1]; 0.1 moves the middle of a
@@ -53,8 +53,8 @@ pub fn variation(values: &[f32], seed: u64, mirror: bool) -> Vec<f32> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::method::features::MotionFeatures;
     use crate::method::test_poses::walk_clip;
+    use crate::method::value::features::MotionFeatures;
 
     #[test]
     fn a_variation_keeps_shape_and_stays_close() {

@@ -179,6 +179,23 @@ pub fn sample_runs<'a>(all: &'a [Run], picks: &'a [usize]) -> impl Iterator<Item
     })
 }
 
+/// Speed and noise fraction of one joint from its runs (noise flagged) over `frames` frames; its
+/// codes at frames `picks` (`sample_frames`) go to `samples`.
+pub fn joint_properties(
+    all: &[Run],
+    frames: usize,
+    fps: f32,
+    picks: &[usize],
+    samples: &mut Vec<u8>,
+) -> (f32, f32) {
+    let cleaned = cleaned_runs(all);
+    samples.extend(sample_runs(&cleaned, picks));
+    (
+        transformation_speed(&cleaned, frames, fps as f64) as f32,
+        noise_fraction_of_runs(all, frames) as f32,
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -8,8 +8,8 @@
 //! and the way the root travels stay visible, while where the actor stands, which way the actor
 //! faces and how tall the actor is still do not matter.
 
-use super::body_frame::{dot, norm, sub, BodyFrame, Positions};
-use super::skeleton::{CODED_JOINT_COUNT, JOINT_COUNT, ROOT};
+use crate::method::coding::body_frame::{dot, norm, sub, BodyFrame, Positions};
+use crate::method::coding::skeleton::{CODED_JOINT_COUNT, JOINT_COUNT, ROOT};
 
 /// Coordinates a trajectory sample holds: 16 joints and the root x (left, up, front).
 pub const SAMPLE_WIDTH: usize = (CODED_JOINT_COUNT + 1) * 3;
@@ -186,7 +186,7 @@ fn quantise(v: f32) -> i8 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::method::body_frame::{body_frames, body_scale};
+    use crate::method::coding::body_frame::{body_frames, body_scale};
     use crate::method::test_poses::*;
 
     fn clip_of(p: &Positions) -> BodyFrame {

@@ -1,7 +1,7 @@
 //! The body-local frame of every frame (docs/method.md, "Skeleton and body frame"): origin at the root, up = world up
 //! (Y), left = horizontal part of (lhip - rhip), front = left x up, and the clip's body scale.
 
-use super::skeleton::{
+use crate::method::coding::skeleton::{
     JOINT_COUNT, LANKLE, LHIP, LKNEE, LSHOULDER, RANKLE, RHIP, RKNEE, ROOT, RSHOULDER,
     VALUES_PER_FRAME,
 };

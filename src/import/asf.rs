@@ -1,4 +1,4 @@
-//! Acclaim ASF skeletons and AMC motion, as HDM05 and CMU write them.
+//! Acclaim ASF skeletons, as HDM05 and CMU write them (their AMC motion: `amc`).
 //!
 //! Conventions (the CMU / HDM05 ones): bone directions are given in world coordinates at rest;
 //! a bone's `axis` (angles in its order) gives its local frame `C`; the rotation of a frame is the
@@ -9,57 +9,46 @@
 
 use std::collections::{HashMap, HashSet};
 
-use super::joint_map::{parse_overrides, resolve, ASF_CANDIDATES};
-use super::rotation::{add, apply, fixed_axes, mul, transpose, Axis, Mat3, Vec3, IDENTITY};
-use super::{Clip, MAX_RIG_JOINTS};
+use super::rotation::{fixed_axes, transpose, Axis, Mat3, Vec3, IDENTITY};
 use crate::error::short;
 use crate::error::{ErrorKind, MotionError, Result};
-use crate::method::features::MAX_FRAMES;
-use crate::method::skeleton::JOINT_COUNT;
+use crate::limits::{MAX_RIG_JOINTS, MAX_SKELETON_BYTES};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
-enum Dof {
+pub(super) enum Dof {
     Rotation(Axis),
     Translation(Axis),
 }
 
 #[derive(Clone, Debug)]
-struct Bone {
-    name: String,
-    direction: Vec3,
-    length: f64,
+pub(super) struct Bone {
+    pub(super) name: String,
+    pub(super) direction: Vec3,
+    pub(super) length: f64,
     /// The bone's local frame `C` and its inverse.
-    frame: Mat3,
-    frame_inverse: Mat3,
-    dofs: Vec<Dof>,
-    parent: Option<usize>,
+    pub(super) frame: Mat3,
+    pub(super) frame_inverse: Mat3,
+    pub(super) dofs: Vec<Dof>,
+    pub(super) parent: Option<usize>,
 }
 
 /// A parsed ASF skeleton. Bone 0 is the root.
 #[derive(Clone, Debug)]
 pub struct Asf {
-    bones: Vec<Bone>,
+    pub(super) bones: Vec<Bone>,
     /// Bones in an order where every parent comes before its children.
-    order: Vec<usize>,
+    pub(super) order: Vec<usize>,
     /// Metres per file length unit.
-    metres_per_unit: f64,
-    degrees: bool,
+    pub(super) metres_per_unit: f64,
+    pub(super) degrees: bool,
 }
-
-/// The largest ASF skeleton read, in bytes: real ones take a few kilobytes, and the parser keeps
-/// its tokens in memory.
-pub const MAX_SKELETON_BYTES: usize = 8 << 20;
 
 fn asf_err(line: usize, why: impl std::fmt::Display) -> MotionError {
     MotionError::text(format!("ASF {}: {why}", super::at_line(line)))
 }
 
-fn amc_err(line: usize, why: impl std::fmt::Display) -> MotionError {
-    MotionError::text(format!("AMC {}: {why}", super::at_line(line)))
-}
-
 fn asf_number(tok: &str, line: usize, what: &str) -> Result<f64> {
-    super::finite_number(tok, line, what, asf_err)
+    super::numbers::finite_number(tok, line, what, asf_err)
 }
 
 fn axis_of(c: char) -> Option<Axis> {
@@ -389,237 +378,7 @@ impl Asf {
 
 impl Asf {
     /// The bones forward kinematics must visit to place the `chosen` ones.
-    fn needed(&self, chosen: &[usize]) -> Vec<bool> {
+    pub(super) fn needed(&self, chosen: &[usize]) -> Vec<bool> {
         super::with_ancestors(self.bones.len(), chosen, |b| self.bones[b].parent)
     }
-}
-
-/// Forward kinematics of one AMC frame, with buffers kept from frame to frame.
-struct Pose<'a> {
-    asf: &'a Asf,
-    /// Bones to visit, parents first: the needed ones in `asf.order`.
-    visit: Vec<usize>,
-    /// Where each bone's dof values start in a frame's row.
-    first_value: Vec<usize>,
-    rotation: Vec<Mat3>,
-    end: Vec<Vec3>,
-    start: Vec<Vec3>,
-}
-
-impl<'a> Pose<'a> {
-    fn new(asf: &'a Asf, needed: &[bool]) -> Self {
-        let n = asf.bones.len();
-        let mut first_value = Vec::with_capacity(n);
-        let mut total = 0;
-        for bone in &asf.bones {
-            first_value.push(total);
-            total += bone.dofs.len();
-        }
-        Pose {
-            asf,
-            visit: asf.order.iter().copied().filter(|&b| needed[b]).collect(),
-            first_value,
-            rotation: vec![IDENTITY; n],
-            end: vec![[0.0; 3]; n],
-            start: vec![[0.0; 3]; n],
-        }
-    }
-
-    fn values(&self) -> usize {
-        self.asf.bones.iter().map(|b| b.dofs.len()).sum()
-    }
-
-    /// Places the needed bones' starts (file units) for one frame's row of dof values.
-    fn place(&mut self, row: &[f64]) {
-        let asf = self.asf;
-        let to_deg = |v: f64| if asf.degrees { v } else { v.to_degrees() };
-        let mut turns = Vec::with_capacity(6);
-        for &b in &self.visit {
-            let bone = &asf.bones[b];
-            turns.clear();
-            let mut translation = [0.0; 3];
-            for (k, dof) in bone.dofs.iter().enumerate() {
-                let v = row[self.first_value[b] + k];
-                match *dof {
-                    Dof::Rotation(a) => turns.push((a, to_deg(v))),
-                    Dof::Translation(a) => translation[a as usize] = v,
-                }
-            }
-            let local = mul(&mul(&bone.frame, &fixed_axes(&turns)), &bone.frame_inverse);
-            match bone.parent {
-                None => {
-                    self.rotation[b] = local;
-                    self.start[b] = translation;
-                    self.end[b] = translation;
-                }
-                Some(p) => {
-                    self.rotation[b] = mul(&self.rotation[p], &local);
-                    self.start[b] = self.end[p];
-                    let d = bone.direction;
-                    let r = apply(
-                        &self.rotation[b],
-                        [d[0] * bone.length, d[1] * bone.length, d[2] * bone.length],
-                    );
-                    self.end[b] = add(self.start[b], r);
-                }
-            }
-        }
-    }
-}
-
-/// Reads AMC frames and places the chosen bones' starts, in metres, frame by frame: memory grows
-/// with the clip (51 values a frame), not with the skeleton's size times the frames.
-fn read_amc(asf: &Asf, chosen: &[usize; JOINT_COUNT], text: &str) -> Result<Vec<f32>> {
-    let index: HashMap<&str, usize> = asf
-        .bones
-        .iter()
-        .enumerate()
-        .map(|(i, b)| (b.name.as_str(), i))
-        .collect();
-    let required: Vec<usize> = asf
-        .order
-        .iter()
-        .copied()
-        .filter(|&b| !asf.bones[b].dofs.is_empty())
-        .collect();
-    let mut pose = Pose::new(asf, &asf.needed(chosen));
-    // follows[b]: the bone that came after bone b on the last line that followed one (index
-    // `bones.len()` stands for a frame number line).
-    let mut follows = vec![usize::MAX; asf.bones.len() + 1];
-    let mut previous = asf.bones.len();
-    let mut row = vec![0.0f64; pose.values()];
-    // The frame (counted from 1) in which each bone last appeared.
-    let mut seen_in = vec![0usize; asf.bones.len()];
-    let mut frames = 0usize;
-    let mut current: Option<(usize, usize)> = None; // the frame's number in the file, its line
-    let mut positions = Vec::new();
-    let mut close =
-        |pose: &mut Pose<'_>, row: &[f64], seen_in: &[usize], frames: usize, at: (usize, usize)| {
-            if let Some(&b) = required.iter().find(|&&b| seen_in[b] != frames) {
-                return Err(amc_err(
-                    at.1,
-                    format!(
-                        "frame {} lacks bone \"{}\"",
-                        at.0,
-                        short(&asf.bones[b].name)
-                    ),
-                ));
-            }
-            pose.place(row);
-            for &b in chosen.iter() {
-                positions.extend(
-                    pose.start[b]
-                        .iter()
-                        .map(|&v| (v * asf.metres_per_unit) as f32),
-                );
-            }
-            Ok(())
-        };
-    let mut last_line = 1;
-    for (i, raw) in super::short_lines(text).enumerate() {
-        crate::interrupt::check();
-        let line = i + 1;
-        last_line = line;
-        let raw = raw.trim();
-        if raw.is_empty() || raw.starts_with('#') || raw.starts_with(':') {
-            continue;
-        }
-        // The first token names a bone or is a frame number; the values follow it.
-        let (head, values) = raw
-            .split_once(|c: char| c.is_ascii_whitespace())
-            .unwrap_or((raw, ""));
-        let alone = values.bytes().all(|b| b.is_ascii_whitespace());
-        if alone && head.bytes().all(|b| b.is_ascii_digit()) {
-            if let Some(at) = current {
-                close(&mut pose, &row, &seen_in, frames, at)?;
-            }
-            if frames >= MAX_FRAMES {
-                return Err(MotionError::new(
-                    ErrorKind::TooLarge,
-                    format!(
-                        "AMC {}: more than {MAX_FRAMES} frames",
-                        super::at_line(line)
-                    ),
-                ));
-            }
-            frames += 1;
-            current = Some((head.parse().unwrap_or(0), line));
-            previous = asf.bones.len();
-            continue;
-        }
-        if current.is_none() {
-            return Err(amc_err(
-                line,
-                format!("\"{}\" comes before the first frame number", short(head)),
-            ));
-        }
-        // Files list a frame's bones in the same order every frame: the bone that followed the
-        // previous one last time is nearly always the one here, and one comparison finds it.
-        let guess = follows[previous];
-        let bone = if guess < asf.bones.len() && asf.bones[guess].name == head {
-            guess
-        } else {
-            *index.get(head).ok_or_else(|| {
-                amc_err(
-                    line,
-                    format!("bone \"{}\" is not in the ASF skeleton", short(head)),
-                )
-            })?
-        };
-        follows[previous] = bone;
-        previous = bone;
-        if seen_in[bone] == frames {
-            return Err(amc_err(
-                line,
-                format!("bone \"{}\" appears twice in one frame", short(head)),
-            ));
-        }
-        let expected = asf.bones[bone].dofs.len();
-        let first = pose.first_value[bone];
-        let got = super::line_values(
-            values,
-            &mut row[first..first + expected],
-            line,
-            "value",
-            amc_err,
-        )?;
-        if got != expected {
-            return Err(amc_err(
-                line,
-                format!(
-                    "bone \"{}\" has {got} values, its dof has {expected}",
-                    short(head)
-                ),
-            ));
-        }
-        seen_in[bone] = frames;
-    }
-    // A last frame cut off mid-way is caught by `close`: it lacks a bone.
-    match current {
-        Some(at) => close(&mut pose, &row, &seen_in, frames, at)?,
-        None => return Err(amc_err(last_line, "no frames")),
-    }
-    Ok(positions)
-}
-
-/// Imports an ASF skeleton and AMC motion: world positions of the 17 canonical joints, in metres.
-/// AMC files do not record their frame rate: `fps` gives it (HDM05 and CMU record at 120).
-pub fn import(
-    asf_text: &str,
-    amc_text: &str,
-    fps: f32,
-    joint_map: Option<&serde_json::Value>,
-) -> Result<Clip> {
-    crate::method::features::check_fps(fps)?;
-    super::check_file_size("AMC", amc_text)?;
-    let overrides = parse_overrides(joint_map)?;
-    let asf = Asf::parse(asf_text)?;
-    let chosen = resolve(
-        &asf.bone_names(),
-        &ASF_CANDIDATES,
-        &overrides,
-        "ASF skeleton",
-    )?;
-    let positions = read_amc(&asf, &chosen, amc_text)?;
-    Ok(Clip { fps, positions })
 }

@@ -4,12 +4,12 @@
 
 use std::borrow::Cow;
 
-use super::features::MotionFeatures;
-use super::format::{
+use crate::error::{ErrorKind, Result};
+use crate::method::coding::skeleton::CODED_JOINT_COUNT;
+use crate::method::value::features::MotionFeatures;
+use crate::method::value::format::{
     joint_values, Header, CODE_SAMPLES, CODE_SAMPLES_AT, RUNS_AT, SPEED_AT, TRAJECTORY_AT,
 };
-use super::skeleton::CODED_JOINT_COUNT;
-use crate::error::{ErrorKind, Result};
 
 #[derive(Clone, Debug)]
 pub struct FeaturesView<'a> {

@@ -2,8 +2,8 @@
 //! H, Fa and the speed relation V), combined into one space code a joint and frame:
 //! `16*Fr + 8*L + 4*H + 2*Fa + V`.
 
-use super::body_frame::{dot, midpoint, norm, sub, BodyFrame, Positions, Vec3};
-use super::skeleton::{
+use crate::method::coding::body_frame::{dot, midpoint, norm, sub, BodyFrame, Positions, Vec3};
+use crate::method::coding::skeleton::{
     coded_slot, Reference, CODED_JOINT_COUNT, JOINT_COUNT, JOINT_RULES, LANKLE, RANKLE,
 };
 
@@ -112,21 +112,4 @@ pub fn space_codes(
         }
     }
     codes
-}
-
-/// Names of the bits set in a code, for people: e.g. `front,left,far`.
-pub fn describe_code(code: u8) -> String {
-    let names = [
-        (BIT_FRONT, "front"),
-        (BIT_LEFT, "left"),
-        (BIT_HIGH, "high"),
-        (BIT_FAR, "far"),
-        (BIT_FAST, "fast"),
-    ];
-    let set: Vec<&str> = names
-        .iter()
-        .filter(|(bit, _)| code & bit != 0)
-        .map(|(_, name)| *name)
-        .collect();
-    set.join(",")
 }

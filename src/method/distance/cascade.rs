@@ -12,11 +12,12 @@
 //! by the precise trajectory distance (the codes alone rank far worse than DTW on positions),
 //! the rejected by how sure the tree is and how far their joints are.
 
-use super::features_view::FeaturesView;
-use super::joint_distance::{joint_distance, trajectory_distance};
-use super::trajectory::QUANTUM;
-use super::tree::Model;
 use crate::error::Result;
+use crate::method::distance::joint::joint_distance;
+use crate::method::distance::trajectory::trajectory_distance;
+use crate::method::tree::Model;
+use crate::method::value::trajectory::QUANTUM;
+use crate::method::value::view::FeaturesView;
 
 /// Weight of the path's mean joint distance in the re-ranking distance of an accepted pair: 0, as
 /// more traded Bandai-2 for HDM05 and loosened the index's bound (bench/results/tuning.md).

@@ -14,13 +14,14 @@
 
 use serde_json::{json, Map, Value};
 
-use super::features::{FeatureParams, MotionFeatures};
-use super::format::{FORMAT_VERSION, TRAJECTORY_SAMPLES};
-use super::runs::runs;
-use super::skeleton::{CODED_JOINT_COUNT, JOINT_NAMES};
-use super::trajectory::{QUANTUM, SAMPLE_WIDTH};
 use crate::error::short;
 use crate::error::{ErrorKind, MotionError, Result};
+use crate::method::coding::runs::runs;
+use crate::method::coding::skeleton::{CODED_JOINT_COUNT, JOINT_NAMES};
+use crate::method::value::features::MotionFeatures;
+use crate::method::value::format::{FORMAT_VERSION, TRAJECTORY_SAMPLES};
+use crate::method::value::params::FeatureParams;
+use crate::method::value::trajectory::{QUANTUM, SAMPLE_WIDTH};
 
 fn runs_text(codes: &[u8]) -> String {
     runs(codes, 0)
@@ -127,7 +128,7 @@ fn parse_runs(text: &str, name: &str) -> Result<Vec<u8>> {
         let frames: usize = frames
             .parse()
             .ok()
-            .filter(|&f: &usize| f > 0 && f <= super::features::MAX_FRAMES)
+            .filter(|&f: &usize| f > 0 && f <= crate::limits::MAX_FRAMES)
             .ok_or_else(|| {
                 bad(format!(
                     "run length \"{}\" of {} is not a frame count",
@@ -135,7 +136,7 @@ fn parse_runs(text: &str, name: &str) -> Result<Vec<u8>> {
                     short(name)
                 ))
             })?;
-        if codes.len() + frames > super::features::MAX_FRAMES {
+        if codes.len() + frames > crate::limits::MAX_FRAMES {
             return Err(bad(format!(
                 "runs of {} exceed the frame limit",
                 short(name)
@@ -174,12 +175,12 @@ pub fn from_text(text: &str) -> Result<MotionFeatures> {
         )));
     }
     let frames = u32_field(obj, "frames")?;
-    if frames as usize > super::features::MAX_FRAMES {
+    if frames as usize > crate::limits::MAX_FRAMES {
         return Err(MotionError::new(
             crate::error::ErrorKind::TooLarge,
             format!(
                 "a value may have at most {} frames, this one says {frames}",
-                super::features::MAX_FRAMES
+                crate::limits::MAX_FRAMES
             ),
         ));
     }
@@ -276,7 +277,7 @@ pub fn from_text(text: &str) -> Result<MotionFeatures> {
         )));
     }
     // Fill the derived fields where the text left them out, then validate everything.
-    if value.frames as usize >= super::features::MIN_FRAMES
+    if value.frames as usize >= crate::limits::MIN_FRAMES
         && value.fps.is_finite()
         && value.fps > 0.0
     {

@@ -88,7 +88,7 @@ pub fn mirror_joint(joint: usize) -> usize {
 /// and unknown names are errors.
 pub fn coded_joint(name: &str) -> crate::error::Result<usize> {
     match joint_index(name) {
-        None => Err(crate::error::unknown_joint(name)),
+        None => Err(unknown_joint(name)),
         Some(ROOT) => Err(crate::error::MotionError::invalid(
             "joint \"root\" has no space codes: its relations would be measured against itself",
         )),
@@ -185,6 +185,12 @@ pub const JOINT_RULES: [JointRules; JOINT_COUNT] = [
     rules(LSHOULDER, far_from(LSHOULDER, 0.50), 0.85),
     rules(RSHOULDER, far_from(RSHOULDER, 0.50), 0.85),
 ];
+
+/// The error for a joint name that is not one of the 17 canonical joints.
+pub fn unknown_joint(name: &str) -> crate::error::MotionError {
+    crate::error::MotionError::invalid(format!("unknown joint \"{}\"", crate::error::short(name)))
+        .with_hint(format!("The joints are: {}.", JOINT_NAMES.join(", ")))
+}
 
 #[cfg(test)]
 mod tests {

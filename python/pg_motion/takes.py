@@ -1,0 +1,49 @@
+"""Long takes made from clips, as a recording session would hold them one after another (for
+trying motion_search on a library of clips, and for the project's tests and benchmarks)."""
+
+import numpy as np
+
+# Frames of eased interpolation between two joined clips (1/3 s at 30 fps): no joint jumps.
+TRANSITION = 10
+
+
+def yaw(v):
+    return np.arctan2(v[0], v[2])
+
+
+def turned(joints, angle, pivot):
+    """Turns every frame about the vertical through `pivot` by `angle` (radians)."""
+    c, s = np.cos(angle), np.sin(angle)
+    out = joints - pivot
+    x, z = out[..., 0].copy(), out[..., 2].copy()
+    out[..., 0] = c * x + s * z
+    out[..., 2] = -s * x + c * z
+    return out + pivot
+
+
+def join_clips(clips, names, transition=TRANSITION):
+    """One take from clips (numpy arrays, frames x 17 x 3, `names` the joint names of
+    motion_joint_names()): each clip turned about the vertical and moved on the floor so that it
+    starts where and facing as the previous one ends, with `transition` frames of eased
+    interpolation between them. Returns the take's joints (float32) and where each clip lies in
+    it, (start, end) frame ranges."""
+    root, lhip, rhip = names.index("root"), names.index("lhip"), names.index("rhip")
+    parts, spans, at = [], [], 0
+    for k, clip in enumerate(clips):
+        clip = clip.astype(np.float64)
+        if parts:
+            last = parts[-1][-1]
+            left_prev = last[lhip] - last[rhip]
+            left_next = clip[0, lhip] - clip[0, rhip]
+            pivot = clip[0, root] * np.array([1, 0, 1])
+            clip = turned(clip, yaw(left_next) - yaw(left_prev), pivot)
+            clip = clip + (last[root] - clip[0, root]) * np.array([1, 0, 1])
+            ease = (np.arange(1, transition + 1) / (transition + 1))[:, None, None]
+            ease = ease * ease * (3 - 2 * ease)
+            bridge = (1 - ease) * last[None] + ease * clip[0][None]
+            parts.append(bridge)
+            at += transition
+        parts.append(clip)
+        spans.append((at, at + len(clip)))
+        at += len(clip)
+    return np.concatenate(parts).astype(np.float32), spans

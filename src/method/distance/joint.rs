@@ -1,0 +1,258 @@
+//! Comparing one joint of two motions (docs/method.md, "Per-joint distance").
+//!
+//! `d_j` in [0, 1] blends two parts, half each:
+//! - the paper's: `ALPHA * DTW(codes) + (1 - ALPHA) * |v_a - v_b| / max(v_a, v_b)`, DTW over the
+//!   joint's cleaned codes resampled over normalised time, local cost = Hamming distance between
+//!   codes / 5 bits, Sakoe-Chiba band of 15%, normalised by the sample count (the diagonal path
+//!   costs at most that, so the value stays in [0, 1], and the LB_Keogh-style bound below, where
+//!   every sample of one side is matched at least once, is then exact); `v` is the joint's space
+//!   transformation speed;
+//! - the joint's own body-normalised trajectory: banded DTW `T_j` (body scales), as
+//!   `T_j / (T_j + TRAJECTORY_HALF)`.
+//!
+//! The measurements behind the constants are in bench/results/tuning.md.
+
+use super::dtw::{banded_dtw, banded_dtw_pair};
+use crate::method::coding::relations::CODE_BITS;
+use crate::method::coding::skeleton::CODED_JOINT_COUNT;
+use crate::method::value::trajectory::{QUANTUM, SAMPLE_WIDTH};
+use crate::method::value::view::FeaturesView;
+
+/// Weight of the code DTW against the speed term: 0.9 ranked better than 0.8 (bench/results/tuning.md).
+pub const ALPHA: f64 = 0.9;
+/// Sakoe-Chiba band as a share of the sequence length: wider bands than 15% hurt (bench/results/tuning.md).
+pub const BAND_FRACTION: f64 = 0.15;
+/// Weight of the joint's own trajectory in `d_j`: half lifted HDM05 from 0.81-0.85 to 0.92-0.93
+/// (bench/results/tuning.md); 0 would be the paper's codes alone.
+pub const TRAJECTORY_WEIGHT: f64 = 0.5;
+/// The joint trajectory distance (body scales) that maps to 0.5 in `d_j`'s trajectory part.
+pub const TRAJECTORY_HALF: f64 = 0.3;
+
+/// The band half-width for sequences of `n` samples.
+#[inline]
+pub fn band(n: usize) -> usize {
+    (BAND_FRACTION * n as f64).ceil() as usize
+}
+
+/// Bits set in each 5-bit value: a table, since x86-64's baseline has no popcount instruction
+/// and two codes XOR into 0..31.
+const POPCOUNT: [u32; 32] = {
+    let mut t = [0u32; 32];
+    let mut i = 0;
+    while i < 32 {
+        t[i] = (i as u32).count_ones();
+        i += 1;
+    }
+    t
+};
+
+/// Hamming distance between two space codes.
+#[inline(always)]
+pub fn hamming(a: u8, b: u8) -> u32 {
+    POPCOUNT[((a ^ b) & 31) as usize]
+}
+
+/// Minimal summed Hamming cost of a warping path between two code sequences of equal length
+/// within the band. Stops early, returning `u32::MAX`, once every cell of a row exceeds `cutoff`.
+pub fn code_dtw(a: &[u8], b: &[u8], w: usize, cutoff: u32) -> u32 {
+    debug_assert_eq!(a.len(), b.len());
+    banded_dtw(a.len(), w, 0, cutoff, |i, j| hamming(a[i], b[j]))
+}
+
+/// A lower bound of `code_dtw(a, b)`: for each sample of `a`, the Hamming cost to the nearest
+/// code any sample of `b` in its band could be, from the OR / AND envelopes of `b` (bits set in
+/// `a` but in no code of the window, plus bits clear in `a` but set in every code of it).
+pub fn code_lower_bound(a: &[u8], b: &[u8], w: usize) -> u32 {
+    let n = a.len();
+    let mut total = 0;
+    for i in 0..n {
+        let lo = i.saturating_sub(w);
+        let hi = (i + w).min(n - 1);
+        let (mut any, mut all) = (0u8, 0x1fu8);
+        for &c in &b[lo..=hi] {
+            any |= c;
+            all &= c;
+        }
+        total += POPCOUNT[(((a[i] & !any) | (!a[i] & all)) & 0x1f) as usize];
+    }
+    total
+}
+
+#[inline]
+fn speed_term(va: f32, vb: f32) -> f64 {
+    let hi = va.max(vb) as f64;
+    if hi <= 0.0 {
+        0.0
+    } else {
+        (va as f64 - vb as f64).abs() / hi
+    }
+}
+
+#[inline]
+fn normalise(sum: u32, samples: usize) -> f64 {
+    sum as f64 / (CODE_BITS as usize * samples) as f64
+}
+
+#[inline]
+fn trajectory_part(t: f64) -> f64 {
+    t / (t + TRAJECTORY_HALF)
+}
+
+/// The paper's part of `d_j`: codes and speed.
+#[inline]
+fn code_part(a: &FeaturesView, b: &FeaturesView, slot: usize, dtw: u32) -> f64 {
+    ALPHA * normalise(dtw, a.codes(slot).len())
+        + (1.0 - ALPHA) * speed_term(a.speed[slot], b.speed[slot])
+}
+
+/// `d_j(a, b)` for a coded joint slot, in [0, 1]: half the codes' part (docs/method.md,
+/// "Per-joint distance"), half the joint's own trajectory.
+pub fn joint_distance(a: &FeaturesView, b: &FeaturesView, slot: usize) -> f64 {
+    let (ca, cb) = (a.codes(slot), b.codes(slot));
+    let n = ca.len();
+    debug_assert_eq!(a.trajectory().len(), n * SAMPLE_WIDTH);
+    // Both DTWs (codes, and the joint's trajectory at the same sample count) in one pass, each
+    // side's samples gathered once so the band's cells read two small arrays (a third faster).
+    let gather = |t: &[i8], codes: &[u8]| {
+        let mut out = [[0i16; 4]; 64];
+        for (i, row) in out.iter_mut().enumerate().take(n) {
+            let o = i * SAMPLE_WIDTH + 3 * slot;
+            *row = [
+                t[o] as i16,
+                t[o + 1] as i16,
+                t[o + 2] as i16,
+                codes[i] as i16,
+            ];
+        }
+        out
+    };
+    let (pa, pb) = (gather(a.trajectory(), ca), gather(b.trajectory(), cb));
+    let (codes_sum, track_sum) = banded_dtw_pair(n, band(n), |i, j| {
+        let (x, y) = (&pa[i], &pb[j]);
+        let d = |k: usize| (x[k] - y[k]) as i32;
+        let (dx, dy, dz) = (d(0), d(1), d(2));
+        (
+            hamming(x[3] as u8, y[3] as u8),
+            (dx * dx + dy * dy + dz * dz) as u32,
+        )
+    });
+    let t = (track_sum as f64 / n as f64).sqrt() * QUANTUM as f64;
+    (1.0 - TRAJECTORY_WEIGHT) * code_part(a, b, slot, codes_sum)
+        + TRAJECTORY_WEIGHT * trajectory_part(t)
+}
+
+/// An exact lower bound of `joint_distance(a, b, slot)`: the code envelope bound in place of the
+/// code DTW, the exact speed term, and no credit for the trajectory part.
+pub fn joint_lower_bound(a: &FeaturesView, b: &FeaturesView, slot: usize) -> f64 {
+    let (ca, cb) = (a.codes(slot), b.codes(slot));
+    let w = band(ca.len());
+    let lb = code_lower_bound(ca, cb, w).max(code_lower_bound(cb, ca, w));
+    (1.0 - TRAJECTORY_WEIGHT) * code_part(a, b, slot, lb)
+}
+
+/// All 16 joint distances.
+pub fn all_joint_distances(a: &FeaturesView, b: &FeaturesView) -> [f64; CODED_JOINT_COUNT] {
+    let mut d = [0.0; CODED_JOINT_COUNT];
+    for (slot, v) in d.iter_mut().enumerate() {
+        *v = joint_distance(a, b, slot);
+    }
+    d
+}
+
+/// Banded DTW over one joint's 3-D trajectory: root mean squared distance along the best path,
+/// in body scales.
+pub fn joint_trajectory_distance(a: &[i8], b: &[i8], slot: usize, quantum: f32) -> f64 {
+    let n = a.len() / SAMPLE_WIDTH;
+    let at = |t: &[i8], i: usize| {
+        let o = i * SAMPLE_WIDTH + 3 * slot;
+        (t[o] as i32, t[o + 1] as i32, t[o + 2] as i32)
+    };
+    let sum = banded_dtw(n, band(n), 0, u32::MAX, |i, j| {
+        let (x, y) = (at(a, i), at(b, j));
+        ((x.0 - y.0).pow(2) + (x.1 - y.1).pow(2) + (x.2 - y.2).pow(2)) as u32
+    });
+    (sum as f64 / n as f64).sqrt() * quantum as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Plain full DTW, for checking the banded one.
+    fn reference_dtw(a: &[u8], b: &[u8], w: usize) -> u32 {
+        let n = a.len();
+        let mut d = vec![vec![u32::MAX / 2; n]; n];
+        for i in 0..n {
+            for j in 0..n {
+                if i.abs_diff(j) > w {
+                    continue;
+                }
+                let c = (a[i] ^ b[j]).count_ones();
+                let best = if i == 0 && j == 0 {
+                    0
+                } else {
+                    let mut m = u32::MAX / 2;
+                    if i > 0 {
+                        m = m.min(d[i - 1][j]);
+                    }
+                    if j > 0 {
+                        m = m.min(d[i][j - 1]);
+                    }
+                    if i > 0 && j > 0 {
+                        m = m.min(d[i - 1][j - 1]);
+                    }
+                    m
+                };
+                d[i][j] = best + c;
+            }
+        }
+        d[n - 1][n - 1]
+    }
+
+    fn codes(seed: u64) -> Vec<u8> {
+        let mut j = crate::method::test_poses::Jitter::new(seed);
+        let mut v = Vec::new();
+        let mut c = 0u8;
+        for _ in 0..32 {
+            if j.next() > 0.6 {
+                c = ((j.next() + 1.0) * 15.9) as u8 & 31;
+            }
+            v.push(c);
+        }
+        v
+    }
+
+    #[test]
+    fn banded_dtw_matches_a_reference_and_its_lower_bound_holds() {
+        for seed in 0..200 {
+            let (a, b) = (codes(seed), codes(seed + 1000));
+            let w = band(32);
+            let d = code_dtw(&a, &b, w, u32::MAX);
+            assert_eq!(d, reference_dtw(&a, &b, w), "seed {seed}");
+            assert_eq!(d, code_dtw(&b, &a, w, u32::MAX), "symmetric");
+            assert!(code_lower_bound(&a, &b, w) <= d);
+            assert!(code_lower_bound(&b, &a, w) <= d);
+            assert!(d <= 5 * 32);
+            // Early abandoning only ever gives up above the cutoff.
+            let abandoned = code_dtw(&a, &b, w, d.saturating_sub(1));
+            assert!(abandoned == u32::MAX || abandoned == d);
+            assert_eq!(code_dtw(&a, &b, w, d), d);
+        }
+    }
+
+    #[test]
+    fn identical_sequences_are_at_distance_zero() {
+        let a = codes(3);
+        assert_eq!(code_dtw(&a, &a, band(32), u32::MAX), 0);
+    }
+
+    #[test]
+    fn a_time_shift_costs_little_under_warping() {
+        let a: Vec<u8> = (0..32).map(|i| if i < 16 { 0 } else { 31 }).collect();
+        let b: Vec<u8> = (0..32).map(|i| if i < 19 { 0 } else { 31 }).collect();
+        let c: Vec<u8> = (0..32).map(|i| if i < 16 { 31 } else { 0 }).collect();
+        let w = band(32);
+        assert_eq!(code_dtw(&a, &b, w, u32::MAX), 0);
+        assert!(code_dtw(&a, &c, w, u32::MAX) > 50);
+    }
+}

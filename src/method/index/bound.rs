@@ -1,0 +1,62 @@
+//! The bound an index entry gives: a lower bound of `<~>` for every value below it, under any
+//! model (see the room's notes in `mod.rs`).
+
+use super::keys::{as_i8, Header, HEADER, LEAF, PAIRS, STRIDE};
+use crate::method::distance::trajectory::{
+    box_distance_widened, trajectory_distance_widened, widen, widen_sample, WideSample, LANES,
+};
+use crate::method::value::format::TRAJECTORY_SAMPLES;
+use crate::method::value::trajectory::{QUANTUM, SAMPLE_WIDTH};
+use crate::method::value::view::FeaturesView;
+
+/// A query made ready for bounding many keys: its trajectory widened once (an index scan bounds
+/// thousands of entries with the same query).
+#[derive(Clone, Debug)]
+pub struct PreparedQuery {
+    samples: Vec<WideSample>,
+}
+
+impl PreparedQuery {
+    pub fn new(query: &FeaturesView) -> Self {
+        PreparedQuery {
+            samples: widen(query.trajectory()),
+        }
+    }
+
+    /// A lower bound of the (penalised, banded) trajectory DTW between the query and any value
+    /// below the key, in body scales: that DTW itself for a leaf key, 0 where nothing can be
+    /// bounded (a damaged key, or one of another layout).
+    pub fn trajectory_lower_bound(&self, key: &[u8]) -> f64 {
+        let n = self.samples.len();
+        let Some(h) = Header::read(key).filter(|h| h.samples == n) else {
+            return 0.0;
+        };
+        let body = as_i8(&key[HEADER..]);
+        if h.kind == LEAF {
+            return trajectory_distance_widened(&self.samples, body, QUANTUM);
+        }
+        // Sample j reads row j / stride.
+        let stride = if h.kind == PAIRS { STRIDE } else { 1 };
+        let mut min = [[0i16; LANES]; TRAJECTORY_SAMPLES];
+        let mut max = [[0i16; LANES]; TRAJECTORY_SAMPLES];
+        let (lows, highs) = body.split_at(n / stride * SAMPLE_WIDTH);
+        for (row, (lo, hi)) in lows
+            .chunks_exact(SAMPLE_WIDTH)
+            .zip(highs.chunks_exact(SAMPLE_WIDTH))
+            .enumerate()
+        {
+            let (lo, hi) = (widen_sample(lo), widen_sample(hi));
+            for j in row * stride..(row + 1) * stride {
+                min[j] = lo;
+                max[j] = hi;
+            }
+        }
+        box_distance_widened(&self.samples, &min[..n], &max[..n], QUANTUM)
+    }
+
+    /// A lower bound of `query <~> v` for every value `v` below the key, under any model: the
+    /// cascade's own bound of its score, of this key's trajectory bound.
+    pub fn score_lower_bound(&self, key: &[u8]) -> f64 {
+        crate::method::distance::cascade::score_lower_bound(self.trajectory_lower_bound(key))
+    }
+}

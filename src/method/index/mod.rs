@@ -1,0 +1,34 @@
+//! The keys of the GiST index over `motion_features`, and the lower bound of `<~>` each gives.
+//!
+//! A leaf entry keeps its value's own trajectory, so its bound is the exact trajectory DTW `T`
+//! the score would pay. An inner entry keeps a box around the trajectories below it, per
+//! trajectory sample and coordinate (min and max), and its bound is the same DTW with each cell's
+//! cost the least any value in the box could pay (`distance::trajectory::box_distance_widened`).
+//!
+//! A wide box, as the boxes high in the tree are, is kept at half the time resolution: one row of
+//! minima and maxima for each pair of consecutive samples (sample `j` of every value below lies
+//! in row `j / STRIDE`, so the bound still holds). That halves its size where merging the pairs
+//! widens the box by little (`COARSE_SLACK`), so an upper page holds twice the entries: the tree
+//! is shallower, an insert touches fewer pages and keys, and a scan descends through fewer boxes,
+//! while the boxes near the leaves, which decide which rows a scan reads, stay sharp.
+//!
+//! Keys depend on no model, so a retrain never invalidates an index. Their bound holds under
+//! every tree: a pair the tree accepts scores `T / (1 + T)`, a pair it rejects scores at least 1
+//! (see `cascade`), so `min(f(LB_T), 1)` is a lower bound of the score for every value below an
+//! entry, where `LB_T <= T` is the key's trajectory bound.
+//!
+//! Layout (little-endian): u16 key version (3), u16 samples S, u16 coordinates W, u16 kind; a
+//! leaf key (kind 0) then holds S x W trajectory bytes (i8), a box (kind 1) S x W minima and
+//! S x W maxima, a box of sample pairs (kind 2) S/STRIDE x W minima and maxima. A key with S = 0
+//! covers everything. Keys are stored uncompressed (the key type's storage is `plain`): a key
+//! decompressed at every visit would cost more than its bound saves.
+
+mod bound;
+mod keys;
+mod split;
+#[cfg(test)]
+mod tests;
+
+pub use bound::PreparedQuery;
+pub use keys::{growth_of, leaf_key, union_of, IndexKey, COARSE_SLACK, KEY_VERSION, STRIDE};
+pub use split::pick_split;

@@ -1,0 +1,198 @@
+//! The keys, their bound and the split, against their definitions.
+
+use super::keys::{header, BOX};
+use super::*;
+use crate::method::distance::trajectory::trajectory_distance;
+use crate::method::test_poses::walk_clip;
+use crate::method::value::features::MotionFeatures;
+use crate::method::value::trajectory::{QUANTUM, SAMPLE_WIDTH};
+use crate::method::value::view::FeaturesView;
+
+fn view(seed: u64, frames: usize) -> FeaturesView<'static> {
+    FeaturesView::owned(
+        MotionFeatures::compute(&walk_clip(frames, 30.0, seed), 30.0, Default::default()).unwrap(),
+    )
+}
+
+#[test]
+fn the_bound_never_exceeds_the_trajectory_distance() {
+    let values: Vec<_> = (0..12).map(|s| view(s, 40 + 5 * s as usize)).collect();
+    let keys: Vec<IndexKey> = values.iter().map(IndexKey::of).collect();
+    let all = keys
+        .iter()
+        .skip(1)
+        .fold(keys[0].clone(), |acc, k| acc.union(k));
+    for q in &values {
+        for (v, k) in values.iter().zip(&keys) {
+            let t = trajectory_distance(q.trajectory(), v.trajectory(), QUANTUM);
+            let prepared = PreparedQuery::new(q);
+            assert!(prepared.trajectory_lower_bound(&k.encode()) <= t + 1e-9);
+            assert!(prepared.trajectory_lower_bound(&all.encode()) <= t + 1e-9);
+            // A leaf's bound is the distance itself, to the last bit.
+            assert_eq!(prepared.trajectory_lower_bound(&leaf_key(v)), t);
+        }
+        // A value's own key bounds its distance to itself by 0.
+        assert_eq!(
+            PreparedQuery::new(q).trajectory_lower_bound(&IndexKey::of(q).encode()),
+            0.0
+        );
+    }
+    // And the bound is worth having: it separates walks of different lengths and seeds.
+    let positive = values
+        .iter()
+        .flat_map(|q| {
+            let prepared = PreparedQuery::new(q);
+            keys.iter()
+                .map(move |k| prepared.trajectory_lower_bound(&k.encode()))
+        })
+        .filter(|&lb| lb > 0.0)
+        .count();
+    assert!(positive > values.len() * values.len() / 2, "{positive}");
+    assert_eq!(keys[0].samples, 16);
+    // A box of one value stays at full resolution; a box that pairing its samples widens by
+    // at most COARSE_SLACK is stored as sample pairs, half a full box's size (a leaf key's).
+    assert_eq!(keys[0].encode().len(), 8 + 2 * 16 * SAMPLE_WIDTH);
+    let paired_costs = all.paired().spread() / all.spread() - 1.0;
+    let stored = if paired_costs <= COARSE_SLACK {
+        8 + 2 * 16 / STRIDE * SAMPLE_WIDTH
+    } else {
+        8 + 2 * 16 * SAMPLE_WIDTH
+    };
+    assert_eq!(
+        all.encode().len(),
+        stored,
+        "pairing widens it by {paired_costs}"
+    );
+    let wide = IndexKey {
+        min: vec![-100; 16 * SAMPLE_WIDTH],
+        max: vec![100; 16 * SAMPLE_WIDTH],
+        ..all.clone()
+    }
+    .union(&all);
+    assert_eq!(wide.encode().len(), 8 + 2 * 16 / STRIDE * SAMPLE_WIDTH);
+    assert_eq!(leaf_key(&values[0]).len(), 8 + 16 * SAMPLE_WIDTH);
+    for q in &values {
+        let t_all = PreparedQuery::new(q).trajectory_lower_bound(&all.encode());
+        let t_fine = PreparedQuery::new(q).trajectory_lower_bound(&{
+            let mut fine = header(16, BOX);
+            fine.extend(all.min.iter().chain(&all.max).map(|&v| v as u8));
+            fine
+        });
+        assert!(t_all <= t_fine + 1e-9);
+    }
+}
+
+#[test]
+fn the_split_is_the_one_the_decoded_keys_give() {
+    // The split as it was written first, over decoded keys and their allocated unions.
+    fn reference(keys: &[IndexKey]) -> (Vec<usize>, Vec<usize>) {
+        let n = keys.len();
+        let (mut seed_a, mut seed_b, mut worst) = (0, 1, f64::NEG_INFINITY);
+        for a in 0..n {
+            for b in a + 1..n {
+                let waste = keys[a].union(&keys[b]).spread() - keys[a].spread() - keys[b].spread();
+                let waste = if waste.is_nan() { f64::INFINITY } else { waste };
+                if waste > worst {
+                    (seed_a, seed_b, worst) = (a, b, waste);
+                }
+            }
+        }
+        let mut rest: Vec<(f64, usize)> = (0..n)
+            .filter(|&i| i != seed_a && i != seed_b)
+            .map(|i| {
+                let d = keys[seed_a].growth(&keys[i]) - keys[seed_b].growth(&keys[i]);
+                (if d.is_nan() { 0.0 } else { d }, i)
+            })
+            .collect();
+        rest.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        let (mut left, mut right) = (vec![seed_a], vec![seed_b]);
+        for (_, i) in rest {
+            if left.len() < n / 2 {
+                left.push(i)
+            } else {
+                right.push(i)
+            }
+        }
+        (left, right)
+    }
+    let values: Vec<_> = (0..14).map(|s| view(s, 30 + 9 * s as usize)).collect();
+    let mut keys: Vec<IndexKey> = values.iter().map(IndexKey::of).collect();
+    keys.push(keys[2].union(&keys[9]));
+    for n in [2, 3, 7, keys.len()] {
+        assert_eq!(pick_split(&keys[..n]), reference(&keys[..n]), "{n} keys");
+    }
+    keys.push(IndexKey::everything());
+    assert_eq!(pick_split(&keys), reference(&keys));
+}
+
+#[test]
+fn growth_and_union_from_bytes_are_those_of_the_decoded_keys() {
+    let values: Vec<_> = (0..6).map(|s| view(s, 40 + 7 * s as usize)).collect();
+    let mut keys: Vec<Vec<u8>> = values.iter().map(leaf_key).collect();
+    keys.push(
+        IndexKey::of(&values[0])
+            .union(&IndexKey::of(&values[3]))
+            .encode(),
+    );
+    keys.push(vec![1, 2, 3]);
+    for a in &keys {
+        for b in &keys {
+            let decoded = IndexKey::decode(a).growth(&IndexKey::decode(b));
+            assert_eq!(growth_of(a, b), decoded);
+        }
+    }
+    let slices: Vec<&[u8]> = keys[..7].iter().map(|k| k.as_slice()).collect();
+    let folded = slices[1..]
+        .iter()
+        .fold(IndexKey::decode(slices[0]), |acc, k| {
+            acc.union(&IndexKey::decode(k))
+        });
+    assert_eq!(union_of(slices.iter().copied()), folded.encode());
+    assert!(IndexKey::decode(&union_of(keys.iter().map(|k| k.as_slice()))).covers_everything());
+}
+
+#[test]
+fn keys_round_trip_and_damage_covers_everything() {
+    let v = view(1, 50);
+    let k = IndexKey::of(&v);
+    assert_eq!(IndexKey::decode(&k.encode()), k);
+    // A leaf key reads as its value's box where boxes are needed.
+    assert_eq!(IndexKey::decode(&leaf_key(&v)), k);
+    assert!(IndexKey::decode(&[1, 2, 3]).covers_everything());
+    let prepared = PreparedQuery::new(&view(2, 70));
+    for mut bytes in [k.encode(), leaf_key(&v)] {
+        bytes.pop();
+        assert!(IndexKey::decode(&bytes).covers_everything());
+        assert_eq!(prepared.trajectory_lower_bound(&bytes), 0.0);
+    }
+    // Keys of another layout version bound nothing (an index to rebuild, never a wrong answer).
+    let mut old = leaf_key(&v);
+    old[0] = 1;
+    assert_eq!(prepared.trajectory_lower_bound(&old), 0.0);
+}
+
+#[test]
+fn a_split_separates_distinct_groups() {
+    let near: Vec<IndexKey> = (0..3).map(|s| IndexKey::of(&view(s, 60))).collect();
+    let mut far = view(7, 60);
+    // A second group: the same walk scaled up in the trajectory by hand.
+    let shifted: Vec<i8> = far
+        .trajectory()
+        .iter()
+        .map(|v| v.saturating_add(60))
+        .collect();
+    far = FeaturesView::owned(MotionFeatures {
+        trajectory: shifted,
+        ..MotionFeatures::compute(&walk_clip(60, 30.0, 7), 30.0, Default::default()).unwrap()
+    });
+    let mut keys = near.clone();
+    keys.push(IndexKey::of(&far));
+    keys.push(IndexKey::of(&far).union(&IndexKey::of(&far)));
+    keys.push(IndexKey::of(&far));
+    let (l, r) = pick_split(&keys);
+    assert!(!l.is_empty() && !r.is_empty());
+    let group_of = |i: usize| l.contains(&i);
+    assert_eq!(group_of(0), group_of(1));
+    assert_eq!(group_of(1), group_of(2));
+    assert_ne!(group_of(0), group_of(3));
+}

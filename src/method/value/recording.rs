@@ -1,0 +1,190 @@
+//! A recording coded once, and the features of its spans: a clip (one span, the whole:
+//! `MotionFeatures::compute`) or a long take (`segments`, many overlapping spans).
+
+use std::borrow::Cow;
+
+use super::features::MotionFeatures;
+use super::format::{write_runs, CODE_SAMPLES, TRAJECTORY_SAMPLES};
+use super::params::FeatureParams;
+use super::trajectory::{compact_trajectory, FrameSums};
+use crate::error::{ErrorKind, MotionError, Result};
+use crate::limits::{check_fps, check_frame_count, Recorded, MIN_FRAMES};
+use crate::method::coding::body_frame::{body_frames, body_scale, BodyFrame, Positions};
+use crate::method::coding::relations::{space_codes, RuleScales};
+use crate::method::coding::runs::{
+    joint_properties, noise_min_frames, sample_frames, Run, RunIndex,
+};
+use crate::method::coding::skeleton::{CODED_JOINT_COUNT, VALUES_PER_FRAME};
+
+/// Checks that every value is finite; names the first one that is not.
+pub fn check_finite(values: &[f32]) -> Result<()> {
+    if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+        let frame = i / VALUES_PER_FRAME;
+        let joint = (i % VALUES_PER_FRAME) / 3;
+        let axis = ["x", "y", "z"][i % 3];
+        return Err(MotionError::new(
+            ErrorKind::NotFinite,
+            format!(
+                "joint positions must be finite: {} of {} in frame {} is {}",
+                axis,
+                crate::method::coding::skeleton::JOINT_NAMES[joint],
+                frame + 1,
+                values[i]
+            ),
+        ));
+    }
+    Ok(())
+}
+
+impl MotionFeatures {
+    /// Features of a clip given as flat world positions, `frames x 17 x 3`, Y up.
+    pub fn compute(values: &[f32], fps: f32, params: FeatureParams) -> Result<Self> {
+        let recording = Recording::new(values, fps, params, Recorded::Clip)?;
+        Ok(recording.span(0, recording.frames()))
+    }
+}
+
+/// A recording whose frames have been coded once, so that the features of any span of it cost
+/// little more than copying its codes: a clip (`MotionFeatures::compute`, one span, the whole) or
+/// a long take (`segments`, many overlapping spans). A span's features are those of the span's
+/// own frames, except that the body scale is the recording's and the speed of the span's first and
+/// last two frames sees the frames beyond them.
+pub struct Recording<'a> {
+    values: Cow<'a, [f32]>,
+    fps: f32,
+    params: FeatureParams,
+    scale: f64,
+    axes: Vec<BodyFrame>,
+    /// Joint-major: `codes[slot * frames + t]`.
+    codes: Vec<u8>,
+    /// Each joint's runs, for the runs of a span.
+    runs: Vec<RunIndex>,
+    /// For the body frame of a span.
+    sums: FrameSums,
+}
+
+impl<'a> Recording<'a> {
+    /// Checks and codes flat world positions, `frames x 17 x 3`, Y up.
+    pub fn new(
+        values: impl Into<Cow<'a, [f32]>>,
+        fps: f32,
+        params: FeatureParams,
+        kind: Recorded,
+    ) -> Result<Self> {
+        let values = values.into();
+        if !values.len().is_multiple_of(VALUES_PER_FRAME) {
+            return Err(MotionError::invalid(format!(
+                "joint array has {} values, not a multiple of {VALUES_PER_FRAME} (17 joints x 3)",
+                values.len()
+            )));
+        }
+        check_frame_count(values.len() / VALUES_PER_FRAME, kind)?;
+        check_fps(fps)?;
+        params.validate()?;
+        check_finite(&values)?;
+        let positions = Positions::new(&values);
+        let scale = body_scale(&positions);
+        if !(scale.is_finite() && scale > 0.0) {
+            return Err(MotionError::invalid(
+                "the legs have no length (hip, knee and ankle coincide): cannot scale the body",
+            ));
+        }
+        // A value stores its body scale as `real`: one that would not fit would be written and
+        // then refused by every reader.
+        let stored_scale = scale as f32;
+        if !(stored_scale.is_finite() && stored_scale > 0.0) {
+            return Err(MotionError::new(
+                ErrorKind::OutOfRange,
+                format!("the body scale {scale} (mean leg length) is out of the range of real"),
+            )
+            .with_hint("Give the joint positions in a unit such as metres or centimetres."));
+        }
+        let scales = RuleScales {
+            lambda_scale: params.lambda_scale as f64,
+            speed_threshold_scale: params.speed_threshold_scale as f64,
+        };
+        let axes = body_frames(&positions, scale);
+        let codes = space_codes(&positions, &axes, fps as f64, scale, scales);
+        let n = axes.len();
+        let runs = (0..CODED_JOINT_COUNT)
+            .map(|slot| RunIndex::new(&codes[slot * n..(slot + 1) * n]))
+            .collect();
+        let sums = FrameSums::new(&axes);
+        Ok(Recording {
+            sums,
+            values,
+            fps,
+            params,
+            scale,
+            axes,
+            codes,
+            runs,
+        })
+    }
+
+    pub fn frames(&self) -> usize {
+        self.axes.len()
+    }
+
+    pub fn fps(&self) -> f32 {
+        self.fps
+    }
+
+    /// The features of frames `start..end` (`start < end <= frames()`, at least `MIN_FRAMES`).
+    pub fn span(&self, start: usize, end: usize) -> MotionFeatures {
+        let (mut value, _) = self.span_parts(start, end);
+        let n = self.frames();
+        value.codes.reserve_exact(CODED_JOINT_COUNT * (end - start));
+        for slot in 0..CODED_JOINT_COUNT {
+            value
+                .codes
+                .extend_from_slice(&self.codes[slot * n + start..slot * n + end]);
+        }
+        value
+    }
+
+    /// `span(start, end).encode()`, written from the span's runs without copying its codes.
+    pub fn span_encoded(&self, start: usize, end: usize) -> Vec<u8> {
+        let (value, runs) = self.span_parts(start, end);
+        value.encode_with(|slot, out| write_runs(&runs[slot], out))
+    }
+
+    /// The span's value without its codes, and each joint's runs (noise flagged).
+    fn span_parts(&self, start: usize, end: usize) -> (MotionFeatures, Vec<Vec<Run>>) {
+        debug_assert!(start + MIN_FRAMES <= end && end <= self.frames());
+        let len = end - start;
+        let positions =
+            Positions::new(&self.values[start * VALUES_PER_FRAME..end * VALUES_PER_FRAME]);
+        let min_frames = noise_min_frames(len, self.fps as f64, self.params.noise_epsilon as f64);
+        // What `derived` gives, from the span's runs rather than its codes.
+        let picks = sample_frames(len, CODE_SAMPLES);
+        let mut speed = [0.0; CODED_JOINT_COUNT];
+        let mut noise = [0.0; CODED_JOINT_COUNT];
+        let mut code_samples = Vec::with_capacity(CODED_JOINT_COUNT * CODE_SAMPLES);
+        let mut runs = Vec::with_capacity(CODED_JOINT_COUNT);
+        for slot in 0..CODED_JOINT_COUNT {
+            let all = self.runs[slot].span(start, end, min_frames);
+            (speed[slot], noise[slot]) =
+                joint_properties(&all, len, self.fps, &picks, &mut code_samples);
+            runs.push(all);
+        }
+        let value = MotionFeatures {
+            frames: len as u32,
+            fps: self.fps,
+            body_scale: self.scale as f32,
+            params: self.params,
+            noise_min_frames: min_frames,
+            speed,
+            noise,
+            codes: Vec::new(),
+            code_samples,
+            trajectory: compact_trajectory(
+                &positions,
+                &self.sums.clip_frame(&self.axes, start, end),
+                self.scale,
+                TRAJECTORY_SAMPLES,
+            ),
+        };
+        (value, runs)
+    }
+}
