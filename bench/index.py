@@ -35,6 +35,19 @@ K = 10
 HELD_OUT = "coalesce(meta->>'style' = 'normal' OR meta->>'actor' = 'dg', false)"
 
 
+def add_variations(variants, statement):
+    """Runs `statement` (with `{v}` for the variation's number) for variations 1..variants, over
+    two connections (the machine's two cores)."""
+    def work(part):
+        with psycopg.connect(autocommit=True) as c:
+            for v in range(1 + part, variants + 1, 2):
+                c.execute(statement.format(v=v))
+
+    threads = [threading.Thread(target=work, args=(p,)) for p in range(2)]
+    [t.start() for t in threads]
+    [t.join() for t in threads]
+
+
 def build(n, source):
     with psycopg.connect(autocommit=True) as c:
         base = c.execute(f"SELECT count(*) FROM {source} WHERE NOT {HELD_OUT}").fetchone()[0]
@@ -45,17 +58,9 @@ def build(n, source):
                   f" WHERE NOT {HELD_OUT}")
     variants = max(0, -(-(n - base) // base))
     started = time.monotonic()
-
-    def work(part):
-        with psycopg.connect(autocommit=True) as c:
-            for v in range(1 + part, variants + 1, 2):
-                c.execute(f"INSERT INTO bench_library (label, variant, features) SELECT label, {v},"
-                          f" motion_features(motion_variation(joints, {v} * 1000003 + id, {v} % 2 = 0), fps) FROM {source}"
-                          f" WHERE NOT {HELD_OUT}")
-
-    threads = [threading.Thread(target=work, args=(p,)) for p in range(2)]
-    [t.start() for t in threads]
-    [t.join() for t in threads]
+    add_variations(variants, "INSERT INTO bench_library (label, variant, features) SELECT label, {v},"
+                   " motion_features(motion_variation(joints, {v} * 1000003 + id, {v} % 2 = 0), fps) FROM " + source
+                   + f" WHERE NOT {HELD_OUT}")
     with psycopg.connect(autocommit=True) as c:
         c.execute(f"DELETE FROM bench_library WHERE id > {n}")
         c.execute("VACUUM ANALYZE bench_library")

@@ -7,6 +7,7 @@
 --   that leaves a take's id, joints and frame rate alone reads none of them, and the search keeps
 --   its hits in a map.
 -- - motion_limits() lists every limit; BVH and AMC files may have at most 512 MiB.
+-- - motion_joint_parents() gives the canonical skeleton's bones, for pictures of a motion.
 -- - motion.load_files is the bulk loader's insert: each file is sent once, and a batch that fails
 --   is inserted file by file in the server.
 -- - The index's upper boxes may be kept at half the time resolution (key version 3): every index of
@@ -366,6 +367,10 @@ CREATE OR REPLACE FUNCTION motion_search(
     AS 'MODULE_PATHNAME', 'motion_search_wrapper';
 COMMENT ON FUNCTION motion_search(regclass, motion_features, integer, bigint[], double precision) IS
     'The k best non-overlapping hits of a query clip in a segments table (take_id, start_frame, end_frame, features; see motion_segments_trigger): its windows that last from 1/length_ratio to length_ratio times the query''s duration (in seconds, so frame rates may differ) are read in order of features <~> query, through its GiST index, and each window that clashes no better hit of its take is a hit, scored by its <~> score (lower is more similar). takes limits the search to those take ids. No window of a fitting duration gives no rows and a NOTICE.';
+
+CREATE FUNCTION motion_joint_parents() RETURNS text[]
+    IMMUTABLE PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_joint_parents_wrapper';
+COMMENT ON FUNCTION motion_joint_parents() IS 'The joint each canonical joint hangs from (the bones a picture draws), in motion_joint_names() order; NULL for the root.';
 
 CREATE FUNCTION motion_limits() RETURNS TABLE (name text, value bigint, description text)
     IMMUTABLE PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_limits_wrapper';

@@ -10,13 +10,16 @@ tries to make its owner a superuser. The superuser then runs every entry point, 
 (so the first `<~>` of a session reads the model), once with the default path and once with the
 planted schema explicitly ahead of pg_catalog: no look-alike may run."""
 
+import json
 import pathlib
 import re
+import urllib.request
 
 import numpy as np
 import psycopg
 import pytest
 
+from browser import start_viewer, stop_viewer
 from conftest import ROOT, load_generated
 from pg_motion import register
 import pg_motion
@@ -37,7 +40,7 @@ def source_texts():
     """The SQL the extension and its tools run: the install SQL, the string literals of the C
     functions' Rust, and the Python client's and loader's."""
     texts = [p.read_text() for p in sorted((ROOT / "sql" / "install").glob("*.sql"))]
-    for pattern in ("src/postgres/*.rs", "python/pg_motion/*.py"):
+    for pattern in ("src/postgres/*.rs", "python/pg_motion/**/*.py"):
         for path in sorted(ROOT.glob(pattern)):
             texts.append(path.read_text())
     return "\n".join(texts)
@@ -306,3 +309,41 @@ def test_every_plpgsql_function_pins_its_path_and_sql_bodies_name_their_schemas(
                 assert re.search(rf"\b\w+\.{called_name}\s*\(", source, re.I), (name, called_name)
             assert not re.search(r"::\s*\w+\b(?!\.)", source), (name, "a cast to an unqualified type")
             assert not re.search(r"OPERATOR\s*\(\s*[^\w\s]", source), (name, "an unqualified operator")
+
+
+@pytest.mark.parametrize("path", sorted(PATHS))
+def test_the_viewer_calls_nothing_planted(database, hostile, path):
+    """Every request of the viewer's pages, with the planted schema first on its connections'
+    path: the server's notices reach the viewer's log, and none is a look-alike's."""
+    options = f" options='-c search_path={PATHS[path].replace(' ', '')}'" if PATHS[path] else ""
+    with psycopg.connect(dbname=database, autocommit=True) as c:
+        c.execute("INSERT INTO public.sp_takes SELECT x.id, x.fps, x.joints FROM public.sp_lib x WHERE x.id < 4")
+    clips = hostile["folder"] / "clips"
+    proc, url = start_viewer(f"dbname={database}{options}", "--table", "sp_lib")
+    try:
+        def get(path_and_query):
+            with urllib.request.urlopen(url + path_and_query, timeout=60) as r:
+                return r.read()
+        assert json.loads(get("api/info"))["libraries"]
+        get("api/library?table=sp_lib&label=walk&contains=walk&column=name")
+        get("api/stills?table=sp_lib&ids=1,2,3")
+        get("api/clip?table=sp_lib&id=1")
+        get("api/clips?table=sp_lib&ids=1,2")
+        get("api/query?table=sp_lib&id=1&k=3")
+        bvh = next(clips.glob("*.bvh"))
+        body = (b"--b\r\nContent-Disposition: form-data; name=\"file\"; filename=\"q.bvh\"\r\n\r\n"
+                + bvh.read_bytes() + b"\r\n--b--\r\n")
+        req = urllib.request.Request(url + "api/upload", data=body, method="POST",
+                                     headers={"Content-Type": "multipart/form-data; boundary=b"})
+        with urllib.request.urlopen(req, timeout=60) as r:
+            token = json.loads(r.read())["upload"]
+        get(f"api/query?table=sp_lib&upload={token}&k=3")
+        hits = json.loads(get("api/takes?segments=sp_segments&table=sp_lib&id=1&k=3"))["hits"]
+        get(f"api/take?segments=sp_segments&take={hits[0]['take']}&start={hits[0]['start']}&end={hits[0]['end']}")
+    finally:
+        code, err = stop_viewer(proc)
+        with psycopg.connect(dbname=database, autocommit=True) as c:
+            c.execute("DELETE FROM public.sp_takes")
+            superuser = c.execute("SELECT rolsuper FROM pg_catalog.pg_roles WHERE rolname = %s", (ATTACKER,)).fetchone()
+    assert code == 0 and MARK not in err, err
+    assert superuser == (False,)

@@ -3,7 +3,8 @@
 #   Debian packages (server headers, clang for bindgen), cargo-pgrx 0.18.1, pgrx initialised against
 #   the system pg_config, the extension built (release) and installed, a Python venv with pytest and
 #   psycopg, the private cluster started and a database with the extension in it; Citus with
-#   PGM_CITUS=1.
+#   PGM_CITUS=1; the viewer's three.js with PGM_VIEWER=1; Chromium for the browser tests with
+#   PGM_BROWSER=1.
 set -euo pipefail
 source "$(dirname "$0")/env.sh"
 cd "$PGM_REPO"
@@ -11,13 +12,13 @@ cd "$PGM_REPO"
 PGRX_VERSION=0.18.1
 APT_PACKAGES=(postgresql-15 postgresql-server-dev-15 libclang-dev clang python3-venv pkg-config)
 
+if [ "$(id -u)" = 0 ]; then SUDO=(); else SUDO=(sudo); fi
 missing=()
 for p in "${APT_PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
 if [ ${#missing[@]} -gt 0 ]; then
   say "installing Debian packages: ${missing[*]}"
-  if [ "$(id -u)" = 0 ]; then SUDO=(); else SUDO=(sudo); fi
   "${SUDO[@]}" apt-get update -qq
   DEBIAN_FRONTEND=noninteractive "${SUDO[@]}" apt-get install -y -qq "${missing[@]}" >/dev/null
 fi
@@ -60,15 +61,48 @@ if [ ! -x "$PGM_VENV/bin/python" ]; then
   say "creating the Python environment in $PGM_VENV"
   python3 -m venv "$PGM_VENV"
 fi
-if ! "$PGM_VENV/bin/python" -c 'import pytest, psycopg, numpy' 2>/dev/null; then
+# Every Python package pinned (tests/requirements.txt), installed again when the list changes.
+want_py="$(md5sum < "$PGM_REPO/tests/requirements.txt")"
+if [ "$(cat "$PGM_VENV/requirements.md5" 2>/dev/null)" != "$want_py" ]; then
+  say "installing the Python packages of tests/requirements.txt"
   "$PGM_VENV/bin/pip" install -q --disable-pip-version-check -r "$PGM_REPO/tests/requirements.txt"
+  echo "$want_py" > "$PGM_VENV/requirements.md5"
 fi
 # The Python client (python/), installed from the checkout as a user would, editable so that the
-# tests run the checkout's code; again only when its version changes.
-want="$(sed -n 's/^version = "\(.*\)"/\1/p' "$PGM_REPO/python/pyproject.toml")"
-have="$("$PGM_VENV/bin/python" -c 'import importlib.metadata as m; print(m.version("pg_motion"))' 2>/dev/null || true)"
-if [ "$have" != "$want" ]; then
-  "$PGM_VENV/bin/pip" install -q --disable-pip-version-check -e "$PGM_REPO/python"
+# tests run the checkout's code (its dependencies are pinned above); again when pyproject.toml changes.
+want="$(md5sum < "$PGM_REPO/python/pyproject.toml")"
+if [ "$(cat "$PGM_VENV/pg_motion.md5" 2>/dev/null)" != "$want" ]; then
+  "$PGM_VENV/bin/pip" install -q --disable-pip-version-check --no-deps -e "$PGM_REPO/python"
+  echo "$want" > "$PGM_VENV/pg_motion.md5"
+fi
+
+# The viewer's JavaScript (three.js, pinned by package-lock.json), for tools/view.sh and the
+# tests (PGM_VIEWER=1): npm ci, again when the lock changes. The browser tests' Chromium and
+# chromedriver, from Debian (PGM_BROWSER=1, as tools/test.sh does).
+viewer_dir="$PGM_REPO/python/pg_motion/viewer"
+if [ "${PGM_VIEWER:-0}" = 1 ] || [ "${PGM_BROWSER:-0}" = 1 ]; then
+  want_js="$(md5sum < "$viewer_dir/package-lock.json")"
+  if [ "$(cat "$viewer_dir/node_modules/.lock.md5" 2>/dev/null)" != "$want_js" ]; then
+    if ! command -v npm >/dev/null 2>&1; then
+      say "installing Node.js and npm (Debian packages), for the viewer's three.js"
+      "${SUDO[@]}" apt-get update -qq
+      DEBIAN_FRONTEND=noninteractive "${SUDO[@]}" apt-get install -y -qq nodejs npm >/dev/null
+    fi
+    say "installing the viewer's JavaScript (npm ci in $viewer_dir)"
+    (cd "$viewer_dir" && npm ci --no-audit --no-fund --loglevel=error >/dev/null)
+    echo "$want_js" > "$viewer_dir/node_modules/.lock.md5"
+  fi
+fi
+if [ "${PGM_BROWSER:-0}" = 1 ]; then
+  missing=()
+  for p in chromium chromium-driver; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+  done
+  if [ ${#missing[@]} -gt 0 ]; then
+    say "installing ${missing[*]} (Debian packages), for the viewer's browser tests"
+    "${SUDO[@]}" apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive "${SUDO[@]}" apt-get install -y -qq "${missing[@]}" >/dev/null
+  fi
 fi
 
 # A server started before this install keeps the old library loaded: restart it.

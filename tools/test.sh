@@ -14,10 +14,11 @@ if [ "${1:-}" = --all ]; then
   tier=all
   shift
 fi
+# Both tiers test the viewer in a real browser: its three.js and Chromium are set up too.
 if [ "$tier" = all ]; then
-  PGM_CITUS=1 "$PGM_REPO/tools/setup.sh"
+  PGM_CITUS=1 PGM_VIEWER=1 PGM_BROWSER=1 "$PGM_REPO/tools/setup.sh"
 else
-  "$PGM_REPO/tools/setup.sh"
+  PGM_VIEWER=1 PGM_BROWSER=1 "$PGM_REPO/tools/setup.sh"
 fi
 say "cargo test (the method, without Postgres)"
 cargo test --release --no-default-features

@@ -34,6 +34,10 @@ CREATE FUNCTION motion_joint_names() RETURNS text[]
     IMMUTABLE PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_joint_names_wrapper';
 COMMENT ON FUNCTION motion_joint_names() IS 'The 17 canonical joints in the order joint arrays use.';
 
+CREATE FUNCTION motion_joint_parents() RETURNS text[]
+    IMMUTABLE PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_joint_parents_wrapper';
+COMMENT ON FUNCTION motion_joint_parents() IS 'The joint each canonical joint hangs from (the bones a picture draws), in motion_joint_names() order; NULL for the root.';
+
 CREATE FUNCTION motion_frame_count(motion_features) RETURNS integer
     IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_frame_count_wrapper';
 COMMENT ON FUNCTION motion_frame_count(motion_features) IS 'Number of frames of the clip.';

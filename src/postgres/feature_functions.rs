@@ -12,7 +12,7 @@ use super::motion_features_type::stored;
 use crate::error::{ErrorKind, MotionError};
 use crate::limits::{check_frame_count, frames_of_shape, Recorded};
 use crate::method::coding::runs::runs;
-use crate::method::coding::skeleton::{coded_joint, JOINT_NAMES, VALUES_PER_FRAME};
+use crate::method::coding::skeleton::{coded_joint, JOINT_NAMES, PARENTS, VALUES_PER_FRAME};
 use crate::method::value::features::MotionFeatures;
 use crate::method::value::params::FeatureParams;
 
@@ -154,6 +154,11 @@ fn features_of(
 #[pg_extern(sql = false)]
 fn motion_joint_names() -> Vec<&'static str> {
     JOINT_NAMES.to_vec()
+}
+
+#[pg_extern(sql = false)]
+fn motion_joint_parents() -> Vec<Option<&'static str>> {
+    PARENTS.iter().map(|p| p.map(|j| JOINT_NAMES[j])).collect()
 }
 
 #[pg_extern(sql = false)]

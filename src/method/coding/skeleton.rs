@@ -50,6 +50,28 @@ pub const JOINT_NAMES: [&str; JOINT_COUNT] = [
     "rwrist",
 ];
 
+/// The bone of each joint: the joint it hangs from, `None` for the root. The coding never walks
+/// the bones (relations are taken between named joints); pictures of a motion draw them.
+pub const PARENTS: [Option<usize>; JOINT_COUNT] = [
+    None,            // root
+    Some(ROOT),      // lhip
+    Some(ROOT),      // rhip
+    Some(LHIP),      // lknee
+    Some(RHIP),      // rknee
+    Some(LKNEE),     // lankle
+    Some(RKNEE),     // rankle
+    Some(LANKLE),    // ltoe
+    Some(RANKLE),    // rtoe
+    Some(ROOT),      // chest
+    Some(CHEST),     // head
+    Some(CHEST),     // lshoulder
+    Some(CHEST),     // rshoulder
+    Some(LSHOULDER), // lelbow
+    Some(RSHOULDER), // relbow
+    Some(LELBOW),    // lwrist
+    Some(RELBOW),    // rwrist
+];
+
 /// Which half of the body a joint belongs to (the paper's S_down and S_up).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Half {
@@ -195,6 +217,26 @@ pub fn unknown_joint(name: &str) -> crate::error::MotionError {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_bone_leads_to_the_root_and_mirrors_onto_a_bone() {
+        for joint in 0..JOINT_COUNT {
+            let mut at = joint;
+            for _ in 0..JOINT_COUNT {
+                match PARENTS[at] {
+                    Some(parent) => at = parent,
+                    None => break,
+                }
+            }
+            assert_eq!(
+                at, ROOT,
+                "{} does not hang from the root",
+                JOINT_NAMES[joint]
+            );
+            let mirrored = PARENTS[mirror_joint(joint)].map(mirror_joint);
+            assert_eq!(mirrored, PARENTS[joint], "{}", JOINT_NAMES[joint]);
+        }
+    }
 
     #[test]
     fn names_round_trip_through_indices() {
