@@ -2,13 +2,13 @@
 # Every benchmark in one run, on the shared data, against the private cluster:
 #   ingest throughput (and the importers alone), retrieval quality and speed (four methods, honest
 #   splits), in-database speed of <~> against the all-joint baseline, the GiST index against
-#   sequential scans at 10k, 100k and 1M rows (12 minutes and 3 GB of disk for that one alone);
+#   sequential scans at 10k, 100k and 1M rows (12 minutes and 3 GB of disk for that one alone), the
+#   viewer at 100k rows;
 #   JSON, Markdown and PNG into bench/results/.
 set -euo pipefail
 source "$(dirname "$0")/../tools/env.sh"
 cd "$PGM_REPO"
-"$PGM_REPO/tools/setup.sh"
-"$PGM_VENV/bin/pip" install -q --disable-pip-version-check -r bench/requirements.txt
+PGM_VIEWER=1 PGM_BROWSER=1 "$PGM_REPO/tools/setup.sh"
 "$PGM_VENV/bin/python" bench/ingest.py
 cargo run --release --no-default-features --example import -- --out bench/results
 cargo run --release --no-default-features --example retrieval -- --default-model --out bench/results
@@ -17,4 +17,5 @@ DATA="${PGM_SHARED_DATA:-$PGM_REPO/../shared/data}"
   --labels "$DATA/bandai2/clips.tsv" --labels "$DATA/hdm05/clips.tsv" --fps 30
 "$PGM_VENV/bin/python" bench/similarity_sql.py --table motions
 "$PGM_VENV/bin/python" bench/index.py --sizes 10000,100000,1000000 --queries 100
+"$PGM_VENV/bin/python" bench/viewer.py --rows 100000 --queries 40 --out viewer_100k
 "$PGM_VENV/bin/python" bench/report.py

@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # Sets everything up from nothing; quick and harmless to run again.
 #   Debian packages (server headers, clang for bindgen), cargo-pgrx 0.18.1, pgrx initialised against
-#   the system pg_config, the extension built (release) and installed, a Python venv with pytest and
-#   psycopg, the private cluster started and a database with the extension in it; Citus with
-#   PGM_CITUS=1; the viewer's three.js with PGM_VIEWER=1; Chromium for the browser tests with
-#   PGM_BROWSER=1.
+#   the system pg_config, the extension built (release) and installed, a Python venv with the main
+#   job's packages, the private cluster started and a database with the extension in it. With
+#   PGM_VIEWER=1 the viewer's three.js and the tests' Python packages too; with PGM_BROWSER=1
+#   Chromium for the browser tests as well; with PGM_CITUS=1 Citus.
 set -euo pipefail
 source "$(dirname "$0")/env.sh"
 cd "$PGM_REPO"
@@ -29,8 +29,10 @@ fi
 command -v cargo >/dev/null 2>&1 || { say "cargo (Rust 1.95) is needed and not installed"; exit 1; }
 
 if ! cargo pgrx --version 2>/dev/null | grep -q "$PGRX_VERSION"; then
-  say "installing cargo-pgrx $PGRX_VERSION (about 4 minutes, once)"
-  cargo install cargo-pgrx --version "$PGRX_VERSION" --locked >/dev/null
+  # An unoptimised build: it compiles in 2 minutes instead of 5 on two cores, and `cargo pgrx
+  # install` takes as long with it (the work is the extension's own build).
+  say "installing cargo-pgrx $PGRX_VERSION (about 2 minutes, once)"
+  cargo install cargo-pgrx --version "$PGRX_VERSION" --locked --debug >/dev/null
 fi
 if ! grep -qs '^pg15' "${PGRX_HOME:-$HOME/.pgrx}/config.toml"; then
   say "initialising pgrx against $PG_CONFIG"
@@ -61,12 +63,18 @@ if [ ! -x "$PGM_VENV/bin/python" ]; then
   say "creating the Python environment in $PGM_VENV"
   python3 -m venv "$PGM_VENV"
 fi
-# Every Python package pinned (tests/requirements.txt), installed again when the list changes.
-want_py="$(md5sum < "$PGM_REPO/tests/requirements.txt")"
-if [ "$(cat "$PGM_VENV/requirements.md5" 2>/dev/null)" != "$want_py" ]; then
-  say "installing the Python packages of tests/requirements.txt"
-  "$PGM_VENV/bin/pip" install -q --disable-pip-version-check -r "$PGM_REPO/tests/requirements.txt"
-  echo "$want_py" > "$PGM_VENV/requirements.md5"
+# Python packages, pinned: what the main job uses (tools/requirements.txt), and with PGM_VIEWER=1
+# or PGM_BROWSER=1 what the viewer and the tests use too (tests/requirements.txt); installed
+# again when a list changes.
+requirements="$PGM_REPO/tools/requirements.txt"
+if [ "${PGM_VIEWER:-0}" = 1 ] || [ "${PGM_BROWSER:-0}" = 1 ]; then
+  requirements="$PGM_REPO/tests/requirements.txt"
+fi
+want_py="$(cat "$requirements" "$PGM_REPO/tools/requirements.txt" | md5sum)"
+if ! grep -qxF "$want_py" "$PGM_VENV/requirements.md5" 2>/dev/null; then
+  say "installing the Python packages of ${requirements#"$PGM_REPO/"}"
+  "$PGM_VENV/bin/pip" install -q --disable-pip-version-check -r "$requirements"
+  echo "$want_py" >> "$PGM_VENV/requirements.md5"
 fi
 # The Python client (python/), installed from the checkout as a user would, editable so that the
 # tests run the checkout's code (its dependencies are pinned above); again when pyproject.toml changes.
