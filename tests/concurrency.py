@@ -77,7 +77,7 @@ def run(dbname, seconds=60.0, ingesters=2, queriers=2, retrainers=1, source_tabl
                         assert len(rows) == 10
                     else:
                         c.execute(f"CALL motion_retrain('{LIBRARY}', 'features', 'label', pairs => 400,"
-                                  f" min_leaf => 5, seed => %s)", (k,))
+                                  f" min_leaf => 5, seed => %s, activate => true)", (k,))
                     with lock:
                         counts[kind] += 1
         except Exception as e:  # noqa: BLE001 - every failure is reported

@@ -172,7 +172,7 @@ def test_the_documented_query_forms_work_distributed(one, cc, library):
 def test_a_retrain_from_a_distributed_table_reaches_every_node(one, cc, library):
     try:
         for c in (one, cc):
-            c.execute("CALL motion_retrain('cl_lib', 'features', 'label', pairs => 600, seed => 3)")
+            c.execute("CALL motion_retrain('cl_lib', 'features', 'label', pairs => 600, seed => 3, activate => true)")
         active = one.execute("SELECT model_id FROM motion.models WHERE is_active").fetchone()[0]
         assert each_node(cc, "SELECT model_id FROM motion.models WHERE is_active") == [str(active)] * len(PORTS)
         assert each_node(cc, "SELECT count(*) FROM motion.model_nodes WHERE model_id = (SELECT model_id"

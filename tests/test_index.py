@@ -147,7 +147,7 @@ def test_answers_stay_exact_after_reindex_and_a_concurrent_build(conn, library):
 
 
 def test_answers_stay_exact_after_a_retrain(conn, library):
-    conn.execute("CALL motion_retrain('idx', 'features', 'label', pairs => 800, min_leaf => 10, seed => 3)")
+    conn.execute("CALL motion_retrain('idx', 'features', 'label', pairs => 800, min_leaf => 10, seed => 3, activate => true)")
     assert_both_kinds_exact(conn, 60)
     # A retrain never touches the index: its keys hold no model.
     plan = "\n".join(r[0] for r in conn.execute("EXPLAIN " + QUERY.format(where="", source="idx_src") % (1, K)))

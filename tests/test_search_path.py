@@ -229,7 +229,7 @@ ENTRY_POINTS = {
               f" SELECT * FROM public.motion_search('public.sp_segments'::pg_catalog.regclass, {Q}, 5, ARRAY[99999]::pg_catalog.int8[]);"
               " DELETE FROM public.sp_takes",
     "index build": "REINDEX INDEX public.sp_lib_features",
-    "retrain and fit": "CALL public.motion_retrain('public.sp_lib'::pg_catalog.regclass, 'features', 'label', pairs => 200, min_leaf => 3);"
+    "retrain and fit": "CALL public.motion_retrain('public.sp_lib'::pg_catalog.regclass, 'features', 'label', pairs => 200, min_leaf => 3, activate => true);"
                        " SELECT * FROM public.motion_model_fit('public.sp_lib'::pg_catalog.regclass, 'features', 'label', 5);"
                        " SELECT motion.activate_model(1)",
     "scale out": "CALL public.motion_scale_out()",

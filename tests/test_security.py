@@ -164,7 +164,7 @@ def test_training_is_for_the_roles_the_owner_trusts(conn, database, clips):
         with psycopg.connect(dbname=database, user="pgm_reader", autocommit=True) as reader:
             # Queries are for everyone.
             assert reader.execute("SELECT count(*) FROM sec WHERE features <~> features < 1").fetchone()[0] == 36
-            for sql in ["CALL motion_retrain('sec', 'features', 'label')",
+            for sql in ["CALL motion_retrain('sec', 'features', 'label', activate => true)",
                         "SELECT motion.train_model(array_agg(features), array_agg(label), 2, 100, 5, 6, 0.2, 1.1, 1) FROM sec",
                         "SELECT motion.activate_model(1)"]:
                 state, _ = sqlstate_of(reader, sql)
@@ -176,7 +176,7 @@ def test_training_is_for_the_roles_the_owner_trusts(conn, database, clips):
                       "GRANT USAGE ON SEQUENCE motion.models_model_id_seq TO pgm_reader"]:
             conn.execute(grant)
         with psycopg.connect(dbname=database, user="pgm_reader", autocommit=True) as trainer:
-            trainer.execute("CALL motion_retrain('sec', 'features', 'label', pairs => 200, min_leaf => 3)")
+            trainer.execute("CALL motion_retrain('sec', 'features', 'label', pairs => 200, min_leaf => 3, activate => true)")
             assert trainer.execute("SELECT model_id > 1 FROM motion.models WHERE is_active").fetchone()[0]
     finally:
         restore_default_model(conn)
@@ -292,7 +292,7 @@ def test_a_long_lived_connection_sees_a_recreated_and_retrained_model(database, 
             def setup(c, seed):
                 c.execute("CREATE EXTENSION pg_motion")
                 load_generated(c, tmp_path / f"gen{seed}", "m", per_class=5, seed=seed)
-                c.execute(f"CALL motion_retrain('m', 'features', 'label', pairs => 300, min_leaf => 3, seed => {seed})")
+                c.execute(f"CALL motion_retrain('m', 'features', 'label', pairs => 300, min_leaf => 3, seed => {seed}, activate => true)")
 
             scores = "SELECT array_agg(x.features <~> y.features ORDER BY x.id, y.id) FROM m x, m y"
             setup(b, 7)
@@ -307,7 +307,7 @@ def test_a_long_lived_connection_sees_a_recreated_and_retrained_model(database, 
             a.execute("CREATE TABLE seen (k int, s float8[])")
             a.execute(f"""DO $$ BEGIN
                 INSERT INTO seen SELECT 1, ({scores});
-                CALL motion_retrain('m', 'features', 'label', pairs => 300, min_leaf => 3, seed => 9);
+                CALL motion_retrain('m', 'features', 'label', pairs => 300, min_leaf => 3, seed => 9, activate => true);
                 INSERT INTO seen SELECT 2, ({scores});
             END $$""")
             inside = dict(a.execute("SELECT k, s FROM seen").fetchall())
@@ -332,7 +332,7 @@ def test_a_hostile_schema_first_on_the_path_changes_nothing(conn, clips):
         expected = conn.execute("SELECT count(*) FROM sec a, sec b WHERE a.features <~> b.features < 0.5").fetchone()[0]
         conn.execute("SET search_path = hostile, public")
         within = conn.execute("SELECT count(*) FROM sec a, sec b WHERE motion_within(a.features, b.features, 0.5)").fetchone()[0]
-        conn.execute("CALL motion_retrain('sec', 'features', 'label', pairs => 200, min_leaf => 3)")
+        conn.execute("CALL motion_retrain('sec', 'features', 'label', pairs => 200, min_leaf => 3, activate => true)")
         conn.execute("SELECT motion.activate_model(1)")
         conn.execute("RESET search_path")
         assert within == expected

@@ -108,7 +108,7 @@ def retrain(conn, *args):
 
 def test_retrain_stores_activates_and_reports_a_new_model(conn, motions):
     before = conn.execute("SELECT max(model_id) FROM motion.models").fetchone()[0]
-    notices = retrain(conn, "pairs => 600", "min_leaf => 5")
+    notices = retrain(conn, "pairs => 600", "min_leaf => 5", "activate => true")
     new = conn.execute("SELECT model_id, params, pairs, tree_nodes, tree_leaves, held_out_accuracy, motions, classes"
                        " FROM motion.models WHERE is_active").fetchone()
     assert new[0] > before
@@ -118,7 +118,8 @@ def test_retrain_stores_activates_and_reports_a_new_model(conn, motions):
                          (new[0],)).fetchone()
     assert nodes == (new[3], new[4])
     message = [n for n in notices if "motion_retrain" in n][-1]
-    assert re.search(r"held-out accuracy [01]\.\d+", message) and "joint order" in message and " s" in message
+    assert re.search(r"held-out pair accuracy [01]\.\d+", message) and "joint order" in message and " s" in message
+    assert "activated, as asked" in message and re.search(r"held-out precision at 10 [01]\.\d+ against [01]\.\d+", message)
     assert conn.execute("SELECT motion_tree_order()").fetchone()[0] == \
         conn.execute("SELECT joint_order FROM motion.models WHERE model_id = %s", (new[0],)).fetchone()[0]
     # The operator now answers with the new model.
@@ -156,7 +157,7 @@ PG_BIN = pathlib.Path(os.environ.get("PGM_PG_BIN", "/usr/lib/postgresql/15/bin")
 
 
 def test_pg_dump_and_restore_keep_the_trained_models_and_the_active_one(conn, motions, database, tmp_path):
-    retrain(conn, "pairs => 400", "min_leaf => 5", "seed => 13")
+    retrain(conn, "pairs => 400", "min_leaf => 5", "seed => 13", "activate => true")
     models_sql = "SELECT model_id, params, joint_order, tree_leaves, is_active FROM motion.models ORDER BY model_id"
     nodes_sql = "SELECT * FROM motion.model_nodes ORDER BY model_id, node_id"
     scores_sql = ("SELECT a.id, b.id, a.features <~> b.features FROM sim a, sim b"
@@ -176,11 +177,52 @@ def test_pg_dump_and_restore_keep_the_trained_models_and_the_active_one(conn, mo
             assert c.execute(nodes_sql).fetchall() == nodes
             assert c.execute(scores_sql).fetchall() == scores
             # The counter came back too: the next model gets a new number.
-            c.execute("CALL motion_retrain('sim', 'features', 'label', pairs => 400, min_leaf => 5)")
+            c.execute("CALL motion_retrain('sim', 'features', 'label', pairs => 400, min_leaf => 5, activate => true)")
             assert c.execute("SELECT max(model_id) FROM motion.models").fetchone()[0] == models[-1][0] + 1
     finally:
         with psycopg.connect(dbname="postgres", autocommit=True) as admin:
             admin.execute(f'DROP DATABASE IF EXISTS "{restored}" WITH (FORCE)')
+
+
+def latest_model(conn):
+    return conn.execute("SELECT model_id, is_active, held_out_queries, held_out_precision_at_10,"
+                        " compared_model_id, compared_precision_at_10, activation"
+                        " FROM motion.models ORDER BY model_id DESC LIMIT 1").fetchone()
+
+
+DEEP = ("min_leaf => 1", "max_depth => 16", "threshold_slack => 0.5", "accept_share => 1", "seed => 3")
+ONE_LEAF = ("min_leaf => 100000", "seed => 3")
+
+
+def test_a_retrain_that_ranks_the_held_out_rows_worse_is_not_activated(conn, motions):
+    # On these motions a deep tree ranks the held-out clips better (0.5, every other clip of the
+    # class in the top 10) than a one-leaf tree, which ranks by the trajectory alone (0.45). The
+    # same seed holds out the same clips, so both are scored on the same queries.
+    restore_default_model(conn)
+    retrain(conn, *DEEP)
+    deep, active, queries, deep_p, compared, _, activation = latest_model(conn)
+    assert active and compared == 1 and queries == 6, "one held-out clip of each of the six classes"
+    assert activation == "activated: not worse than model 1 on the held-out motions"
+    hints = []
+    conn.add_notice_handler(lambda d: hints.append(d.message_hint or ""))
+    notices = retrain(conn, *ONE_LEAF)
+    model, active, _, new_p, compared, old_p, activation = latest_model(conn)
+    assert not active and compared == deep and old_p == deep_p and new_p < old_p
+    assert activation == f"not activated: worse than model {deep} on the held-out motions, which stays active"
+    assert conn.execute("SELECT model_id FROM motion.models WHERE is_active").fetchone()[0] == deep
+    message = [n for n in notices if "motion_retrain" in n][-1]
+    assert f"model {model} not activated" in message and f"{new_p:.3f} against {old_p:.3f} for model {deep}" in message
+    assert f"SELECT motion.activate_model({model})" in hints[-1], "the hint says how to use it anyway"
+    # Asked to, it activates the same tree anyway, and says so.
+    retrain(conn, *ONE_LEAF, "activate => true")
+    model, active, _, again, _, _, activation = latest_model(conn)
+    assert active and activation == "activated, as asked" and again == new_p
+    # The deep tree is better than that one again: the check activates it.
+    retrain(conn, *DEEP)
+    assert latest_model(conn)[1:2] == (True,)
+    retrain(conn, *DEEP, "activate => false")
+    assert latest_model(conn)[1:2] == (False,) and latest_model(conn)[6] == "not activated, as asked"
+    restore_default_model(conn)
 
 
 def test_inserting_an_active_model_deactivates_the_others(conn, motions):
@@ -266,7 +308,7 @@ def test_a_retrain_beside_a_stream_of_queries_gives_no_error_and_no_mixed_result
         try:
             with psycopg.connect(dbname=database, autocommit=True) as c:
                 for seed in range(6):
-                    c.execute(f"CALL motion_retrain('sim', 'features', 'label', pairs => 400, min_leaf => 5, seed => {seed})")
+                    c.execute(f"CALL motion_retrain('sim', 'features', 'label', pairs => 400, min_leaf => 5, seed => {seed}, activate => true)")
         except Exception as e:  # noqa: BLE001 - reported below
             errors.append(e)
         finally:

@@ -170,7 +170,7 @@ def test_a_database_of_the_previous_release_updates_in_place_and_keeps_its_data(
             load_with_sql(c, tmp_path / "clips", "up", per_class=5, seed=17)
             c.execute("CREATE INDEX up_features ON up USING gist (features)")
             c.execute("COMMENT ON INDEX up_features IS 'kept by upgrades'")
-            c.execute("CALL motion_retrain('up', 'features', 'label', pairs => 300, min_leaf => 3, seed => 4)")
+            c.execute("CALL motion_retrain('up', 'features', 'label', pairs => 300, min_leaf => 3, seed => 4, activate => true)")
             before = {
                 "values": c.execute("SELECT id, motion_features_send(features), features::text FROM up ORDER BY id").fetchall(),
                 "answers": c.execute(ANSWERS).fetchall(),

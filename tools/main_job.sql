@@ -7,9 +7,12 @@ FROM motions GROUP BY label ORDER BY label;
 
 \echo 'Retraining the joint-order tree on them:'
 CALL motion_retrain('motions', 'features', 'label');
-SELECT model_id, tree_leaves, round(held_out_accuracy::numeric, 3) AS held_out_accuracy,
-       motion_tree_order() AS joint_order
-FROM motion.models WHERE is_active;
+\echo 'The new model, and the one its held-out clips were ranked with beside it:'
+SELECT model_id, is_active, tree_leaves, round(held_out_accuracy::numeric, 3) AS held_out_accuracy,
+       round(held_out_precision_at_10::numeric, 3) AS precision_at_10, compared_model_id,
+       round(compared_precision_at_10::numeric, 3) AS compared_precision, activation
+FROM motion.models ORDER BY model_id DESC LIMIT 1;
+SELECT model_id AS active_model, motion_tree_order() AS joint_order FROM motion.models WHERE is_active;
 
 \echo 'The ten clips that move most like the first clip of each of three labels:'
 SELECT q.label AS query_label, q.name AS query, r.rank, r.name, r.label, round(r.score::numeric, 4) AS score

@@ -19,7 +19,12 @@ CREATE TABLE motion.models (
     joint_order       text[] NOT NULL,
     joint_weights     double precision[] NOT NULL,
     training_seconds  double precision,
-    is_active         boolean NOT NULL DEFAULT false
+    is_active         boolean NOT NULL DEFAULT false,
+    held_out_queries  integer,
+    held_out_precision_at_10 double precision,
+    compared_model_id integer,
+    compared_precision_at_10 double precision,
+    activation        text
 );
 COMMENT ON SEQUENCE motion.models_model_id_seq IS 'Numbers the models.';
 CREATE UNIQUE INDEX models_one_active ON motion.models ((true)) WHERE is_active;
@@ -39,6 +44,11 @@ COMMENT ON COLUMN motion.models.joint_order IS 'The joints in the order the tree
 COMMENT ON COLUMN motion.models.joint_weights IS 'Per-joint weights of motion_distance_all, in motion_joint_names() order without the root.';
 COMMENT ON COLUMN motion.models.training_seconds IS 'Time the training took.';
 COMMENT ON COLUMN motion.models.is_active IS 'Whether <~> uses this model (at most one row).';
+COMMENT ON COLUMN motion.models.held_out_queries IS 'Held-out motions (kept out of training, every class among them) a retrain ranked with this model and with the model it was compared with.';
+COMMENT ON COLUMN motion.models.held_out_precision_at_10 IS 'This model''s mean precision at 10 over those queries (motion_model_fit''s measure).';
+COMMENT ON COLUMN motion.models.compared_model_id IS 'The model that was active when this one was trained, which the retrain compared it with.';
+COMMENT ON COLUMN motion.models.compared_precision_at_10 IS 'That model''s precision at 10 over the same queries.';
+COMMENT ON COLUMN motion.models.activation IS 'What the retrain decided and why: activated as not worse than the model it was compared with, kept inactive as worse, or as the caller asked.';
 
 CREATE TABLE motion.model_nodes (
     model_id          integer NOT NULL REFERENCES motion.models ON DELETE CASCADE,

@@ -6,11 +6,12 @@
 
 CREATE FUNCTION motion.train_model(
     features motion_features[], labels text[], r integer, pairs integer, min_leaf integer,
-    max_depth integer, accept_share double precision, threshold_slack double precision, seed bigint
+    max_depth integer, accept_share double precision, threshold_slack double precision, seed bigint,
+    compare_with integer DEFAULT NULL
 ) RETURNS jsonb
-    VOLATILE PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_train_model_wrapper';
-COMMENT ON FUNCTION motion.train_model(motion_features[], text[], integer, integer, integer, integer, double precision, double precision, bigint) IS
-    'Learns a tree from motions and their labels and returns it as jsonb (nodes, joint order, weights, held-out accuracy); motion_retrain stores it.';
+    VOLATILE PARALLEL RESTRICTED LANGUAGE c AS 'MODULE_PATHNAME', 'motion_train_model_checked_wrapper';
+COMMENT ON FUNCTION motion.train_model(motion_features[], text[], integer, integer, integer, integer, double precision, double precision, bigint, integer) IS
+    'Learns a tree from motions and their labels and returns it as jsonb (nodes, joint order, weights, held-out accuracy), with its check: its precision at 10 on held-out motions, and that of model compare_with on the same queries; motion_retrain stores it.';
 
 CREATE FUNCTION motion.store_model(tree jsonb, source text, params jsonb, activate boolean)
     RETURNS integer
@@ -23,11 +24,15 @@ BEGIN
     -- Plain values: Citus refuses subqueries in an INSERT into a reference table.
     INSERT INTO motion.models (source, params, motions, classes, pairs, held_out_pairs,
                                   held_out_accuracy, tree_nodes, tree_leaves, joint_order,
-                                  joint_weights, training_seconds)
+                                  joint_weights, training_seconds, held_out_queries,
+                                  held_out_precision_at_10, compared_model_id,
+                                  compared_precision_at_10, activation)
     VALUES (source, params, (tree->>'motions')::int, (tree->>'classes')::int, (tree->>'pairs')::int,
             (tree->>'held_out_pairs')::int, (tree->>'held_out_accuracy')::float8,
             (tree->>'tree_nodes')::int, (tree->>'tree_leaves')::int, tree_joint_order, tree_joint_weights,
-            (tree->>'seconds')::float8)
+            (tree->>'seconds')::float8, (tree->'check'->>'queries')::int,
+            (tree->'check'->>'precision_at_10')::float8, (tree->'check'->>'compared_model_id')::int,
+            (tree->'check'->>'compared_precision_at_10')::float8, tree->>'activation')
     RETURNING model_id INTO new_id;
     -- The nodes by the table's own column names (the names the trainer's rows use).
     INSERT INTO motion.model_nodes
@@ -68,10 +73,15 @@ CREATE PROCEDURE motion_retrain(
     accept_share double precision DEFAULT NULL,
     threshold_slack double precision DEFAULT NULL,
     seed bigint DEFAULT NULL,
-    activate boolean DEFAULT true
+    activate boolean DEFAULT NULL
 ) LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp AS $$
 DECLARE
     started timestamptz := clock_timestamp();
+    active_id integer;
+    new_precision float8;
+    old_precision float8;
+    activating boolean;
+    decision text;
     feature_type regtype;
     base_type regtype;
     total bigint;
@@ -132,21 +142,44 @@ BEGIN
                    ' array_agg(%2$I::text ORDER BY %2$I::text, md5(@extschema@.motion_features_send(%1$I))) FROM %3$s',
                    features_column, label_column, source)
         INTO feats, labels;
+    -- The new tree, checked against the active model on the same held-out motions.
+    active_id := (SELECT m.model_id FROM motion.models m WHERE m.is_active);
     tree := motion.train_model(coalesce(feats, '{}'), coalesce(labels, '{}'), r, pairs, min_leaf,
-                                  max_depth, accept_share, threshold_slack, seed);
+                                  max_depth, accept_share, threshold_slack, seed, active_id);
+    new_precision := (tree->'check'->>'precision_at_10')::float8;
+    old_precision := (tree->'check'->>'compared_precision_at_10')::float8;
+    IF activate IS NOT NULL THEN
+        activating := activate;
+        decision := CASE WHEN activate THEN 'activated, as asked' ELSE 'not activated, as asked' END;
+    ELSIF old_precision IS NULL OR new_precision IS NULL THEN
+        activating := true;
+        decision := CASE WHEN active_id IS NULL THEN 'activated: no model was active'
+                         ELSE 'activated: the held-out motions could not rank either model' END;
+    ELSIF new_precision >= old_precision THEN
+        activating := true;
+        decision := format('activated: not worse than model %s on the held-out motions', active_id);
+    ELSE
+        activating := false;
+        decision := format('not activated: worse than model %s on the held-out motions, which stays active', active_id);
+    END IF;
+    tree := tree || jsonb_build_object('activation', decision);
     -- The parameters as training used them, defaults filled in.
     new_id := motion.store_model(tree, format('%s (%I, %I)', source, features_column, label_column),
-                                    tree->'params', activate);
-    RAISE NOTICE 'motion_retrain: model % from % motions in % classes: held-out accuracy %, % leaves (% nodes), joint order %, % s',
-        new_id, tree->>'motions', tree->>'classes',
+                                    tree->'params', activating);
+    RAISE NOTICE 'motion_retrain: model % %; held-out precision at 10 % against % for model % (% queries), from % motions in % classes: held-out pair accuracy %, % leaves (% nodes), joint order %, % s',
+        new_id, decision, coalesce(round(new_precision::numeric, 3)::text, 'none'),
+        coalesce(round(old_precision::numeric, 3)::text, 'none'), coalesce(active_id::text, '(none active)'),
+        tree->'check'->>'queries', tree->>'motions', tree->>'classes',
         round((tree->>'held_out_accuracy')::numeric, 3), tree->>'tree_leaves', tree->>'tree_nodes',
         array_to_string(ARRAY(SELECT jsonb_array_elements_text(tree->'joint_order')), ' > '),
         round(extract(epoch FROM clock_timestamp() - started)::numeric, 2)
-        USING HINT = 'Retrain when the library gains performers, rigs, frame rates or classes the model was not trained on; motion_model_fit tells how well the active model fits a labelled table.';
+        USING HINT = CASE WHEN activating THEN
+            'Retrain when the library gains performers, rigs, frame rates or classes the model was not trained on; motion_model_fit tells how well the active model fits a labelled table.'
+            ELSE format('SELECT motion.activate_model(%s) uses it anyway; CALL motion_retrain(..., activate => true) activates without the check.', new_id) END;
 END
 $$;
 COMMENT ON PROCEDURE motion_retrain(regclass, name, name, integer, integer, integer, integer, double precision, double precision, bigint, boolean) IS
-    'Learns a new LSID3 tree (r = 0 is ID3) from balanced same-class / different-class pairs of the labelled rows, stores it in motion.models and, unless activate => false, makes it the one <~> uses, in one transaction. Parameters left NULL take their defaults (r 2, pairs 4000, min_leaf 40, max_depth 6, accept_share 0.2, threshold_slack 1.1, seed 1). Reports accuracy on held-out pairs, tree size, joint order and time with a NOTICE.';
+    'Learns a new LSID3 tree (r = 0 is ID3) from balanced same-class / different-class pairs of the labelled rows (a share of each class held out), ranks the held-out rows with it and with the active model, stores it in motion.models and makes it the one <~> uses where it is not worse (activate => true: always; false: never), in one transaction. Parameters left NULL take their defaults (r 2, pairs 4000, min_leaf 40, max_depth 6, accept_share 0.2, threshold_slack 1.1, seed 1). Reports both models'' held-out precision at 10, the decision, accuracy on held-out pairs, tree size, joint order and time with a NOTICE.';
 
 CREATE FUNCTION motion_model_fit(
     source regclass,
@@ -244,7 +277,7 @@ COMMENT ON FUNCTION motion_model_fit(regclass, name, name, integer) IS
 
 -- Training and writing models is for the roles that own the model tables: the extension's owner
 -- grants it to others (README, "Security").
-REVOKE EXECUTE ON FUNCTION motion.train_model(motion_features[], text[], integer, integer, integer, integer, double precision, double precision, bigint) FROM PUBLIC;
+REVOKE EXECUTE ON FUNCTION motion.train_model(motion_features[], text[], integer, integer, integer, integer, double precision, double precision, bigint, integer) FROM PUBLIC;
 REVOKE EXECUTE ON FUNCTION motion.store_model(jsonb, text, jsonb, boolean) FROM PUBLIC;
 REVOKE EXECUTE ON FUNCTION motion.activate_model(integer) FROM PUBLIC;
 REVOKE EXECUTE ON PROCEDURE motion_retrain(regclass, name, name, integer, integer, integer, integer, double precision, double precision, bigint, boolean) FROM PUBLIC;

@@ -6,11 +6,13 @@
 //! - `value`: the `motion_features` value, its stored, text and zero-copy forms;
 //! - `distance`: per-joint distances, the re-ranking trajectory DTW, and the cascade's score;
 //! - `tree`: learning the joint-order tree from labelled pairs;
+//! - `fit`: how well a model ranks labelled motions (a retrain's check, `motion_model_fit`'s measure);
 //! - `index`: the GiST keys, the bound they give, the page split;
 //! - `segments`: long takes cut into windows.
 
 pub mod coding;
 pub mod distance;
+pub mod fit;
 pub mod index;
 pub mod segments;
 pub mod tree;

@@ -10,9 +10,14 @@ use serde_json::json;
 
 use super::errors::{raise, OrRaise};
 use crate::error::{ErrorKind, MotionError};
+use super::model_tables::model_by_id;
+use crate::method::fit::{check_sets, precision_at_10};
 use crate::method::tree::{train, TrainOptions, TrainParams};
 use crate::method::value::view::FeaturesView;
+use crate::rng::Rng;
 
+/// `motion.train_model` as releases before 0.7.0 declared it (nine arguments, no check): kept
+/// for a database between installing this library and `ALTER EXTENSION pg_motion UPDATE`.
 #[allow(clippy::too_many_arguments)]
 #[pg_extern(sql = false)]
 fn motion_train_model(
@@ -25,6 +30,64 @@ fn motion_train_model(
     accept_share: Option<f64>,
     threshold_slack: Option<f64>,
     seed: Option<i64>,
+) -> JsonB {
+    train_model(
+        features,
+        labels,
+        TrainOptions {
+            r: r.map(i64::from),
+            pairs: pairs.map(i64::from),
+            min_leaf: min_leaf.map(i64::from),
+            max_depth: max_depth.map(i64::from),
+            accept_share,
+            threshold_slack,
+            seed,
+        },
+        None,
+    )
+}
+
+/// `motion.train_model(..., compare_with)`: the new tree, and the check a retrain decides by,
+/// both models' precision at 10 on the same held-out queries (`compare_with` the model to
+/// compare with, the active one in `motion_retrain`; NULL for none).
+#[allow(clippy::too_many_arguments)]
+#[pg_extern(sql = false)]
+fn motion_train_model_checked(
+    features: Option<Array<'_, &[u8]>>,
+    labels: Option<Array<'_, &str>>,
+    r: Option<i32>,
+    pairs: Option<i32>,
+    min_leaf: Option<i32>,
+    max_depth: Option<i32>,
+    accept_share: Option<f64>,
+    threshold_slack: Option<f64>,
+    seed: Option<i64>,
+    compare_with: Option<i32>,
+) -> JsonB {
+    train_model(
+        features,
+        labels,
+        TrainOptions {
+            r: r.map(i64::from),
+            pairs: pairs.map(i64::from),
+            min_leaf: min_leaf.map(i64::from),
+            max_depth: max_depth.map(i64::from),
+            accept_share,
+            threshold_slack,
+            seed,
+        },
+        Some(compare_with),
+    )
+}
+
+/// Seeds the draw of a check's candidates apart from the training's own draws.
+const CHECK_SEED: u64 = 0x636865636b;
+
+fn train_model(
+    features: Option<Array<'_, &[u8]>>,
+    labels: Option<Array<'_, &str>>,
+    options: TrainOptions,
+    check: Option<Option<i32>>,
 ) -> JsonB {
     let started = Instant::now();
     let (Some(features), Some(labels)) = (features, labels) else {
@@ -48,16 +111,7 @@ fn motion_train_model(
             "training rows have NULL labels",
         ));
     }
-    let params = TrainParams::from_options(&TrainOptions {
-        r: r.map(i64::from),
-        pairs: pairs.map(i64::from),
-        min_leaf: min_leaf.map(i64::from),
-        max_depth: max_depth.map(i64::from),
-        accept_share,
-        threshold_slack,
-        seed,
-    })
-    .or_raise();
+    let params = TrainParams::from_options(&options).or_raise();
     let views: Vec<FeaturesView> = features
         .iter_deny_null()
         .map(|b| FeaturesView::parse(b).or_raise())
@@ -72,7 +126,27 @@ fn motion_train_model(
         .collect();
     let trained = train(&views, &label_ids, &params).or_raise();
     let model = &trained.model;
+    let check = check.map(|compare_with| {
+        let mut rng = Rng::new(params.grow.seed ^ CHECK_SEED);
+        let (queries, candidates) = check_sets(&trained.held_out, views.len(), &mut rng);
+        let precision = |m: &crate::method::tree::Model| {
+            let p = precision_at_10(m, &views, &label_ids, &queries, &candidates).or_raise();
+            if p.is_finite() {
+                Some(p)
+            } else {
+                None
+            }
+        };
+        json!({
+            "queries": queries.len(),
+            "candidates": candidates.len(),
+            "precision_at_10": precision(model),
+            "compared_model_id": compare_with,
+            "compared_precision_at_10": compare_with.and_then(|id| precision(&model_by_id(id).model)),
+        })
+    });
     JsonB(json!({
+        "check": check,
         "params": params.to_json(),
         "nodes": model.rows(),
         "tree_nodes": model.nodes.len(),

@@ -23,7 +23,8 @@ pub struct TrainParams {
     pub grow: GrowParams,
     /// Pairs to learn from (half same-class); held-out pairs are a quarter of this.
     pub pairs: usize,
-    /// Share of the motions kept out of training, whose pairs measure the accuracy.
+    /// Share of each class's motions kept out of training: their pairs measure the accuracy, and
+    /// they are the queries of a retrain's check.
     pub held_out_share: f64,
 }
 
@@ -124,6 +125,45 @@ pub struct Trained {
     pub train_pairs: usize,
     pub held_out_pairs: usize,
     pub held_out_accuracy: f64,
+    /// The motions kept out of training (indices), classes taking turns: no training pair holds
+    /// one, so a retrain's check may query with them.
+    pub held_out: Vec<usize>,
+}
+
+/// Splits motions into held-out and training ones, class by class: `share` of each class with two
+/// members or more is held out (at least one, never all), so every class is among the queries of
+/// a retrain's check and keeps training pairs. The held-out motions come back with the classes
+/// taking turns, so a prefix of them is spread over the classes.
+pub fn split_by_class(labels: &[u32], share: f64, rng: &mut crate::rng::Rng) -> (Vec<usize>, Vec<usize>) {
+    let mut by_class: std::collections::BTreeMap<u32, Vec<usize>> = Default::default();
+    for (i, &l) in labels.iter().enumerate() {
+        by_class.entry(l).or_default().push(i);
+    }
+    let mut held_by_class = Vec::new();
+    let mut training = Vec::new();
+    for members in by_class.values_mut() {
+        for i in (1..members.len()).rev() {
+            let j = rng.below(i + 1);
+            members.swap(i, j);
+        }
+        let hold = if members.len() >= 2 {
+            ((members.len() as f64 * share).round() as usize).clamp(1, members.len() - 1)
+        } else {
+            0
+        };
+        held_by_class.push(members[..hold].to_vec());
+        training.extend_from_slice(&members[hold..]);
+    }
+    let mut held_out = Vec::new();
+    for turn in 0.. {
+        let before = held_out.len();
+        held_out.extend(held_by_class.iter().filter_map(|h| h.get(turn)));
+        if held_out.len() == before {
+            break;
+        }
+    }
+    training.sort_unstable();
+    (held_out, training)
 }
 
 /// Learns a model from motions and their class labels (any ids): motions are split into training
@@ -149,14 +189,8 @@ pub fn train(
         )));
     }
     let mut rng = crate::rng::Rng::new(params.grow.seed);
-    let mut order: Vec<usize> = (0..motions.len()).collect();
-    for i in (1..order.len()).rev() {
-        let j = rng.below(i + 1);
-        order.swap(i, j);
-    }
-    let held = ((motions.len() as f64 * params.held_out_share).round() as usize)
-        .clamp(2, motions.len() - 2);
-    let (held_out, training) = order.split_at(held);
+    let (held_out, training) = split_by_class(labels, params.held_out_share, &mut rng);
+    let (held_out, training) = (&held_out[..], &training[..]);
     let train_examples = pairs::balanced_pairs(motions, labels, training, params.pairs, &mut rng);
     let test_examples =
         pairs::balanced_pairs(motions, labels, held_out, params.pairs / 4, &mut rng);
@@ -166,6 +200,7 @@ pub fn train(
         .filter(|e| model.nodes[model.leaf_of(&e.distances)].accepted == e.same)
         .count();
     Ok(Trained {
+        held_out: held_out.to_vec(),
         held_out_accuracy: if test_examples.is_empty() {
             f64::NAN
         } else {
