@@ -1,7 +1,7 @@
 //! The comparison methods of the retrieval benchmark, in the benchmark rather than the shipped
 //! library, and in Rust so that every method is measured in the same language and process:
 //! - multivariate DTW on body-normalised joint positions (full length, Sakoe-Chiba band 15%), what
-//!   a DTW script would do;
+//!   a DTW script would do, and the same over positions with their velocities;
 //! - a fixed-length embedding of the same positions (resampled to 32 frames, flattened), compared
 //!   by L2, what a pgvector user would do.
 
@@ -24,6 +24,28 @@ pub fn embedding(values: &[f32]) -> Vec<f32> {
     resample_rows(&positions_for_dtw(values), SAMPLE_WIDTH, EMBEDDING_FRAMES)
 }
 
+/// Seconds of motion a velocity is expressed over beside the positions (a joint's displacement in
+/// that time, in body scales): 0.1 s ranked HDM05 best of 0.05, 0.1 and 0.2 s
+/// (bench/results/retrieval.md, "Anchors").
+pub const VELOCITY_SECONDS: f32 = 0.1;
+
+/// Positions and velocities of a clip at `fps`, `frames x 102`: each frame's 51 body-normalised
+/// coordinates, then their central-difference velocity over `seconds` (`VELOCITY_SECONDS`).
+pub fn positions_and_velocities(positions: &[f32], fps: f32, seconds: f32) -> Vec<f32> {
+    let n = positions.len() / SAMPLE_WIDTH;
+    let row = |i: usize| &positions[i * SAMPLE_WIDTH..(i + 1) * SAMPLE_WIDTH];
+    let mut out = Vec::with_capacity(n * 2 * SAMPLE_WIDTH);
+    for i in 0..n {
+        let (before, after) = (i.saturating_sub(1), (i + 1).min(n - 1));
+        let span = (after - before).max(1) as f32 / fps;
+        out.extend_from_slice(row(i));
+        for (a, b) in row(after).iter().zip(row(before)) {
+            out.push((a - b) / span * seconds);
+        }
+    }
+    out
+}
+
 pub fn l2(a: &[f32], b: &[f32]) -> f64 {
     a.iter()
         .zip(b)
@@ -36,8 +58,18 @@ pub fn l2(a: &[f32], b: &[f32]) -> f64 {
 /// over the 51 coordinates, band of 15% of the longer clip (widened to the length difference so a
 /// path exists), root mean square along the best path normalised by the longer length.
 pub fn position_dtw(a: &[f32], b: &[f32]) -> f64 {
-    let n = a.len() / SAMPLE_WIDTH;
-    let m = b.len() / SAMPLE_WIDTH;
+    multivariate_dtw(a, b, SAMPLE_WIDTH)
+}
+
+/// `position_dtw` over positions with velocities (`positions_and_velocities`, 102 a frame).
+pub fn velocity_dtw(a: &[f32], b: &[f32]) -> f64 {
+    multivariate_dtw(a, b, 2 * SAMPLE_WIDTH)
+}
+
+/// The DTW of `position_dtw` over frames of `width` values.
+fn multivariate_dtw(a: &[f32], b: &[f32], width: usize) -> f64 {
+    let n = a.len() / width;
+    let m = b.len() / width;
     let w = ((BAND_FRACTION * n.max(m) as f64).ceil() as usize).max(n.abs_diff(m));
     const INF: f64 = f64::INFINITY;
     let mut prev = vec![INF; m];
@@ -47,14 +79,14 @@ pub fn position_dtw(a: &[f32], b: &[f32]) -> f64 {
         let centre = if n > 1 { i * (m - 1) / (n - 1) } else { 0 };
         let lo = centre.saturating_sub(w);
         let hi = (centre + w).min(m - 1);
-        let ra = &a[i * SAMPLE_WIDTH..(i + 1) * SAMPLE_WIDTH];
+        let ra = &a[i * width..(i + 1) * width];
         for c in curr.iter_mut() {
             *c = INF;
         }
         for j in lo..=hi {
-            let rb = &b[j * SAMPLE_WIDTH..(j + 1) * SAMPLE_WIDTH];
+            let rb = &b[j * width..(j + 1) * width];
             let mut cost = 0f32;
-            for k in 0..SAMPLE_WIDTH {
+            for k in 0..width {
                 let d = ra[k] - rb[k];
                 cost += d * d;
             }

@@ -96,7 +96,23 @@ def measure(c, sql, qids):
     return latencies, answers, [(a - b) / len(qids) for a, b in zip(after, before)]
 
 
-def run(n, queries, source):
+def uniform_copy_of_active_model(c):
+    """A copy of the active model with uniform coordinate weights (NULL), inactive; returns
+    (active id, copy id)."""
+    active = c.execute("SELECT model_id FROM motion.models WHERE is_active").fetchone()[0]
+    copy = c.execute(
+        "INSERT INTO motion.models (source, params, motions, classes, pairs, held_out_pairs, held_out_accuracy,"
+        " tree_nodes, tree_leaves, joint_order, joint_weights, is_active)"
+        " SELECT 'bench/index.py: uniform weights', params, motions, classes, pairs, held_out_pairs,"
+        " held_out_accuracy, tree_nodes, tree_leaves, joint_order, joint_weights, false"
+        " FROM motion.models WHERE model_id = %s RETURNING model_id", (active,)).fetchone()[0]
+    c.execute("INSERT INTO motion.model_nodes SELECT %s, node_id, joint, threshold, similar_child, dissimilar_child,"
+              " same_class_share, pairs, same_class_pairs, calls_similar, gain FROM motion.model_nodes"
+              " WHERE model_id = %s", (copy, active))
+    return active, copy
+
+
+def run(n, queries, source, uniform_too=False):
     rows, fill_seconds = build(n, source)
     out = {"rows": rows, "fill_seconds": round(fill_seconds, 1)}
     # No prepared statements: a cached plan would ignore the planner settings of each mode.
@@ -129,6 +145,10 @@ def run(n, queries, source):
                                          "SET max_parallel_workers_per_gather = 2", "SET parallel_setup_cost = 0",
                                          "SET parallel_tuple_cost = 0", "SET min_parallel_table_scan_size = 0"],
         }
+        if uniform_too:
+            # The index under the same tree with uniform coordinate weights, right after.
+            modes = {**modes, "index_scan_uniform_weights": modes["index_scan"]}
+            active, copy = uniform_copy_of_active_model(c)
         for kind, (qids, sql) in kinds.items():
             res = out[kind] = {"queries": len(qids)}
             answers = {}
@@ -136,8 +156,14 @@ def run(n, queries, source):
                 c.execute("RESET ALL")
                 for s in settings:
                     c.execute(s)
+                if mode == "index_scan_uniform_weights":
+                    c.execute("SELECT motion.activate_model(%s)", (copy,))
                 plan = "\n".join(r[0] for r in c.execute("EXPLAIN " + sql % qids[0]))
-                latencies, answers[mode], (evaluations, entries) = measure(c, sql, qids)
+                try:
+                    latencies, answers[mode], (evaluations, entries) = measure(c, sql, qids)
+                finally:
+                    if mode == "index_scan_uniform_weights":
+                        c.execute("SELECT motion.activate_model(%s)", (active,))
                 # Parallel workers count in their own backends: the leader's share only.
                 leader_only = mode == "parallel_sequential_scan"
                 res[mode] = {
@@ -155,6 +181,8 @@ def run(n, queries, source):
             res["latency_ratio_p50"] = round(s["p50_ms"] / i["p50_ms"], 1)
             res["latency_ratio_p95"] = round(s["p95_ms"] / i["p95_ms"], 1)
             res["index_p95_over_p50"] = round(i["p95_ms"] / i["p50_ms"], 2)
+        if uniform_too:
+            c.execute("DELETE FROM motion.models WHERE model_id = %s", (copy,))
     print(json.dumps(out))
     return out
 
@@ -165,10 +193,12 @@ def main():
     ap.add_argument("--queries", type=int, default=100)
     ap.add_argument("--source", default="motions")
     ap.add_argument("--out", default="index", help="results go to bench/results/OUT.json and OUT.md")
+    ap.add_argument("--uniform-too", action="store_true",
+                    help="also time the index under the active tree with uniform coordinate weights")
     args = ap.parse_args()
-    out_flag = "" if args.out == "index" else f" --out {args.out}"
+    out_flag = ("" if args.out == "index" else f" --out {args.out}") + (" --uniform-too" if args.uniform_too else "")
     results = {"command": f"python bench/index.py --sizes {args.sizes} --queries {args.queries}{out_flag}",
-               "k": K, "runs": [run(int(n), args.queries, args.source) for n in args.sizes.split(",")]}
+               "k": K, "runs": [run(int(n), args.queries, args.source, args.uniform_too) for n in args.sizes.split(",")]}
     with psycopg.connect(autocommit=True) as c:
         c.execute("DROP TABLE IF EXISTS bench_library")
     res = ROOT / "bench" / "results"
@@ -189,6 +219,15 @@ def main():
                          f"{i['p50_ms']} / {i['p95_ms']} | {s['p50_ms']} / {s['p95_ms']} | {p['p50_ms']} / {p['p95_ms']} | "
                          f"{i['exact_evaluations_per_query']} / {s['exact_evaluations_per_query']} | {i['index_entries_per_query']} | "
                          f"{k['evaluation_ratio']} | {k['latency_ratio_p50']} | {k['identical_answers']} of {k['queries']} |")
+    if any("index_scan_uniform_weights" in r["new_clips"] for r in results["runs"]):
+        lines += ["", "The same index under the active tree with uniform coordinate weights, timed right after:", "",
+                  "| rows | queries | learnt weights p50 / p95 ms | uniform weights p50 / p95 ms | exact evaluations learnt / uniform |",
+                  "|---|---|---|---|---|"]
+        for r in results["runs"]:
+            for kind in ("new_clips", "library_rows"):
+                i, u = r[kind]["index_scan"], r[kind]["index_scan_uniform_weights"]
+                lines.append(f"| {r['rows']} | {kind.replace('_', ' ')} | {i['p50_ms']} / {i['p95_ms']} | {u['p50_ms']} / {u['p95_ms']} | "
+                             f"{i['exact_evaluations_per_query']} / {u['exact_evaluations_per_query']} |")
     (res / f"{args.out}.md").write_text("\n".join(lines) + "\n")
 
 

@@ -14,10 +14,19 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results"
-METHODS = [("Cascade", "cascade (tree + trajectory)"),
+METHODS = [("Cascade", "cascade (tree + learnt coordinate weights)"),
+           ("Uniform", "cascade, the same tree with uniform weights"),
            ("DefaultModel", "cascade, default-like model (every development clip but the queries)"),
+           ("DefaultUniform", "default-like model with uniform weights"),
            ("AllJoint", "weighted all-joint"),
-           ("PositionDtw", "DTW on positions"), ("Embedding", "32-frame embedding, L2")]
+           ("PositionDtw", "DTW on positions"), ("VelocityDtw", "DTW on positions and velocities"),
+           ("Embedding", "32-frame embedding, L2")]
+PROTOCOLS = {
+    "hdm05-actors": "HDM05 across actors: queries from one actor, gallery and training from the other two, each actor in turn",
+    "hdm05-loo": "HDM05 leave one out: every clip a query against all the others, the tree trained on the other nine tenths (ten folds)",
+    "bandai2-styles": "Bandai-2 across styles: queries in style `normal`, gallery and training from the other six",
+    "bandai2-loo": "Bandai-2 leave one out, as for HDM05",
+}
 
 
 def split_of(fold):
@@ -32,16 +41,19 @@ def mean(values):
 def main():
     r = json.loads((RESULTS / "retrieval.json").read_text())
     folds = r["folds"]
-    splits = sorted({split_of(f) for f in folds}, reverse=True)
+    present = {split_of(f) for f in folds}
+    splits = [p for p in PROTOCOLS if p in present] + sorted(present - set(PROTOCOLS))
     lines = ["# Retrieval quality and speed", "",
              f"Command: `{r['command']}` ({r['total_seconds']:.0f} s; quality on {r['threads_for_quality']} threads, "
              f"timing on one thread over {r['timing_queries']} queries spread over every class, "
              f"against gallery clips spread over every class, the fastest of {r.get('timing_rounds', 1)} interleaved rounds).",
-             f"Tree parameters: {json.dumps(r['params'])}.", "",
-             "Splits: HDM05 leave-one-actor-out (queries from one actor, gallery and training from the other two, each",
-             "actor in turn; 120 fps resampled to 30 for every method); Bandai-2 cross-style (queries in style `normal`,",
-             "gallery and training from the other six styles).", "", "## Quality (mean over folds)", "",
-             "| split | method | P@1 | P@10 | mAP |", "|---|---|---|---|---|"]
+             f"Tree parameters: {json.dumps(r['params'])}; DTW velocities over {r.get('velocity_seconds', 0.1):.2f} s.", "",
+             "Protocols (HDM05 resampled from 120 to 30 fps for every method"
+             + (f"; at most {r['sample_queries']} queries of each Bandai-2 protocol, spread over its classes, the same for every method" if r.get("sample_queries") else "")
+             + "):", ""]
+    lines += [f"- `{k}`: {v}." for k, v in PROTOCOLS.items() if any(split_of(f) == k for f in folds)]
+    lines += ["", "## Quality (mean over folds)", "",
+             "| protocol | method | P@1 | P@10 | mAP |", "|---|---|---|---|---|"]
     summary = {}
     for split in splits:
         fs = [f for f in folds if split_of(f) == split]
@@ -51,26 +63,29 @@ def main():
             q = {m: mean(f["quality"][key][m] for f in fs) for m in ("p_at_1", "p_at_10", "map")}
             summary[(split, key)] = q
             lines.append(f"| {split} | {label} | {q['p_at_1']:.3f} | {q['p_at_10']:.3f} | {q['map']:.3f} |")
-    lines += ["", "## Per fold", "", "| fold | queries x gallery | tree leaves | held-out accuracy | joints compared per candidate (of 16) | share the tree calls similar | mAP cascade | default-like | all-joint | DTW | embedding |",
-              "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines += ["", "## Per fold", "", "| fold | queries x gallery | tree leaves | held-out accuracy | joints compared per candidate (of 16) | share the tree calls similar | mAP cascade | uniform weights | default-like | all-joint | DTW | DTW + velocities | embedding |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    nan = {"map": float("nan")}
     for f in folds:
         q = f["quality"]
         lines.append(f"| {f['name']} | {f['queries']} x {f['gallery']} | {f['tree_leaves']} | {f['held_out_accuracy']:.3f} | "
                      f"{f['cascade_joint_comparisons']:.2f} | {f['cascade_accepted_share']:.3f} | {q['Cascade']['map']:.3f} | "
-                     f"{q.get('DefaultModel', {}).get('map', float('nan')):.3f} | {q['AllJoint']['map']:.3f} | {q.get('PositionDtw', {}).get('map', float('nan')):.3f} | {q['Embedding']['map']:.3f} |")
+                     f"{q.get('Uniform', nan)['map']:.3f} | {q.get('DefaultModel', nan)['map']:.3f} | {q['AllJoint']['map']:.3f} | "
+                     f"{q.get('PositionDtw', nan)['map']:.3f} | {q.get('VelocityDtw', nan)['map']:.3f} | {q['Embedding']['map']:.3f} |")
     lines += ["", "## Recall and precision of the set the tree calls similar, per class (the paper's Table 3)", "",
               "| fold | class | recall | precision |", "|---|---|---|---|"]
     for f in folds:
         for c in f["accepted_recall"]:
             lines.append(f"| {f['name']} | {c} | {f['accepted_recall'][c]:.2f} | {f['accepted_precision'][c]:.2f} |")
     lines += ["", "## Speed: seconds per query over N gallery clips, one thread, same run (the paper's Table 2)", "",
-              "| fold | N | cascade | all-joint | DTW on positions | embedding | all-joint / cascade | DTW / cascade |",
-              "|---|---|---|---|---|---|---|---|"]
+              "| fold | N | cascade | all-joint | DTW on positions | DTW + velocities | embedding | all-joint / cascade | DTW / cascade |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for name, by_n in r["seconds_per_query"].items():
         for n, t in sorted(by_n.items(), key=lambda kv: int(kv[0])):
-            lines.append(f"| {name} | {n} | {t['Cascade'] * 1e3:.2f} ms | {t['AllJoint'] * 1e3:.2f} ms | "
-                         f"{t['PositionDtw'] * 1e3:.2f} ms | {t['Embedding'] * 1e3:.2f} ms | "
-                         f"{t['AllJoint'] / t['Cascade']:.1f} | {t['PositionDtw'] / t['Cascade']:.1f} |")
+            ms = lambda key: f"{t[key] * 1e3:.2f} ms" if key in t else "-"
+            lines.append(f"| {name} | {n} | {ms('Cascade')} | {ms('AllJoint')} | {ms('PositionDtw')} | {ms('VelocityDtw')} | "
+                         f"{ms('Embedding')} | {t['AllJoint'] / t['Cascade']:.1f} | "
+                         f"{t.get('PositionDtw', float('nan')) / t['Cascade']:.1f} |")
     sql = RESULTS / "similarity_sql.json"
     if sql.exists():
         s = json.loads(sql.read_text())
@@ -82,8 +97,8 @@ def main():
     lines += ["", "![mAP per split and method](retrieval_map.png)", "", "![seconds per query against N](retrieval_speed.png)", ""]
     (RESULTS / "retrieval.md").write_text("\n".join(lines))
 
-    fig, ax = plt.subplots(figsize=(7, 3.5))
-    width = 0.16
+    fig, ax = plt.subplots(figsize=(8, 3.8))
+    width = 0.8 / len(METHODS)
     for k, (key, label) in enumerate(METHODS):
         xs = [i + (k - (len(METHODS) - 1) / 2) * width for i in range(len(splits))]
         ys = [summary.get((s, key), {}).get("map", 0) for s in splits]

@@ -1,14 +1,23 @@
-//! Retrieval quality and speed on the shared data, with honest splits, for four methods in one
+//! Retrieval quality and speed on the shared data, with honest splits, for five methods in one
 //! run: the cascade (tree + trajectory re-ranking), the paper's weighted all-joint baseline,
-//! multivariate DTW on body-normalised joint positions, and a fixed-length embedding with L2.
+//! multivariate DTW on body-normalised joint positions, the same over positions and velocities,
+//! and a fixed-length embedding with L2.
 //!
 //!     cargo run --release --no-default-features --example retrieval -- [--data ../shared/data]
-//!         [--out bench/results] [--threads 2]
+//!         [--out bench/results] [--threads 2] [--protocols actors,styles,loo]
+//!         [--sample-queries 100]
 //!
-//! Splits: HDM05 leave-one-actor-out (queries from one actor, gallery and training from the other
-//! two, each actor in turn); Bandai-2 cross-style (queries in one style, gallery and training from
-//! the others; `--styles` picks which, default `normal`, the development data's README split). HDM05 is
-//! resampled from 120 to 30 fps first, for every method alike.
+//! Protocols (`--protocols`):
+//! - `actors`: HDM05 leave-one-actor-out (queries from one actor, gallery and training from the
+//!   other two, each actor in turn);
+//! - `styles`: Bandai-2 cross-style (queries in one style, gallery and training from the others;
+//!   `--styles` picks which, default `normal`, the development data's README split);
+//! - `loo`: leave one out on each set, every clip a query against all the others, the tree trained
+//!   on the other nine tenths (ten folds, clips dealt to them in turn).
+//!
+//! HDM05 is resampled from 120 to 30 fps first, for every method alike. `--sample-queries N` ranks
+//! at most N queries of each Bandai-2 protocol, spread over its classes, for every method alike
+//! (DTW over 2,900 clips is most of the run).
 //! `--default-model` adds the cascade under a model trained as the installed default is, with
 //! motion_retrain's defaults over every development clip of both sets but the fold's queries:
 //! how far a user who never retrains is from one who retrains on their own library.
@@ -21,7 +30,9 @@ use std::time::Instant;
 mod baselines;
 mod shared_files;
 
-use baselines::{embedding, l2, position_dtw, positions_for_dtw};
+use baselines::{
+    embedding, l2, position_dtw, positions_and_velocities, positions_for_dtw, velocity_dtw,
+};
 use pg_motion::import::{amc, bvh, resample::resample};
 use pg_motion::method::coding::skeleton::VALUES_PER_FRAME;
 use pg_motion::method::distance::cascade::{all_joint_distance, walk};
@@ -35,6 +46,8 @@ struct Clip {
     group: String,
     view: FeaturesView<'static>,
     positions: Vec<f32>,
+    /// Positions with velocities, for `velocity_dtw`.
+    motion: Vec<f32>,
     embedding: Vec<f32>,
 }
 
@@ -68,11 +81,13 @@ fn clip(values: Vec<f32>, fps: f32, label: &str, group: &str) -> Clip {
         (values, fps)
     };
     let f = MotionFeatures::compute(&values, fps, Default::default()).unwrap();
+    let positions = positions_for_dtw(&values);
     Clip {
         label: label.to_string(),
         group: group.to_string(),
         view: FeaturesView::owned(f),
-        positions: positions_for_dtw(&values),
+        motion: positions_and_velocities(&positions, fps, velocity_seconds()),
+        positions,
         embedding: embedding(&values),
     }
 }
@@ -140,27 +155,49 @@ enum Method {
     DefaultModel,
     AllJoint,
     PositionDtw,
+    VelocityDtw,
     Embedding,
+    /// The cascade with the fold's tree but uniform coordinate weights (`--uniform`).
+    Uniform,
+    /// The default-like model with uniform coordinate weights (`--uniform --default-model`).
+    DefaultUniform,
 }
 
-const ALL_METHODS: [Method; 4] = [
+const ALL_METHODS: [Method; 5] = [
     Method::Cascade,
     Method::AllJoint,
     Method::PositionDtw,
+    Method::VelocityDtw,
     Method::Embedding,
 ];
 
-/// The methods of this run (`--skip-dtw` leaves the slowest out, for tuning runs only;
+/// `--velocity-seconds`, for choosing `baselines::VELOCITY_SECONDS`.
+fn velocity_seconds() -> f32 {
+    let args: Vec<String> = std::env::args().collect();
+    args.iter()
+        .position(|a| a == "--velocity-seconds")
+        .and_then(|i| args.get(i + 1))
+        .map(|v| v.parse().expect("--velocity-seconds takes seconds"))
+        .unwrap_or(baselines::VELOCITY_SECONDS)
+}
+
+/// The methods of this run (`--skip-dtw` leaves the two slowest out, for tuning runs only;
 /// `--default-model` adds the cascade under a default-like model).
 fn methods() -> Vec<Method> {
     let skip_dtw = std::env::args().any(|a| a == "--skip-dtw");
     let mut out: Vec<Method> = ALL_METHODS
         .iter()
         .copied()
-        .filter(|m| !(skip_dtw && *m == Method::PositionDtw))
+        .filter(|m| !(skip_dtw && matches!(m, Method::PositionDtw | Method::VelocityDtw)))
         .collect();
     if default_model_wanted() {
         out.insert(1, Method::DefaultModel);
+    }
+    if std::env::args().any(|a| a == "--uniform") {
+        out.insert(1, Method::Uniform);
+        if default_model_wanted() {
+            out.insert(3, Method::DefaultUniform);
+        }
     }
     out
 }
@@ -171,11 +208,16 @@ fn default_model_wanted() -> bool {
 
 struct Fold<'a> {
     queries: Vec<&'a Clip>,
+    /// Ranked for each query, the query itself left out (leave-one-out galleries hold it).
     gallery: Vec<&'a Clip>,
+    /// Whether the queries are in the gallery (leave one out).
+    queries_in_gallery: bool,
     model: Model,
     /// With `--default-model`: trained on every development clip but the queries.
     default_model: Option<Model>,
     weights: [f64; 16],
+    /// The fold's model with uniform coordinate weights: what the learnt ones add.
+    uniform: Model,
 }
 
 fn score(method: Method, fold: &Fold, q: &Clip, g: &Clip) -> f64 {
@@ -189,7 +231,16 @@ fn score(method: Method, fold: &Fold, q: &Clip, g: &Clip) -> f64 {
         }
         Method::AllJoint => all_joint_distance(&fold.weights, &q.view, &g.view),
         Method::PositionDtw => position_dtw(&q.positions, &g.positions),
+        Method::VelocityDtw => velocity_dtw(&q.motion, &g.motion),
         Method::Embedding => l2(&q.embedding, &g.embedding),
+        Method::DefaultUniform => {
+            let model = fold.default_model.as_ref().expect("--default-model");
+            let uniform = Model::new(model.nodes.clone());
+            pg_motion::method::distance::cascade::score(&uniform, &q.view, &g.view).unwrap()
+        }
+        Method::Uniform => {
+            pg_motion::method::distance::cascade::score(&fold.uniform, &q.view, &g.view).unwrap()
+        }
     }
 }
 
@@ -211,6 +262,15 @@ struct FoldResult {
     cascade_accepted_share: f64,
 }
 
+/// One query's figures: P@1, P@10 and AP per method; per class, the tree's true positives,
+/// accepted and relevant candidates; joint comparisons; accepted candidates.
+type QueryResult = (
+    Vec<[f64; 3]>,
+    BTreeMap<String, (usize, usize, usize)>,
+    usize,
+    usize,
+);
+
 fn run_fold(
     name: &str,
     fold: &Fold,
@@ -218,12 +278,7 @@ fn run_fold(
     train_seconds: f64,
     trained: &pg_motion::method::tree::Trained,
 ) -> FoldResult {
-    let per_query: Vec<(
-        Vec<[f64; 3]>,
-        BTreeMap<String, (usize, usize, usize)>,
-        usize,
-        usize,
-    )> = std::thread::scope(|s| {
+    let per_query: Vec<QueryResult> = std::thread::scope(|s| {
         let chunks: Vec<Vec<&Clip>> = (0..threads)
             .map(|t| {
                 fold.queries
@@ -245,6 +300,7 @@ fn run_fold(
                             let scores: Vec<(f64, bool)> = fold
                                 .gallery
                                 .iter()
+                                .filter(|g| !std::ptr::eq(**g, q))
                                 .map(|g| (score(m, fold, q, g), g.label == q.label))
                                 .collect();
                             let (a, b, c) = average_precision(&scores);
@@ -254,7 +310,7 @@ fn run_fold(
                         let mut per_class = BTreeMap::new();
                         let (mut visits, mut accepted_total) = (0usize, 0usize);
                         let (mut tp, mut acc, mut rel) = (0, 0, 0);
-                        for g in &fold.gallery {
+                        for g in fold.gallery.iter().filter(|g| !std::ptr::eq(**g, q)) {
                             let w = walk(&fold.model, &q.view, &g.view).unwrap();
                             visits += w.visits.len();
                             let same = g.label == q.label;
@@ -306,7 +362,7 @@ fn run_fold(
             e.2 += rel;
         }
     }
-    let pairs = n * fold.gallery.len() as f64;
+    let pairs = n * (fold.gallery.len() - usize::from(fold.queries_in_gallery)) as f64;
     FoldResult {
         name: name.to_string(),
         queries: fold.queries.len(),
@@ -416,6 +472,86 @@ fn micro(clips: &[Clip]) {
     });
 }
 
+/// One fold of a protocol: who asks, who is ranked, who the tree learns from.
+struct FoldSpec<'a> {
+    name: String,
+    queries: Vec<&'a Clip>,
+    gallery: Vec<&'a Clip>,
+    training: Vec<&'a Clip>,
+    /// The clips a default-like model must not learn from: the fold's queries, all of them
+    /// where only a sample is ranked.
+    held_back: Vec<&'a Clip>,
+    queries_in_gallery: bool,
+    /// Whether this fold is timed (the first of each protocol).
+    timed: bool,
+}
+
+/// Leave-one-out folds: clips dealt to them in turn.
+const LOO_FOLDS: usize = 10;
+
+/// The folds of `set` under each protocol asked for.
+fn fold_specs<'a>(
+    set: &str,
+    clips: &'a [Clip],
+    protocols: &[String],
+    styles: &[String],
+    sample_queries: usize,
+) -> Vec<FoldSpec<'a>> {
+    let all: Vec<&Clip> = clips.iter().collect();
+    // At most `sample_queries` per protocol on Bandai-2, spread over the classes.
+    let sample = |qs: Vec<&'a Clip>, folds: usize| -> Vec<&'a Clip> {
+        if set == "hdm05" || sample_queries == 0 {
+            qs
+        } else {
+            spread(&qs, sample_queries.div_ceil(folds))
+        }
+    };
+    let mut out = Vec::new();
+    let cross = if set == "hdm05" { "actors" } else { "styles" };
+    if protocols.iter().any(|p| p == cross) {
+        let groups: Vec<String> = if set == "hdm05" {
+            vec!["bd".into(), "bk".into(), "dg".into()]
+        } else {
+            styles.to_vec()
+        };
+        for (k, group) in groups.iter().enumerate() {
+            let held: Vec<&Clip> = all.iter().copied().filter(|c| &c.group == group).collect();
+            let rest: Vec<&Clip> = all.iter().copied().filter(|c| &c.group != group).collect();
+            out.push(FoldSpec {
+                name: format!("{set}-{cross}:{group}"),
+                queries: sample(held.clone(), groups.len()),
+                gallery: rest.clone(),
+                training: rest,
+                held_back: held,
+                queries_in_gallery: false,
+                timed: k == 0,
+            });
+        }
+    }
+    if protocols.iter().any(|p| p == "loo") {
+        for k in 0..LOO_FOLDS {
+            let held: Vec<&Clip> = all.iter().copied().skip(k).step_by(LOO_FOLDS).collect();
+            let training: Vec<&Clip> = all
+                .iter()
+                .copied()
+                .enumerate()
+                .filter(|(i, _)| i % LOO_FOLDS != k)
+                .map(|(_, c)| c)
+                .collect();
+            out.push(FoldSpec {
+                name: format!("{set}-loo:{k}"),
+                queries: sample(held.clone(), LOO_FOLDS),
+                gallery: all.clone(),
+                training,
+                held_back: held,
+                queries_in_gallery: true,
+                timed: false,
+            });
+        }
+    }
+    out
+}
+
 fn labels_of(clips: &[&Clip]) -> Vec<u32> {
     let mut ids = BTreeMap::new();
     clips
@@ -449,6 +585,11 @@ fn main() {
         .map(str::to_string)
         .collect();
     let timing_queries: usize = opt("--timing-queries", "20").parse().unwrap();
+    let protocols: Vec<String> = opt("--protocols", "actors,styles,loo")
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    let sample_queries: usize = opt("--sample-queries", "0").parse().unwrap();
     let number = |name: &str| opt(name, "").parse::<f64>().ok();
     let params = TrainParams::from_options(&TrainOptions {
         r: number("--r").map(|v| v as i64),
@@ -489,48 +630,43 @@ fn main() {
         })
         .collect();
     for (set, clips) in &loaded {
-        let groups: Vec<String> = if set == "hdm05" {
-            vec!["bd".into(), "bk".into(), "dg".into()]
-        } else {
-            styles.clone()
-        };
-        for group in &groups {
-            let queries: Vec<&Clip> = clips.iter().filter(|c| &c.group == group).collect();
-            let gallery: Vec<&Clip> = clips.iter().filter(|c| &c.group != group).collect();
-            let views: Vec<FeaturesView> = gallery.iter().map(|c| c.view.clone()).collect();
+        for spec in fold_specs(set, clips, &protocols, &styles, sample_queries) {
+            let views: Vec<FeaturesView> = spec.training.iter().map(|c| c.view.clone()).collect();
             let t = Instant::now();
-            let trained = train(&views, &labels_of(&gallery), &params).unwrap();
+            let trained = train(&views, &labels_of(&spec.training), &params).unwrap();
             let train_seconds = t.elapsed().as_secs_f64();
             let weights = trained.model.joint_weights();
             let default_model = default_model_wanted().then(|| {
                 // Both sets, as the installed default is trained, but this fold's queries.
                 let rest: Vec<&Clip> = loaded
                     .iter()
-                    .flat_map(|(other, cs)| {
-                        cs.iter().filter(move |c| other != set || &c.group != group)
-                    })
+                    .flat_map(|(_, cs)| cs.iter())
+                    .filter(|c| !spec.held_back.iter().any(|q| std::ptr::eq(*q, *c)))
                     .collect();
                 let views: Vec<FeaturesView> = rest.iter().map(|c| c.view.clone()).collect();
                 train(&views, &labels_of(&rest), &params).unwrap().model
             });
             let fold = Fold {
-                queries,
-                gallery,
+                queries: spec.queries,
+                gallery: spec.gallery,
+                queries_in_gallery: spec.queries_in_gallery,
                 model: trained.model.clone(),
                 default_model,
                 weights,
+                uniform: Model::new(trained.model.nodes.clone()),
             };
-            let name = format!("{set}:{group}");
+            let name = spec.name;
             let r = run_fold(&name, &fold, threads, train_seconds, &trained);
+            let map = |m: &str| r.quality.get(m).map(|q| q.map).unwrap_or(f64::NAN);
             eprintln!(
-                "{name}: {} x {}; tree {} leaves ({:.1} s, held-out {:.3}); recall {:.3} precision {:.3}; mAP cascade {:.3} default model {:.3} all-joint {:.3} dtw {:.3} embedding {:.3}; comparisons {:.2}, accepted {:.3}",
+                "{name}: {} x {}; tree {} leaves ({:.1} s, held-out {:.3}); recall {:.3} precision {:.3}; mAP cascade {:.3} uniform weights {:.3} default model {:.3} all-joint {:.3} dtw {:.3} dtw+velocity {:.3} embedding {:.3}; comparisons {:.2}, accepted {:.3} ({:.0} s)",
                 r.queries, r.gallery, r.tree_leaves, train_seconds, r.held_out_accuracy,
                 r.accepted_recall.values().sum::<f64>() / r.accepted_recall.len() as f64,
                 r.accepted_precision.values().sum::<f64>() / r.accepted_precision.len() as f64,
-                r.quality["Cascade"].map, r.quality.get("DefaultModel").map(|q| q.map).unwrap_or(f64::NAN), r.quality["AllJoint"].map, r.quality.get("PositionDtw").map(|q| q.map).unwrap_or(f64::NAN), r.quality["Embedding"].map,
-                r.cascade_joint_comparisons, r.cascade_accepted_share
+                map("Cascade"), map("Uniform"), map("DefaultModel"), map("AllJoint"), map("PositionDtw"), map("VelocityDtw"), map("Embedding"),
+                r.cascade_joint_comparisons, r.cascade_accepted_share, started.elapsed().as_secs_f64()
             );
-            if group == &groups[0] {
+            if spec.timed {
                 let mut by_n = BTreeMap::new();
                 for n in [200usize, 800, fold.gallery.len()] {
                     if n <= fold.gallery.len() {
@@ -551,6 +687,8 @@ fn main() {
         "threads_for_quality": threads,
         "timing_queries": timing_queries,
         "timing_rounds": TIMING_ROUNDS,
+        "velocity_seconds": velocity_seconds(),
+        "sample_queries": sample_queries,
         "folds": folds_out,
         "seconds_per_query": timings,
         "total_seconds": started.elapsed().as_secs_f64(),

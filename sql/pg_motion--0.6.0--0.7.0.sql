@@ -66,19 +66,22 @@ DECLARE
     new_id integer;
     tree_joint_order text[] := ARRAY(SELECT jsonb_array_elements_text(tree->'joint_order'));
     tree_joint_weights float8[] := ARRAY(SELECT jsonb_array_elements_text(tree->'joint_weights')::float8);
+    tree_coordinate_weights smallint[] := CASE WHEN tree ? 'coordinate_weights'
+        THEN ARRAY(SELECT jsonb_array_elements_text(tree->'coordinate_weights')::smallint) END;
 BEGIN
     -- Plain values: Citus refuses subqueries in an INSERT into a reference table.
     INSERT INTO motion.models (source, params, motions, classes, pairs, held_out_pairs,
                                   held_out_accuracy, tree_nodes, tree_leaves, joint_order,
                                   joint_weights, training_seconds, held_out_queries,
                                   held_out_precision_at_10, compared_model_id,
-                                  compared_precision_at_10, activation)
+                                  compared_precision_at_10, activation, coordinate_weights)
     VALUES (source, params, (tree->>'motions')::int, (tree->>'classes')::int, (tree->>'pairs')::int,
             (tree->>'held_out_pairs')::int, (tree->>'held_out_accuracy')::float8,
             (tree->>'tree_nodes')::int, (tree->>'tree_leaves')::int, tree_joint_order, tree_joint_weights,
             (tree->>'seconds')::float8, (tree->'check'->>'queries')::int,
             (tree->'check'->>'precision_at_10')::float8, (tree->'check'->>'compared_model_id')::int,
-            (tree->'check'->>'compared_precision_at_10')::float8, tree->>'activation')
+            (tree->'check'->>'compared_precision_at_10')::float8, tree->>'activation',
+            tree_coordinate_weights)
     RETURNING model_id INTO new_id;
     -- The nodes by the table's own column names (the names the trainer's rows use).
     INSERT INTO motion.model_nodes
@@ -113,11 +116,13 @@ ALTER TABLE motion.models
     ADD COLUMN held_out_precision_at_10 double precision,
     ADD COLUMN compared_model_id integer,
     ADD COLUMN compared_precision_at_10 double precision,
-    ADD COLUMN activation text;
+    ADD COLUMN activation text,
+    ADD COLUMN coordinate_weights smallint[];
 COMMENT ON COLUMN motion.models.held_out_queries IS 'Held-out motions (kept out of training, every class among them) a retrain ranked with this model and with the model it was compared with.';
 COMMENT ON COLUMN motion.models.held_out_precision_at_10 IS 'This model''s mean precision at 10 over those queries (motion_model_fit''s measure).';
 COMMENT ON COLUMN motion.models.compared_model_id IS 'The model that was active when this one was trained, which the retrain compared it with.';
 COMMENT ON COLUMN motion.models.compared_precision_at_10 IS 'That model''s precision at 10 over the same queries.';
+COMMENT ON COLUMN motion.models.coordinate_weights IS 'How the re-ranking trajectory DTW weighs each of its 51 coordinates (x, y, z of the 16 joints of motion_joint_names() after the root, then of the root), learnt from the training pairs; they sum to 51 times the uniform weight, 8; NULL is uniform.';
 COMMENT ON COLUMN motion.models.activation IS 'What the retrain decided and why: activated as not worse than the model it was compared with, kept inactive as worse, or as the caller asked.';
 
 DROP FUNCTION motion.train_model(motion_features[], text[], integer, integer, integer, integer, double precision, double precision, bigint);

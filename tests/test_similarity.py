@@ -126,6 +126,40 @@ def test_retrain_stores_activates_and_reports_a_new_model(conn, motions):
     assert conn.execute("SELECT motion_explain(a.features, a.features)->>'model_id' FROM sim a LIMIT 1").fetchone()[0] == str(new[0])
 
 
+def test_a_model_weighs_the_trajectory_coordinates_it_learnt_and_the_index_bound_follows(conn, motions, database):
+    retrain(conn, "pairs => 600", "min_leaf => 5", "activate => true")
+    model, weights = conn.execute("SELECT model_id, coordinate_weights FROM motion.models WHERE is_active").fetchone()
+    # 51 weights (x, y, z of 17 points), summing to 51 times the uniform 8, not all alike.
+    assert len(weights) == 51 and sum(weights) == 51 * 8 and len(set(weights)) > 1
+    query = ("SELECT s.id FROM sim s ORDER BY s.features <~> (SELECT q.features FROM sim q WHERE q.id = %s), s.id"
+             " LIMIT 10")
+    scores = ("SELECT a.id, b.id, a.features <~> b.features FROM sim a, sim b WHERE a.id % 4 = 0 ORDER BY 1, 2")
+    weighted = conn.execute(scores).fetchall()
+    seq = [conn.execute(query, (q,)).fetchall() for q in (1, 8, 20)]
+    conn.execute("CREATE INDEX sim_weighted ON sim USING gist (features)")
+    try:
+        conn.execute("SET enable_seqscan = off")
+        assert "Index Scan" in "\n".join(r[0] for r in conn.execute("EXPLAIN " + query, (1,)))
+        assert [conn.execute(query, (q,)).fetchall() for q in (1, 8, 20)] == seq, "the index answers as a scan does"
+    finally:
+        conn.execute("RESET enable_seqscan")
+        conn.execute("DROP INDEX sim_weighted")
+    # Stored without weights (as a model trained by an earlier release is), the same tree ranks
+    # with uniform ones: other scores, from a new session (a backend keeps the models it read).
+    conn.execute("UPDATE motion.models SET coordinate_weights = NULL WHERE model_id = %s", (model,))
+    with psycopg.connect(dbname=database, autocommit=True) as fresh:
+        uniform = fresh.execute(scores).fetchall()
+        assert [r[:2] for r in uniform] == [r[:2] for r in weighted] and uniform != weighted
+    # Weights that do not hold are refused, with what is wrong.
+    conn.execute("UPDATE motion.models SET coordinate_weights = array_fill(9::smallint, ARRAY[51]) WHERE model_id = %s",
+                 (model,))
+    with psycopg.connect(dbname=database, autocommit=True) as fresh:
+        with pytest.raises(psycopg.Error) as e:
+            fresh.execute(scores)
+        assert e.value.sqlstate == "XX001" and "summing to 459" in e.value.diag.message_primary
+    restore_default_model(conn)
+
+
 def test_the_same_seed_gives_the_same_tree_and_r_zero_is_id3(conn, motions):
     columns = "joint, threshold, similar_child, dissimilar_child, pairs, same_class_pairs, calls_similar"
     trees = []

@@ -21,8 +21,7 @@ start() {
     as_server_user "$PG_BIN/initdb" -D "$PGM_DATA" -U "$PGM_OS_USER" --auth=trust \
       --encoding=UTF8 --locale=C >/dev/null
     cat <<CONF | as_server_user tee -a "$PGM_DATA/postgresql.conf" >/dev/null
-# pg_motion's private cluster
-port = $PGM_PORT
+# pg_motion's private cluster (its port is given at each start: PGM_PORT, tools/env.sh)
 listen_addresses = ''
 unix_socket_directories = '$PGM_SOCKET'
 shared_buffers = 512MB
@@ -35,7 +34,7 @@ CONF
   if ! running; then
     # Without RUST_BACKTRACE: with it, errors raised through Rust frames carry a backtrace in DETAIL.
     as_server_user env -u RUST_BACKTRACE -u RUST_LIB_BACKTRACE \
-      "$PG_BIN/pg_ctl" -D "$PGM_DATA" -l "$PGM_LOG" -w -t 60 start >/dev/null
+      "$PG_BIN/pg_ctl" -D "$PGM_DATA" -l "$PGM_LOG" -o "-p $PGM_PORT" -w -t 60 start >/dev/null
     say "server started on port $PGM_PORT, socket $PGM_SOCKET"
   fi
   if ! "$PG_BIN/psql" -d postgres -Atqc "SELECT 1 FROM pg_database WHERE datname = '$PGM_DB'" | grep -q 1; then

@@ -113,7 +113,10 @@ if [ "${PGM_BROWSER:-0}" = 1 ]; then
   fi
 fi
 
-# A server started before this install keeps the old library loaded: restart it.
+# A server started before this install keeps the old library loaded: restart it (a cluster made
+# now gets the extension this install just wrote).
+new_cluster=0
+[ -s "$PGM_DATA/PG_VERSION" ] || new_cluster=1
 "$PGM_REPO/tools/cluster.sh" restart
 
 # A database made by an earlier release is updated in place (ALTER EXTENSION ... UPDATE runs the
@@ -127,7 +130,9 @@ installed="$("$PG_BIN/psql" -Atqc "SELECT extversion FROM pg_extension WHERE ext
 # (pgrx's generated script orders its parts differently from build to build).
 stamp="$PGM_CLUSTER_DIR/extension.md5"
 now="$version $(cat "$PGM_REPO/src/postgres/schema.rs" "$PGM_REPO"/sql/install/*.sql | md5sum | cut -d' ' -f1)"
-if [ -n "$installed" ] && [ "$installed" != "$version" ]; then
+if [ "$new_cluster" = 1 ]; then
+  echo "$now" > "$stamp"
+elif [ -n "$installed" ] && [ "$installed" != "$version" ]; then
   say "updating the extension in database $PGM_DB from $installed to $version"
   "$PG_BIN/psql" -q -v ON_ERROR_STOP=1 -c "ALTER EXTENSION pg_motion UPDATE" >/dev/null
   echo "$now" > "$stamp"

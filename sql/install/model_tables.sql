@@ -24,7 +24,8 @@ CREATE TABLE motion.models (
     held_out_precision_at_10 double precision,
     compared_model_id integer,
     compared_precision_at_10 double precision,
-    activation        text
+    activation        text,
+    coordinate_weights smallint[]
 );
 COMMENT ON SEQUENCE motion.models_model_id_seq IS 'Numbers the models.';
 CREATE UNIQUE INDEX models_one_active ON motion.models ((true)) WHERE is_active;
@@ -48,6 +49,7 @@ COMMENT ON COLUMN motion.models.held_out_queries IS 'Held-out motions (kept out 
 COMMENT ON COLUMN motion.models.held_out_precision_at_10 IS 'This model''s mean precision at 10 over those queries (motion_model_fit''s measure).';
 COMMENT ON COLUMN motion.models.compared_model_id IS 'The model that was active when this one was trained, which the retrain compared it with.';
 COMMENT ON COLUMN motion.models.compared_precision_at_10 IS 'That model''s precision at 10 over the same queries.';
+COMMENT ON COLUMN motion.models.coordinate_weights IS 'How the re-ranking trajectory DTW weighs each of its 51 coordinates (x, y, z of the 16 joints of motion_joint_names() after the root, then of the root), learnt from the training pairs; they sum to 51 times the uniform weight, 8; NULL is uniform.';
 COMMENT ON COLUMN motion.models.activation IS 'What the retrain decided and why: activated as not worse than the model it was compared with, kept inactive as worse, or as the caller asked.';
 
 CREATE TABLE motion.model_nodes (

@@ -20,19 +20,22 @@ DECLARE
     new_id integer;
     tree_joint_order text[] := ARRAY(SELECT jsonb_array_elements_text(tree->'joint_order'));
     tree_joint_weights float8[] := ARRAY(SELECT jsonb_array_elements_text(tree->'joint_weights')::float8);
+    tree_coordinate_weights smallint[] := CASE WHEN tree ? 'coordinate_weights'
+        THEN ARRAY(SELECT jsonb_array_elements_text(tree->'coordinate_weights')::smallint) END;
 BEGIN
     -- Plain values: Citus refuses subqueries in an INSERT into a reference table.
     INSERT INTO motion.models (source, params, motions, classes, pairs, held_out_pairs,
                                   held_out_accuracy, tree_nodes, tree_leaves, joint_order,
                                   joint_weights, training_seconds, held_out_queries,
                                   held_out_precision_at_10, compared_model_id,
-                                  compared_precision_at_10, activation)
+                                  compared_precision_at_10, activation, coordinate_weights)
     VALUES (source, params, (tree->>'motions')::int, (tree->>'classes')::int, (tree->>'pairs')::int,
             (tree->>'held_out_pairs')::int, (tree->>'held_out_accuracy')::float8,
             (tree->>'tree_nodes')::int, (tree->>'tree_leaves')::int, tree_joint_order, tree_joint_weights,
             (tree->>'seconds')::float8, (tree->'check'->>'queries')::int,
             (tree->'check'->>'precision_at_10')::float8, (tree->'check'->>'compared_model_id')::int,
-            (tree->'check'->>'compared_precision_at_10')::float8, tree->>'activation')
+            (tree->'check'->>'compared_precision_at_10')::float8, tree->>'activation',
+            tree_coordinate_weights)
     RETURNING model_id INTO new_id;
     -- The nodes by the table's own column names (the names the trainer's rows use).
     INSERT INTO motion.model_nodes

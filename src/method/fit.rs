@@ -72,7 +72,10 @@ pub fn precision_at_10(
             best.truncate(TOP);
         }
         if !best.is_empty() {
-            let hits = best.iter().filter(|&&(_, c)| labels[c] == labels[q]).count();
+            let hits = best
+                .iter()
+                .filter(|&&(_, c)| labels[c] == labels[q])
+                .count();
             total += hits as f64 / best.len() as f64;
             scored += 1;
         }
@@ -124,7 +127,9 @@ mod tests {
         let views: Vec<FeaturesView> = (0..24)
             .map(|i| {
                 let clip = walk_clip(40 + i, 30.0, i as u64);
-                FeaturesView::owned(MotionFeatures::compute(&clip, 30.0, Default::default()).unwrap())
+                FeaturesView::owned(
+                    MotionFeatures::compute(&clip, 30.0, Default::default()).unwrap(),
+                )
             })
             .collect();
         let labels: Vec<u32> = (0..24).map(|i| (i % 3) as u32).collect();
@@ -133,9 +138,17 @@ mod tests {
         assert!((0.0..=1.0).contains(&p));
         // With every label the same, every answer is a hit; with all different, none is.
         let same = vec![0u32; views.len()];
-        assert_eq!(precision_at_10(&model, &views, &same, &all, &all).unwrap(), 1.0);
+        assert_eq!(
+            precision_at_10(&model, &views, &same, &all, &all).unwrap(),
+            1.0
+        );
         let different: Vec<u32> = (0..views.len() as u32).collect();
-        assert_eq!(precision_at_10(&model, &views, &different, &all, &all).unwrap(), 0.0);
-        assert!(precision_at_10(&model, &views, &labels, &[], &all).unwrap().is_nan());
+        assert_eq!(
+            precision_at_10(&model, &views, &different, &all, &all).unwrap(),
+            0.0
+        );
+        assert!(precision_at_10(&model, &views, &labels, &[], &all)
+            .unwrap()
+            .is_nan());
     }
 }

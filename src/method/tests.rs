@@ -417,7 +417,7 @@ fn every_value_input_accepts_compares_symmetrically_and_round_trips() {
             let ab = score(&model, a, b).unwrap();
             let ba = score(&model, b, a).unwrap();
             assert_eq!(ab.to_bits(), ba.to_bits(), "value {i}: {ab} against {ba}");
-            let prepared = PreparedQuery::new(b);
+            let prepared = PreparedQuery::new(b, &model.coordinates);
             assert!(prepared.score_lower_bound(&key) <= ab, "value {i}");
             assert!(prepared.score_lower_bound(&leaf) <= ab, "value {i}");
         }
@@ -504,10 +504,14 @@ fn inputs_the_fuzzers_found_are_refused_or_round_trip() {
 #[test]
 fn the_index_bound_follows_the_score_the_cascade_gives() {
     use crate::method::distance::cascade::{score, score_lower_bound, PATH_WEIGHT};
-    use crate::method::distance::trajectory::trajectory_distance;
+    use crate::method::distance::trajectory::{
+        trajectory_distance, trajectory_distance_weighted, CoordinateWeights,
+    };
     use crate::method::index::{leaf_key, IndexKey, PreparedQuery};
+    use crate::method::tree::ranking::apportion;
     use crate::method::tree::{Model, Node};
     use crate::method::value::trajectory::QUANTUM;
+    use crate::method::value::trajectory::SAMPLE_WIDTH;
     use crate::method::value::view::FeaturesView;
 
     let leaf = |accepted, same_pairs| Node {
@@ -528,11 +532,25 @@ fn the_index_bound_follows_the_score_the_cascade_gives() {
         ..leaf(false, 5)
     };
     let accept_all = Model::new(vec![leaf(true, 10)]);
+    let skewed = CoordinateWeights::new(&apportion(
+        &(0..SAMPLE_WIDTH)
+            .map(|k| (k % 7) as f64)
+            .collect::<Vec<_>>(),
+    ))
+    .unwrap();
     let models = [
         accept_all.clone(),
         Model::new(vec![leaf(false, 0)]),
         Model::new(vec![split(3, 0.2), leaf(true, 9), leaf(false, 1)]),
         Model::new(vec![split(12, 0.05), leaf(true, 10), leaf(false, 10)]),
+        Model {
+            coordinates: skewed,
+            ..accept_all.clone()
+        },
+        Model {
+            coordinates: skewed,
+            ..Model::new(vec![split(3, 0.2), leaf(true, 9), leaf(false, 1)])
+        },
     ];
     let values: Vec<MotionFeatures> = (0..10)
         .map(|s| features(&walk_clip(30 + 6 * s as usize, 30.0, s)))
@@ -541,21 +559,37 @@ fn the_index_bound_follows_the_score_the_cascade_gives() {
     let keys: Vec<Vec<u8>> = views.iter().map(|v| IndexKey::of(v).encode()).collect();
     let leaves: Vec<Vec<u8>> = views.iter().map(leaf_key).collect();
     for (i, a) in views.iter().enumerate() {
-        let prepared = PreparedQuery::new(a);
         for (j, b) in views.iter().enumerate() {
-            let t = trajectory_distance(a.trajectory(), b.trajectory(), QUANTUM);
             // Never above the score, not by a rounding: the executor refuses an index whose
-            // bound exceeds the value it rechecks.
+            // bound exceeds the value it rechecks. The bound weighs as the model does.
             for model in &models {
                 let s = score(model, a, b).unwrap();
+                let t = trajectory_distance_weighted(
+                    a.trajectory(),
+                    b.trajectory(),
+                    QUANTUM,
+                    &model.coordinates,
+                );
+                let prepared = PreparedQuery::new(a, &model.coordinates);
                 assert!(score_lower_bound(t) <= s, "{i} {j}");
                 assert!(prepared.score_lower_bound(&keys[j]) <= s, "{i} {j}");
                 assert!(prepared.score_lower_bound(&leaves[j]) <= s, "{i} {j}");
             }
-            // And without a path term, a leaf's bound is an accepted pair's score itself.
+            // And without a path term, a leaf's bound is an accepted pair's score itself, the
+            // weights uniform or not.
             if PATH_WEIGHT == 0.0 {
-                let s = score(&accept_all, a, b).unwrap();
-                assert_eq!(prepared.score_lower_bound(&leaves[j]), s, "{i} {j}");
+                for model in [&accept_all, &models[4]] {
+                    let s = score(model, a, b).unwrap();
+                    let prepared = PreparedQuery::new(a, &model.coordinates);
+                    assert_eq!(prepared.score_lower_bound(&leaves[j]), s, "{i} {j}");
+                }
+                // An accept-all model with uniform weights scores the unweighted distance.
+                let t = trajectory_distance(a.trajectory(), b.trajectory(), QUANTUM);
+                assert_eq!(
+                    score(&accept_all, a, b).unwrap(),
+                    score_lower_bound(t),
+                    "{i} {j}"
+                );
             }
         }
     }

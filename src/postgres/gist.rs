@@ -12,6 +12,8 @@ use pgrx::prelude::*;
 use pgrx::{FromDatum, Internal, IntoDatum, PgMemoryContexts};
 
 use super::errors::OrRaise;
+use super::model_tables::statement_coordinate_weights;
+use crate::method::distance::trajectory::CoordinateWeights;
 use crate::method::index::{growth_of, leaf_key, pick_split, union_of, IndexKey, PreparedQuery};
 use crate::method::value::view::FeaturesView;
 
@@ -38,26 +40,29 @@ unsafe fn key_of(datum: pg_sys::Datum) -> IndexKey {
     IndexKey::decode(unsafe { key_bytes(datum) })
 }
 
-/// A scan's query, made ready once, with the bytes it was made from.
+/// A scan's query, made ready once, with the bytes and the weights it was made from.
 struct CachedQuery {
     bytes: Vec<u8>,
+    weights: CoordinateWeights,
     prepared: PreparedQuery,
 }
 
-/// The prepared form of `query` for this call site. GiST calls distance (or consistent) for every
-/// entry it looks at with the same query, so the query is parsed and widened once and kept in the
-/// function's `fn_extra`, keyed by its bytes (as pg_trgm's GiST distance keys its query), and
-/// freed with the function's memory context. Comparing 1.5 kB of bytes costs a small fraction of
-/// one bound.
+/// The prepared form of `query` for this call site, under the coordinate weights of the model the
+/// statement ranks with. GiST calls distance (or consistent) for every entry it looks at with the
+/// same query, so the query is parsed and widened once and kept in the function's `fn_extra`,
+/// keyed by its bytes (as pg_trgm's GiST distance keys its query) and the weights, and freed with
+/// the function's memory context. Comparing 1.5 kB of bytes costs a small fraction of one bound.
 ///
 /// # Safety
 /// `fcinfo` must be the call's `FunctionCallInfo`; its `flinfo` (when set) lives as long as its
 /// `fn_mcxt`, and nothing but this function stores into this support function's `fn_extra`.
 /// The reference is valid until the next call of this function on the same `flinfo`.
 unsafe fn prepared_query<'a>(fcinfo: pg_sys::FunctionCallInfo, query: &[u8]) -> &'a PreparedQuery {
+    let weights = statement_coordinate_weights();
     let fresh = || CachedQuery {
         bytes: query.to_vec(),
-        prepared: PreparedQuery::new(&FeaturesView::parse(query).or_raise()),
+        weights,
+        prepared: PreparedQuery::new(&FeaturesView::parse(query).or_raise(), &weights),
     };
     // SAFETY: the caller's contract; the slot, when set, was made below by
     // leak_and_drop_on_delete in fn_mcxt and is dropped only when that context goes.
@@ -69,7 +74,7 @@ unsafe fn prepared_query<'a>(fcinfo: pg_sys::FunctionCallInfo, query: &[u8]) -> 
         }
         let slot = (*flinfo).fn_extra as *mut CachedQuery;
         if !slot.is_null() {
-            if (*slot).bytes != query {
+            if (*slot).bytes != query || (*slot).weights != weights {
                 *slot = fresh();
             }
             return &(*slot).prepared;

@@ -25,6 +25,7 @@ use pgrx::JsonB;
 use super::errors::raise;
 use crate::error::{ErrorKind, MotionError};
 use crate::method::coding::skeleton::CODED_JOINT_COUNT;
+use crate::method::distance::trajectory::CoordinateWeights;
 use crate::method::tree::model::NodeRow;
 use crate::method::tree::Model;
 
@@ -183,18 +184,19 @@ fn active_model_key() -> ModelKey {
 fn read_model(key: ModelKey) -> LoadedModel {
     let id = key.id;
     let tables = model_tables();
-    let (rows, weights) = super::spi::read(|client| {
+    let (rows, weights, coordinates) = super::spi::read(|client| {
         let args = [id.into()];
-        let mut weights = None;
+        let (mut weights, mut coordinates) = (None, None);
         for row in client.select(
             &format!(
-                "SELECT m.joint_weights FROM {} m WHERE m.model_id OPERATOR(pg_catalog.=) $1",
+                "SELECT m.joint_weights, m.coordinate_weights FROM {} m WHERE m.model_id OPERATOR(pg_catalog.=) $1",
                 tables.models
             ),
             Some(1),
             &args,
         )? {
             weights = row.get::<Vec<f64>>(1)?;
+            coordinates = row.get::<Vec<Option<i16>>>(2)?;
         }
         let mut rows = Vec::new();
         for row in client.select(
@@ -215,16 +217,31 @@ fn read_model(key: ModelKey) -> LoadedModel {
                 }));
             }
         }
-        Ok::<_, pgrx::spi::SpiError>((rows, weights))
+        Ok::<_, pgrx::spi::SpiError>((rows, weights, coordinates))
     })
     .unwrap_or_else(|e| spi_error(e));
-    let model = Model::from_rows(&rows).unwrap_or_else(|why| {
+    let mut model = Model::from_rows(&rows).unwrap_or_else(|why| {
         error(
             ErrorKind::Corrupted,
             format!("model {id} is not a valid tree: {why}"),
             "",
         )
     });
+    // A model stored without coordinate weights (trained before they were learnt) keeps the
+    // uniform ones it was trained with.
+    if let Some(coordinates) = coordinates {
+        let weights: Vec<i64> = coordinates
+            .iter()
+            .map(|w| w.map_or(-1, i64::from))
+            .collect();
+        model.coordinates = CoordinateWeights::new(&weights).unwrap_or_else(|why| {
+            error(
+                ErrorKind::Corrupted,
+                format!("model {id} has coordinate weights that do not hold: {why}"),
+                "motion.models.coordinate_weights holds what a retrain learnt, or NULL for uniform weights.",
+            )
+        });
+    }
     let weights = match weights {
         Some(w) if w.len() == CODED_JOINT_COUNT => {
             let mut out = [0.0; CODED_JOINT_COUNT];
@@ -317,6 +334,14 @@ fn statement_choice(key: Option<StatementKey>) -> ModelKey {
         STATEMENT_CHOICE.with(|c| c.set(Some((key, model))));
     }
     model
+}
+
+/// The coordinate weights of the model the running statement ranks with: the index's bounds weigh
+/// by them, as the `<~>` that rechecks them does.
+pub fn statement_coordinate_weights() -> CoordinateWeights {
+    model_by_key(statement_choice(statement_key()))
+        .model
+        .coordinates
 }
 
 /// What a call site keeps in its `fn_extra`.

@@ -9,8 +9,8 @@ use pgrx::JsonB;
 use serde_json::json;
 
 use super::errors::{raise, OrRaise};
-use crate::error::{ErrorKind, MotionError};
 use super::model_tables::model_by_id;
+use crate::error::{ErrorKind, MotionError};
 use crate::method::fit::{check_sets, precision_at_10};
 use crate::method::tree::{train, TrainOptions, TrainParams};
 use crate::method::value::view::FeaturesView;
@@ -153,6 +153,7 @@ fn train_model(
         "tree_leaves": model.leaves(),
         "joint_order": model.joint_order_names(),
         "joint_weights": model.joint_weights().to_vec(),
+        "coordinate_weights": model.coordinates.weights(),
         "held_out_accuracy": if trained.held_out_accuracy.is_finite() { Some(trained.held_out_accuracy) } else { None },
         "pairs": trained.train_pairs,
         "held_out_pairs": trained.held_out_pairs,

@@ -2,9 +2,9 @@
 //! only the joints on the path, and fold the result into one score, lower = more similar.
 //!
 //! The score:
-//! - a pair the tree calls similar (its leaf is accepted) pays for the trajectory DTW `T` and
-//!   scores `R / (1 + R)`, in [0, 1), with `R = T + PATH_WEIGHT * mean(d_j)` over the joints on its
-//!   path (already computed, so free);
+//! - a pair the tree calls similar (its leaf is accepted) pays for the trajectory DTW `T` (its
+//!   coordinates weighted as the model learnt) and scores `R / (1 + R)`, in [0, 1), with
+//!   `R = T + PATH_WEIGHT * mean(d_j)` over the joints on its path (already computed, so free);
 //! - a pair the tree rejects never pays for it and scores `1 + (1 - p_leaf) + mean(d_j)` over the
 //!   joints on its path, in [1, 3].
 //!
@@ -14,7 +14,7 @@
 
 use crate::error::Result;
 use crate::method::distance::joint::joint_distance;
-use crate::method::distance::trajectory::trajectory_distance;
+use crate::method::distance::trajectory::trajectory_distance_weighted;
 use crate::method::tree::Model;
 use crate::method::value::trajectory::QUANTUM;
 use crate::method::value::view::FeaturesView;
@@ -99,7 +99,12 @@ fn walk_with(
     let leaf = &model.nodes[at];
     let mean = if count > 0 { sum / count as f64 } else { 0.0 };
     Ok(if leaf.accepted {
-        let t = trajectory_distance(a.trajectory(), b.trajectory(), QUANTUM);
+        let t = trajectory_distance_weighted(
+            a.trajectory(),
+            b.trajectory(),
+            QUANTUM,
+            &model.coordinates,
+        );
         (at, Some(t), accepted_score(t + PATH_WEIGHT * mean))
     } else {
         (at, None, rejected_score(leaf.share(), mean))

@@ -1,6 +1,9 @@
 //! Banded dynamic time warping, the engine of every sequence distance of the method: one DTW, or
 //! two at once over the same band (the per-joint distance's codes and trajectory).
 
+/// What `banded_dtw` holds in the cells outside the band: every sum it compares must stay below.
+pub const OUTSIDE_BAND: u32 = u32::MAX / 4;
+
 /// Banded DTW over two sequences of `n` samples (n <= 64): the smallest sum of `cost(i, j)`
 /// along a warping path within `|i - j| <= w`, each step that holds one side still (a
 /// horizontal or vertical step) adding `step_penalty`. Two rows padded by one cell on each side
@@ -15,7 +18,7 @@ pub fn banded_dtw(
     cutoff: u32,
     mut cost: impl FnMut(usize, usize) -> u32,
 ) -> u32 {
-    const INF: u32 = u32::MAX / 4;
+    const INF: u32 = OUTSIDE_BAND;
     debug_assert!((1..=64).contains(&n));
     // rows[i % 2][j + 1] holds D(i, j); index 0 stands for column -1.
     let mut rows = [[INF; 66]; 2];

@@ -2,7 +2,7 @@
 //! "Re-ranking"), and its bound for a box of trajectories, which the index computes
 //! ("Index"): penalised banded DTW over the compact body-normalised trajectories.
 
-use super::dtw::banded_dtw;
+use super::dtw::{banded_dtw, OUTSIDE_BAND};
 use crate::method::value::format::TRAJECTORY_SAMPLES;
 use crate::method::value::trajectory::SAMPLE_WIDTH;
 
@@ -29,13 +29,109 @@ pub fn widen_sample(sample: &[i8]) -> WideSample {
     row
 }
 
-/// Squared Euclidean distance between two widened samples.
+/// Mean weight of a coordinate in the re-ranking DTW: the unit of `CoordinateWeights`. Eight
+/// gives the learnt weights steps of an eighth of the mean and keeps every sum within the DTW's
+/// range (the assertion below).
+pub const MEAN_COORDINATE_WEIGHT: u16 = 8;
+/// The most weight one coordinate may have: eight times the mean ranked Bandai-2 across styles
+/// better than four, HDM05 alike (bench/results/coordinate_weights.md).
+pub const MAX_COORDINATE_WEIGHT: u16 = 8 * MEAN_COORDINATE_WEIGHT;
+/// What a model's coordinate weights sum to, always: so the distance's unit never changes.
+pub const COORDINATE_WEIGHT_TOTAL: u32 = SAMPLE_WIDTH as u32 * MEAN_COORDINATE_WEIGHT as u32;
+
+// The weighted DTW's sums fit below the cells outside its band: a cell costs at most the total
+// weight times the largest squared difference of two i8 coordinates, a path has at most
+// 2 x 16 - 1 cells and as many warping steps (a step costs `warp_step_penalty` times the mean
+// weight, 400 at the stored quantum, well below the 4,096 counted here).
+const _: () = assert!(
+    (2 * TRAJECTORY_SAMPLES as u64 - 1)
+        * (COORDINATE_WEIGHT_TOTAL as u64 * 255 * 255 + 4096 * MEAN_COORDINATE_WEIGHT as u64)
+        < OUTSIDE_BAND as u64
+);
+// And a weighted difference fits an i16 lane (the multiply-add below).
+const _: () = assert!(255 * MAX_COORDINATE_WEIGHT as i32 <= i16::MAX as i32);
+
+/// The weights of the re-ranking DTW's 51 coordinates, which a model learns from its training
+/// pairs (docs/method.md, "Re-ranking"): the local cost of two samples is
+/// `sum_k w_k (a_k - b_k)^2 / MEAN_COORDINATE_WEIGHT`, so equal weights give the unweighted
+/// distance to the last bit. Non-negative, each at most `MAX_COORDINATE_WEIGHT`, summing to
+/// `COORDINATE_WEIGHT_TOTAL`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CoordinateWeights {
+    /// The weights widened to `LANES` lanes, the padding lanes zero.
+    lanes: WideSample,
+}
+
+impl CoordinateWeights {
+    /// Every coordinate at the mean weight: the unweighted distance.
+    pub const UNIFORM: CoordinateWeights = {
+        let mut lanes = [0i16; LANES];
+        let mut k = 0;
+        while k < SAMPLE_WIDTH {
+            lanes[k] = MEAN_COORDINATE_WEIGHT as i16;
+            k += 1;
+        }
+        CoordinateWeights { lanes }
+    };
+
+    /// Checked weights: 51 of them, each in `0..=MAX_COORDINATE_WEIGHT`, summing to
+    /// `COORDINATE_WEIGHT_TOTAL`.
+    pub fn new(weights: &[i64]) -> Result<Self, String> {
+        if weights.len() != SAMPLE_WIDTH {
+            return Err(format!(
+                "{} coordinate weights, a model has {SAMPLE_WIDTH}",
+                weights.len()
+            ));
+        }
+        if let Some(w) = weights
+            .iter()
+            .find(|w| !(0..=MAX_COORDINATE_WEIGHT as i64).contains(*w))
+        {
+            return Err(format!(
+                "a coordinate weight of {w}, they lie in 0..{MAX_COORDINATE_WEIGHT}"
+            ));
+        }
+        let total: i64 = weights.iter().sum();
+        if total != COORDINATE_WEIGHT_TOTAL as i64 {
+            return Err(format!(
+                "coordinate weights summing to {total}, they sum to {COORDINATE_WEIGHT_TOTAL}"
+            ));
+        }
+        let mut lanes = [0i16; LANES];
+        for (lane, &w) in lanes.iter_mut().zip(weights) {
+            *lane = w as i16;
+        }
+        Ok(CoordinateWeights { lanes })
+    }
+
+    /// The 51 weights.
+    pub fn weights(&self) -> Vec<i64> {
+        self.lanes[..SAMPLE_WIDTH]
+            .iter()
+            .map(|&w| w as i64)
+            .collect()
+    }
+
+    pub fn is_uniform(&self) -> bool {
+        *self == Self::UNIFORM
+    }
+}
+
+impl Default for CoordinateWeights {
+    fn default() -> Self {
+        Self::UNIFORM
+    }
+}
+
+/// Weighted squared distance between two widened samples, in `MEAN_COORDINATE_WEIGHT`ths: each
+/// lane's difference times its weighted difference, which the compiler makes a 16-bit multiply
+/// and a multiply-add.
 #[inline(always)]
-fn sample_cost(a: &WideSample, b: &WideSample) -> u32 {
+fn sample_cost(a: &WideSample, b: &WideSample, w: &WideSample) -> u32 {
     let mut sum = 0i32;
     for k in 0..LANES {
-        let d = (a[k] - b[k]) as i32;
-        sum += d * d;
+        let d = a[k] - b[k];
+        sum += d as i32 * d.wrapping_mul(w[k]) as i32;
     }
     sum as u32
 }
@@ -61,23 +157,45 @@ pub fn warp_step_penalty(quantum: f32) -> u32 {
     (WARP_STEP_PENALTY / (quantum as f64 * quantum as f64)).round() as u32
 }
 
-/// Penalised banded DTW between two trajectories (`samples x 51` i8 each, equal sample counts),
-/// local cost the squared Euclidean distance over every coordinate, band 10%, each warping step
-/// costing `WARP_STEP_PENALTY`; returns the root mean squared distance along the best path, in
-/// body scales: `sqrt(sum / samples) * quantum`.
-pub fn trajectory_distance(a: &[i8], b: &[i8], quantum: f32) -> f64 {
-    trajectory_distance_widened(&widen(a), b, quantum)
+/// A weighted DTW's sum (in `MEAN_COORDINATE_WEIGHT`ths of quantum steps squared) as a distance
+/// in body scales: the root mean over the samples.
+#[inline]
+fn root_mean(sum: u32, n: usize, quantum: f32) -> f64 {
+    (sum as f64 / (n as f64 * MEAN_COORDINATE_WEIGHT as f64)).sqrt() * quantum as f64
 }
 
-/// `trajectory_distance` with the first trajectory already widened (`widen`): the same sums in
-/// the same order, so the same value to the last bit.
-pub fn trajectory_distance_widened(a: &[WideSample], b: &[i8], quantum: f32) -> f64 {
+/// Penalised banded DTW between two trajectories (`samples x 51` i8 each, equal sample counts,
+/// at most `TRAJECTORY_SAMPLES`), local cost the squared Euclidean distance over every
+/// coordinate, band 10%, each warping step costing `WARP_STEP_PENALTY`; returns the root mean
+/// squared distance along the best path, in body scales: `sqrt(sum / samples) * quantum`.
+pub fn trajectory_distance(a: &[i8], b: &[i8], quantum: f32) -> f64 {
+    trajectory_distance_weighted(a, b, quantum, &CoordinateWeights::UNIFORM)
+}
+
+/// `trajectory_distance` with each coordinate's squared difference weighted (`CoordinateWeights`).
+pub fn trajectory_distance_weighted(
+    a: &[i8],
+    b: &[i8],
+    quantum: f32,
+    weights: &CoordinateWeights,
+) -> f64 {
+    trajectory_distance_widened(&widen(a), b, quantum, weights)
+}
+
+/// `trajectory_distance_weighted` with the first trajectory already widened (`widen`): the same
+/// sums in the same order, so the same value to the last bit.
+pub fn trajectory_distance_widened(
+    a: &[WideSample],
+    b: &[i8],
+    quantum: f32,
+    weights: &CoordinateWeights,
+) -> f64 {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2, checked just above (the check is cached after the first).
-        return unsafe { trajectory_distance_avx2(a, b, quantum) };
+        return unsafe { trajectory_distance_avx2(a, b, quantum, weights) };
     }
-    trajectory_distance_portable(a, b, quantum)
+    trajectory_distance_portable(a, b, quantum, weights)
 }
 
 /// The same code compiled for AVX2: the re-ranking DTW is the cascade's largest cost per accepted
@@ -87,54 +205,62 @@ pub fn trajectory_distance_widened(a: &[WideSample], b: &[i8], quantum: f32) -> 
 /// The CPU must have AVX2 (`is_x86_feature_detected!("avx2")`).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn trajectory_distance_avx2(a: &[WideSample], b: &[i8], quantum: f32) -> f64 {
-    trajectory_distance_portable(a, b, quantum)
+unsafe fn trajectory_distance_avx2(
+    a: &[WideSample],
+    b: &[i8],
+    quantum: f32,
+    weights: &CoordinateWeights,
+) -> f64 {
+    trajectory_distance_portable(a, b, quantum, weights)
 }
 
 #[inline(always)]
-fn trajectory_distance_portable(a: &[WideSample], b: &[i8], quantum: f32) -> f64 {
+fn trajectory_distance_portable(
+    a: &[WideSample],
+    b: &[i8],
+    quantum: f32,
+    weights: &CoordinateWeights,
+) -> f64 {
     let n = a.len();
-    debug_assert_eq!(n * SAMPLE_WIDTH, b.len());
-    // The second trajectory widened on the stack when it has a stored value's length: no
-    // allocation per comparison.
-    let mut stack = [[0i16; LANES]; TRAJECTORY_SAMPLES];
-    let heap: Vec<WideSample>;
-    let wb: &[WideSample] = if n <= TRAJECTORY_SAMPLES {
-        for (row, sample) in stack.iter_mut().zip(b.chunks_exact(SAMPLE_WIDTH)) {
-            *row = widen_sample(sample);
-        }
-        &stack[..n]
-    } else {
-        heap = widen(b);
-        &heap
-    };
+    assert!(
+        n <= TRAJECTORY_SAMPLES && n * SAMPLE_WIDTH == b.len(),
+        "trajectories of a value's samples"
+    );
+    // The second trajectory widened on the stack: no allocation per comparison.
+    let mut wb = [[0i16; LANES]; TRAJECTORY_SAMPLES];
+    for (row, sample) in wb.iter_mut().zip(b.chunks_exact(SAMPLE_WIDTH)) {
+        *row = widen_sample(sample);
+    }
+    let w = &weights.lanes;
     let sum = banded_dtw(
         n,
         trajectory_band(n),
-        warp_step_penalty(quantum),
+        warp_step_penalty(quantum) * MEAN_COORDINATE_WEIGHT as u32,
         u32::MAX,
-        |i, j| sample_cost(&a[i], &wb[j]),
+        |i, j| sample_cost(&a[i], &wb[j], w),
     );
-    (sum as f64 / n as f64).sqrt() * quantum as f64
+    root_mean(sum, n, quantum)
 }
 
-/// A lower bound of `trajectory_distance(query, c)` for every trajectory `c` inside a box (per
-/// sample `j` and coordinate, `min[j] <= c[j] <= max[j]`): the same banded, penalised DTW with
-/// each cell's cost the least any value in the box could pay there, the squared distance from
-/// the query's sample to the box. Every path costs at least as much for `c` as for the box, so
-/// the best path does too.
+/// A lower bound of `trajectory_distance_weighted(query, c, quantum, weights)` for every
+/// trajectory `c` inside a box (per sample `j` and coordinate, `min[j] <= c[j] <= max[j]`), for
+/// any weights: the same banded, penalised DTW with each cell's cost the least any value in the
+/// box could pay there, the weighted squared distance from the query's sample to the box (each
+/// coordinate's gap is at most its difference to any value in the box, and the weights are never
+/// negative). Every path costs at least as much for `c` as for the box, so the best path does too.
 pub fn box_distance_widened(
     query: &[WideSample],
     min: &[WideSample],
     max: &[WideSample],
     quantum: f32,
+    weights: &CoordinateWeights,
 ) -> f64 {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2, checked just above.
-        return unsafe { box_distance_avx2(query, min, max, quantum) };
+        return unsafe { box_distance_avx2(query, min, max, quantum, weights) };
     }
-    box_distance_portable(query, min, max, quantum)
+    box_distance_portable(query, min, max, quantum, weights)
 }
 
 /// The same code compiled for AVX2 (the box bound is what an index scan computes most).
@@ -148,8 +274,9 @@ unsafe fn box_distance_avx2(
     min: &[WideSample],
     max: &[WideSample],
     quantum: f32,
+    weights: &CoordinateWeights,
 ) -> f64 {
-    box_distance_portable(query, min, max, quantum)
+    box_distance_portable(query, min, max, quantum, weights)
 }
 
 #[inline(always)]
@@ -158,26 +285,32 @@ fn box_distance_portable(
     min: &[WideSample],
     max: &[WideSample],
     quantum: f32,
+    weights: &CoordinateWeights,
 ) -> f64 {
     let n = query.len();
-    debug_assert!(min.len() == n && max.len() == n);
+    assert!(
+        n <= TRAJECTORY_SAMPLES && min.len() == n && max.len() == n,
+        "boxes of a value's samples"
+    );
+    let w = &weights.lanes;
     let sum = banded_dtw(
         n,
         trajectory_band(n),
-        warp_step_penalty(quantum),
+        warp_step_penalty(quantum) * MEAN_COORDINATE_WEIGHT as u32,
         u32::MAX,
-        |i, j| box_cost(&query[i], &min[j], &max[j]),
+        |i, j| box_cost(&query[i], &min[j], &max[j], w),
     );
-    (sum as f64 / n as f64).sqrt() * quantum as f64
+    root_mean(sum, n, quantum)
 }
 
-/// Squared distance from a widened sample to a widened box (0 on the padding lanes).
+/// Weighted squared distance from a widened sample to a widened box (0 on the padding lanes), in
+/// the units of `sample_cost`.
 #[inline(always)]
-fn box_cost(q: &WideSample, min: &WideSample, max: &WideSample) -> u32 {
+fn box_cost(q: &WideSample, min: &WideSample, max: &WideSample, w: &WideSample) -> u32 {
     let mut sum = 0i32;
     for k in 0..LANES {
-        let gap = (min[k] - q[k]).max(q[k] - max[k]).max(0) as i32;
-        sum += gap * gap;
+        let gap = (min[k] - q[k]).max(q[k] - max[k]).max(0);
+        sum += gap as i32 * gap.wrapping_mul(w[k]) as i32;
     }
     sum as u32
 }
@@ -185,6 +318,103 @@ fn box_cost(q: &WideSample, min: &WideSample, max: &WideSample) -> u32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::method::value::trajectory::QUANTUM;
+
+    /// The re-ranking DTW written plainly, in f64: band, penalty and weights by their definitions.
+    fn reference(a: &[i8], b: &[i8], w: &[i64]) -> f64 {
+        let n = a.len() / SAMPLE_WIDTH;
+        let band = trajectory_band(n) as isize;
+        // In quantum steps squared, as the stored values are; the penalty is 0.25 body scales
+        // squared in those units.
+        let step = (WARP_STEP_PENALTY / (QUANTUM as f64 * QUANTUM as f64)).round();
+        let cost = |i: usize, j: usize| -> f64 {
+            (0..SAMPLE_WIDTH)
+                .map(|k| {
+                    let d = a[i * SAMPLE_WIDTH + k] as f64 - b[j * SAMPLE_WIDTH + k] as f64;
+                    w[k] as f64 / MEAN_COORDINATE_WEIGHT as f64 * d * d
+                })
+                .sum()
+        };
+        let mut d = vec![vec![f64::INFINITY; n]; n];
+        for i in 0..n {
+            for j in 0..n {
+                if (i as isize - j as isize).abs() > band {
+                    continue;
+                }
+                let before = if i == 0 && j == 0 {
+                    0.0
+                } else {
+                    let diag = if i > 0 && j > 0 {
+                        d[i - 1][j - 1]
+                    } else {
+                        f64::INFINITY
+                    };
+                    let up = if i > 0 {
+                        d[i - 1][j] + step
+                    } else {
+                        f64::INFINITY
+                    };
+                    let left = if j > 0 {
+                        d[i][j - 1] + step
+                    } else {
+                        f64::INFINITY
+                    };
+                    diag.min(up).min(left)
+                };
+                d[i][j] = before + cost(i, j);
+            }
+        }
+        (d[n - 1][n - 1] / n as f64).sqrt() * QUANTUM as f64
+    }
+
+    #[test]
+    fn the_weighted_distance_is_its_definition() {
+        let mut rng = crate::rng::Rng::new(5);
+        let trajectory = |rng: &mut crate::rng::Rng| -> Vec<i8> {
+            (0..16 * SAMPLE_WIDTH)
+                .map(|_| (rng.unit() * 120.0 - 60.0) as i8)
+                .collect()
+        };
+        // 0, 8, 16, 8, ...: a mean of 8 over the 51, some coordinates left out.
+        let skewed: Vec<i64> = (0..SAMPLE_WIDTH).map(|k| [0, 8, 16, 8][k % 4]).collect();
+        let skewed = CoordinateWeights::new(&skewed).unwrap();
+        for _ in 0..20 {
+            let (a, b) = (trajectory(&mut rng), trajectory(&mut rng));
+            for w in [CoordinateWeights::UNIFORM, skewed] {
+                let got = trajectory_distance_weighted(&a, &b, QUANTUM, &w);
+                let want = reference(&a, &b, &w.weights());
+                assert!(
+                    (got - want).abs() <= 1e-9 * want.max(1.0),
+                    "{got} against {want}"
+                );
+            }
+            assert_eq!(
+                trajectory_distance(&a, &b, QUANTUM),
+                trajectory_distance_weighted(&a, &b, QUANTUM, &CoordinateWeights::UNIFORM)
+            );
+        }
+    }
+
+    #[test]
+    fn weights_out_of_range_or_off_the_total_are_refused() {
+        let uniform = CoordinateWeights::UNIFORM.weights();
+        assert!(CoordinateWeights::new(&uniform).unwrap().is_uniform());
+        assert!(CoordinateWeights::new(&uniform[1..]).is_err());
+        let mut w = uniform.clone();
+        w[0] += 1;
+        assert!(CoordinateWeights::new(&w)
+            .unwrap_err()
+            .contains("summing to"));
+        w[1] -= 1;
+        assert!(CoordinateWeights::new(&w).is_ok());
+        w[0] = -1;
+        w[1] = 17;
+        assert!(CoordinateWeights::new(&w).is_err());
+        let mut big = vec![0i64; SAMPLE_WIDTH];
+        big[0] = MAX_COORDINATE_WEIGHT as i64 + 1;
+        big[1] = COORDINATE_WEIGHT_TOTAL as i64 - big[0];
+        assert!(CoordinateWeights::new(&big).is_err());
+    }
 
     #[test]
     fn identical_trajectories_are_at_distance_zero() {

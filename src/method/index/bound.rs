@@ -3,23 +3,27 @@
 
 use super::keys::{as_i8, Header, HEADER, LEAF, PAIRS, STRIDE};
 use crate::method::distance::trajectory::{
-    box_distance_widened, trajectory_distance_widened, widen, widen_sample, WideSample, LANES,
+    box_distance_widened, trajectory_distance_widened, widen, widen_sample, CoordinateWeights,
+    WideSample, LANES,
 };
 use crate::method::value::format::TRAJECTORY_SAMPLES;
 use crate::method::value::trajectory::{QUANTUM, SAMPLE_WIDTH};
 use crate::method::value::view::FeaturesView;
 
-/// A query made ready for bounding many keys: its trajectory widened once (an index scan bounds
-/// thousands of entries with the same query).
+/// A query made ready for bounding many keys under one model: its trajectory widened once (an
+/// index scan bounds thousands of entries with the same query), and the model's coordinate
+/// weights, which the bound weighs the gaps by as the model's distance weighs the differences.
 #[derive(Clone, Debug)]
 pub struct PreparedQuery {
     samples: Vec<WideSample>,
+    weights: CoordinateWeights,
 }
 
 impl PreparedQuery {
-    pub fn new(query: &FeaturesView) -> Self {
+    pub fn new(query: &FeaturesView, weights: &CoordinateWeights) -> Self {
         PreparedQuery {
             samples: widen(query.trajectory()),
+            weights: *weights,
         }
     }
 
@@ -33,7 +37,7 @@ impl PreparedQuery {
         };
         let body = as_i8(&key[HEADER..]);
         if h.kind == LEAF {
-            return trajectory_distance_widened(&self.samples, body, QUANTUM);
+            return trajectory_distance_widened(&self.samples, body, QUANTUM, &self.weights);
         }
         // Sample j reads row j / stride.
         let stride = if h.kind == PAIRS { STRIDE } else { 1 };
@@ -51,11 +55,12 @@ impl PreparedQuery {
                 max[j] = hi;
             }
         }
-        box_distance_widened(&self.samples, &min[..n], &max[..n], QUANTUM)
+        box_distance_widened(&self.samples, &min[..n], &max[..n], QUANTUM, &self.weights)
     }
 
-    /// A lower bound of `query <~> v` for every value `v` below the key, under any model: the
-    /// cascade's own bound of its score, of this key's trajectory bound.
+    /// A lower bound of `query <~> v` for every value `v` below the key, under any model with
+    /// these coordinate weights: the cascade's own bound of its score, of this key's trajectory
+    /// bound.
     pub fn score_lower_bound(&self, key: &[u8]) -> f64 {
         crate::method::distance::cascade::score_lower_bound(self.trajectory_lower_bound(key))
     }

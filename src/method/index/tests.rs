@@ -2,8 +2,9 @@
 
 use super::keys::{header, BOX};
 use super::*;
-use crate::method::distance::trajectory::trajectory_distance;
+use crate::method::distance::trajectory::{trajectory_distance_weighted, CoordinateWeights};
 use crate::method::test_poses::walk_clip;
+use crate::method::tree::ranking::apportion;
 use crate::method::value::features::MotionFeatures;
 use crate::method::value::trajectory::{QUANTUM, SAMPLE_WIDTH};
 use crate::method::value::view::FeaturesView;
@@ -14,34 +15,59 @@ fn view(seed: u64, frames: usize) -> FeaturesView<'static> {
     )
 }
 
+/// Coordinate weights a model might learn: uniform, one coordinate group at the cap and the
+/// rest spread, and seeded random shares (some coordinates at 0).
+fn weight_sets() -> Vec<CoordinateWeights> {
+    let mut rng = crate::rng::Rng::new(11);
+    let mut out = vec![CoordinateWeights::UNIFORM];
+    out.push(
+        CoordinateWeights::new(&apportion(
+            &(0..SAMPLE_WIDTH)
+                .map(|k| if k < 6 { 1e6 } else { 1.0 })
+                .collect::<Vec<_>>(),
+        ))
+        .unwrap(),
+    );
+    for _ in 0..3 {
+        let shares: Vec<f64> = (0..SAMPLE_WIDTH)
+            .map(|_| (rng.unit() * 3.0 - 1.0).max(0.0).powi(2))
+            .collect();
+        out.push(CoordinateWeights::new(&apportion(&shares)).unwrap());
+    }
+    out
+}
+
 #[test]
-fn the_bound_never_exceeds_the_trajectory_distance() {
+fn the_bound_never_exceeds_the_trajectory_distance_under_any_weights() {
     let values: Vec<_> = (0..12).map(|s| view(s, 40 + 5 * s as usize)).collect();
     let keys: Vec<IndexKey> = values.iter().map(IndexKey::of).collect();
     let all = keys
         .iter()
         .skip(1)
         .fold(keys[0].clone(), |acc, k| acc.union(k));
-    for q in &values {
-        for (v, k) in values.iter().zip(&keys) {
-            let t = trajectory_distance(q.trajectory(), v.trajectory(), QUANTUM);
-            let prepared = PreparedQuery::new(q);
-            assert!(prepared.trajectory_lower_bound(&k.encode()) <= t + 1e-9);
-            assert!(prepared.trajectory_lower_bound(&all.encode()) <= t + 1e-9);
-            // A leaf's bound is the distance itself, to the last bit.
-            assert_eq!(prepared.trajectory_lower_bound(&leaf_key(v)), t);
+    for weights in weight_sets() {
+        for q in &values {
+            let prepared = PreparedQuery::new(q, &weights);
+            for (v, k) in values.iter().zip(&keys) {
+                let t =
+                    trajectory_distance_weighted(q.trajectory(), v.trajectory(), QUANTUM, &weights);
+                assert!(prepared.trajectory_lower_bound(&k.encode()) <= t + 1e-9);
+                assert!(prepared.trajectory_lower_bound(&all.encode()) <= t + 1e-9);
+                // A leaf's bound is the distance itself, to the last bit.
+                assert_eq!(prepared.trajectory_lower_bound(&leaf_key(v)), t);
+            }
+            // A value's own key bounds its distance to itself by 0.
+            assert_eq!(
+                prepared.trajectory_lower_bound(&IndexKey::of(q).encode()),
+                0.0
+            );
         }
-        // A value's own key bounds its distance to itself by 0.
-        assert_eq!(
-            PreparedQuery::new(q).trajectory_lower_bound(&IndexKey::of(q).encode()),
-            0.0
-        );
     }
     // And the bound is worth having: it separates walks of different lengths and seeds.
     let positive = values
         .iter()
         .flat_map(|q| {
-            let prepared = PreparedQuery::new(q);
+            let prepared = PreparedQuery::new(q, &CoordinateWeights::UNIFORM);
             keys.iter()
                 .map(move |k| prepared.trajectory_lower_bound(&k.encode()))
         })
@@ -72,8 +98,9 @@ fn the_bound_never_exceeds_the_trajectory_distance() {
     assert_eq!(wide.encode().len(), 8 + 2 * 16 / STRIDE * SAMPLE_WIDTH);
     assert_eq!(leaf_key(&values[0]).len(), 8 + 16 * SAMPLE_WIDTH);
     for q in &values {
-        let t_all = PreparedQuery::new(q).trajectory_lower_bound(&all.encode());
-        let t_fine = PreparedQuery::new(q).trajectory_lower_bound(&{
+        let prepared = PreparedQuery::new(q, &CoordinateWeights::UNIFORM);
+        let t_all = prepared.trajectory_lower_bound(&all.encode());
+        let t_fine = prepared.trajectory_lower_bound(&{
             let mut fine = header(16, BOX);
             fine.extend(all.min.iter().chain(&all.max).map(|&v| v as u8));
             fine
@@ -159,7 +186,7 @@ fn keys_round_trip_and_damage_covers_everything() {
     // A leaf key reads as its value's box where boxes are needed.
     assert_eq!(IndexKey::decode(&leaf_key(&v)), k);
     assert!(IndexKey::decode(&[1, 2, 3]).covers_everything());
-    let prepared = PreparedQuery::new(&view(2, 70));
+    let prepared = PreparedQuery::new(&view(2, 70), &CoordinateWeights::UNIFORM);
     for mut bytes in [k.encode(), leaf_key(&v)] {
         bytes.pop();
         assert!(IndexKey::decode(&bytes).covers_everything());

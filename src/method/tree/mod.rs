@@ -5,6 +5,7 @@
 pub mod grow;
 pub mod model;
 pub mod pairs;
+pub mod ranking;
 
 pub use grow::{learn, GrowParams};
 pub use model::{Model, Node};
@@ -134,7 +135,11 @@ pub struct Trained {
 /// members or more is held out (at least one, never all), so every class is among the queries of
 /// a retrain's check and keeps training pairs. The held-out motions come back with the classes
 /// taking turns, so a prefix of them is spread over the classes.
-pub fn split_by_class(labels: &[u32], share: f64, rng: &mut crate::rng::Rng) -> (Vec<usize>, Vec<usize>) {
+pub fn split_by_class(
+    labels: &[u32],
+    share: f64,
+    rng: &mut crate::rng::Rng,
+) -> (Vec<usize>, Vec<usize>) {
     let mut by_class: std::collections::BTreeMap<u32, Vec<usize>> = Default::default();
     for (i, &l) in labels.iter().enumerate() {
         by_class.entry(l).or_default().push(i);
@@ -166,6 +171,9 @@ pub fn split_by_class(labels: &[u32], share: f64, rng: &mut crate::rng::Rng) -> 
     (held_out, training)
 }
 
+/// Mixed into the seed for the coordinate weights' pairs.
+const RANKING_STREAM: u64 = 0x5eed_0fc0_0d5e;
+
 /// Learns a model from motions and their class labels (any ids): motions are split into training
 /// and held-out ones, balanced pairs are drawn from each, the tree is grown on the training pairs
 /// and scored on the held-out ones.
@@ -194,7 +202,11 @@ pub fn train(
     let train_examples = pairs::balanced_pairs(motions, labels, training, params.pairs, &mut rng);
     let test_examples =
         pairs::balanced_pairs(motions, labels, held_out, params.pairs / 4, &mut rng);
-    let model = learn(&train_examples, &params.grow);
+    let mut model = learn(&train_examples, &params.grow);
+    // From a stream of its own, so that the tree is the one the seed always gave.
+    let mut ranking_rng = crate::rng::Rng::new(params.grow.seed ^ RANKING_STREAM);
+    model.coordinates =
+        ranking::learn_coordinate_weights(&model, motions, labels, training, &mut ranking_rng);
     let correct = test_examples
         .iter()
         .filter(|e| model.nodes[model.leaf_of(&e.distances)].accepted == e.same)

@@ -2,6 +2,7 @@
 //! baseline.
 
 use crate::method::coding::skeleton::{CODED_JOINT_COUNT, JOINT_NAMES};
+use crate::method::distance::trajectory::CoordinateWeights;
 
 /// One node. A split node compares joint `joint` and goes to `similar` when `d_j <= threshold`,
 /// else to `dissimilar`; a leaf has no joint. Every node keeps the training pairs that reached it.
@@ -39,11 +40,18 @@ impl Node {
 pub struct Model {
     /// Node 0 is the root; children come after their parent.
     pub nodes: Vec<Node>,
+    /// How the re-ranking trajectory DTW weighs each coordinate (uniform for a model stored
+    /// without them).
+    pub coordinates: CoordinateWeights,
 }
 
 impl Model {
+    /// A tree with uniform coordinate weights.
     pub fn new(nodes: Vec<Node>) -> Self {
-        Model { nodes }
+        Model {
+            nodes,
+            coordinates: CoordinateWeights::UNIFORM,
+        }
     }
 
     pub fn leaves(&self) -> usize {
