@@ -97,7 +97,7 @@ def main():
     lines += ["", "![mAP per split and method](retrieval_map.png)", "", "![seconds per query against N](retrieval_speed.png)", ""]
     (RESULTS / "retrieval.md").write_text("\n".join(lines))
 
-    fig, ax = plt.subplots(figsize=(8, 3.8))
+    fig, ax = plt.subplots(figsize=(10, 3.8))
     width = 0.8 / len(METHODS)
     for k, (key, label) in enumerate(METHODS):
         xs = [i + (k - (len(METHODS) - 1) / 2) * width for i in range(len(splits))]
@@ -105,13 +105,13 @@ def main():
         ax.bar(xs, ys, width, label=label)
     ax.set_xticks(range(len(splits)), splits)
     ax.set_ylabel("mAP")
-    ax.set_ylim(0, 1)
-    ax.legend(fontsize=8, loc="lower right")
+    ax.set_ylim(0.5, 1)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.set_title("Retrieval quality, honest splits")
     fig.tight_layout()
     fig.savefig(RESULTS / "retrieval_map.png", dpi=110)
 
-    fig, axes = plt.subplots(1, len(r["seconds_per_query"]), figsize=(7, 3.2), squeeze=False)
+    fig, axes = plt.subplots(1, len(r["seconds_per_query"]), figsize=(11, 3.2), squeeze=False)
     for ax, (name, by_n) in zip(axes[0], r["seconds_per_query"].items()):
         ns = sorted(by_n, key=int)
         for key, label in METHODS:
@@ -122,8 +122,9 @@ def main():
         ax.set_ylabel("ms per query")
         ax.set_yscale("log")
         ax.set_title(name, fontsize=9)
-    axes[0][0].legend(fontsize=7)
-    fig.tight_layout()
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=7, loc="center left", bbox_to_anchor=(0.6, 0.5))
+    fig.tight_layout(rect=(0, 0, 0.59, 1))
     fig.savefig(RESULTS / "retrieval_speed.png", dpi=110)
     print(f"wrote {RESULTS / 'retrieval.md'}")
 

@@ -34,17 +34,38 @@ fn motion_train_model(
     train_model(
         features,
         labels,
-        TrainOptions {
-            r: r.map(i64::from),
-            pairs: pairs.map(i64::from),
-            min_leaf: min_leaf.map(i64::from),
-            max_depth: max_depth.map(i64::from),
+        options(
+            r,
+            pairs,
+            min_leaf,
+            max_depth,
             accept_share,
             threshold_slack,
             seed,
-        },
+        ),
         None,
     )
+}
+
+/// The training options of `motion.train_model`'s arguments (NULL = the default).
+fn options(
+    r: Option<i32>,
+    pairs: Option<i32>,
+    min_leaf: Option<i32>,
+    max_depth: Option<i32>,
+    accept_share: Option<f64>,
+    threshold_slack: Option<f64>,
+    seed: Option<i64>,
+) -> TrainOptions {
+    TrainOptions {
+        r: r.map(i64::from),
+        pairs: pairs.map(i64::from),
+        min_leaf: min_leaf.map(i64::from),
+        max_depth: max_depth.map(i64::from),
+        accept_share,
+        threshold_slack,
+        seed,
+    }
 }
 
 /// `motion.train_model(..., compare_with)`: the new tree, and the check a retrain decides by,
@@ -67,15 +88,15 @@ fn motion_train_model_checked(
     train_model(
         features,
         labels,
-        TrainOptions {
-            r: r.map(i64::from),
-            pairs: pairs.map(i64::from),
-            min_leaf: min_leaf.map(i64::from),
-            max_depth: max_depth.map(i64::from),
+        options(
+            r,
+            pairs,
+            min_leaf,
+            max_depth,
             accept_share,
             threshold_slack,
             seed,
-        },
+        ),
         Some(compare_with),
     )
 }
