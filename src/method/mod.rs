@@ -5,7 +5,8 @@
 //!   transformation features", "Time properties");
 //! - `value`: the `motion_features` value, its stored, text and zero-copy forms;
 //! - `distance`: per-joint distances, the re-ranking trajectory DTW, and the cascade's score;
-//! - `tree`: learning the joint-order tree from labelled pairs;
+//! - `tree`: learning a model from labelled pairs: the joint-order tree and the coordinate weights
+//!   its accepted pairs are ranked by;
 //! - `fit`: how well a model ranks labelled motions (a retrain's check, `motion_model_fit`'s measure);
 //! - `index`: the GiST keys, the bound they give, the page split;
 //! - `segments`: long takes cut into windows.
