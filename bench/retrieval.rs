@@ -218,6 +218,8 @@ struct Fold<'a> {
     weights: [f64; 16],
     /// The fold's model with uniform coordinate weights: what the learnt ones add.
     uniform: Model,
+    /// The same of the default-like model.
+    default_uniform: Option<Model>,
 }
 
 fn score(method: Method, fold: &Fold, q: &Clip, g: &Clip) -> f64 {
@@ -234,9 +236,8 @@ fn score(method: Method, fold: &Fold, q: &Clip, g: &Clip) -> f64 {
         Method::VelocityDtw => velocity_dtw(&q.motion, &g.motion),
         Method::Embedding => l2(&q.embedding, &g.embedding),
         Method::DefaultUniform => {
-            let model = fold.default_model.as_ref().expect("--default-model");
-            let uniform = Model::new(model.nodes.clone());
-            pg_motion::method::distance::cascade::score(&uniform, &q.view, &g.view).unwrap()
+            let model = fold.default_uniform.as_ref().expect("--default-model");
+            pg_motion::method::distance::cascade::score(model, &q.view, &g.view).unwrap()
         }
         Method::Uniform => {
             pg_motion::method::distance::cascade::score(&fold.uniform, &q.view, &g.view).unwrap()
@@ -651,6 +652,7 @@ fn main() {
                 gallery: spec.gallery,
                 queries_in_gallery: spec.queries_in_gallery,
                 model: trained.model.clone(),
+                default_uniform: default_model.as_ref().map(|m| Model::new(m.nodes.clone())),
                 default_model,
                 weights,
                 uniform: Model::new(trained.model.nodes.clone()),

@@ -1,5 +1,6 @@
-//! How well a model ranks labelled motions: the measure a retrain checks itself with, and the one
-//! `motion_model_fit` reports (docs/reference.md, "Retraining").
+//! How well a model ranks labelled motions: the measure a retrain checks itself with
+//! (docs/reference.md, "Retraining"). `motion_model_fit` reports the same measure computed in SQL
+//! (`sql/install/retrain.sql`), so that a distributed table answers it on its shards.
 //!
 //! Precision at 10: for each query motion, the share of the 10 motions nearest to it under `<~>`
 //! (the query itself left out) that have its label, averaged over the queries.
@@ -15,8 +16,9 @@ pub const TOP: usize = 10;
 /// Held-out queries a retrain scores both models with: `motion_model_fit`'s default, and enough
 /// that the two models' difference on the same queries is far less noisy than either figure.
 pub const CHECK_QUERIES: usize = 200;
-/// Motions each check query is ranked against (all of them in smaller libraries): 200 queries x
-/// 5,000 candidates x 2 models is about 10 s on one core, a bounded share of a retrain.
+/// Motions each check query is ranked against (all of them in smaller libraries): a bounded share
+/// of a retrain, at most 200 x 5,000 x 2 scores (the main job's whole retrain of 3,090 clips,
+/// check included, takes 6.8 s).
 pub const CHECK_CANDIDATES: usize = 5_000;
 
 /// The queries and candidates of a retrain's check: up to `CHECK_QUERIES` of the held-out motions

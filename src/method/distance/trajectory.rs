@@ -111,16 +111,6 @@ impl CoordinateWeights {
             .map(|&w| w as i64)
             .collect()
     }
-
-    pub fn is_uniform(&self) -> bool {
-        *self == Self::UNIFORM
-    }
-}
-
-impl Default for CoordinateWeights {
-    fn default() -> Self {
-        Self::UNIFORM
-    }
 }
 
 /// Weighted squared distance between two widened samples, in `MEAN_COORDINATE_WEIGHT`ths: each
@@ -398,7 +388,10 @@ mod tests {
     #[test]
     fn weights_out_of_range_or_off_the_total_are_refused() {
         let uniform = CoordinateWeights::UNIFORM.weights();
-        assert!(CoordinateWeights::new(&uniform).unwrap().is_uniform());
+        assert_eq!(
+            CoordinateWeights::new(&uniform),
+            Ok(CoordinateWeights::UNIFORM)
+        );
         assert!(CoordinateWeights::new(&uniform[1..]).is_err());
         let mut w = uniform.clone();
         w[0] += 1;

@@ -206,7 +206,7 @@ pub fn train(
     // From a stream of its own, so that the tree is the one the seed always gave.
     let mut ranking_rng = crate::rng::Rng::new(params.grow.seed ^ RANKING_STREAM);
     model.coordinates =
-        ranking::learn_coordinate_weights(&model, motions, labels, training, &mut ranking_rng);
+        ranking::learn_coordinate_weights(&model, motions, labels, training, &mut ranking_rng)?;
     let correct = test_examples
         .iter()
         .filter(|e| model.nodes[model.leaf_of(&e.distances)].accepted == e.same)

@@ -6,7 +6,8 @@
 //! head) counts less.
 
 use super::Model;
-use crate::method::distance::joint::joint_distance;
+use crate::error::Result;
+use crate::method::distance::cascade::{score, REJECTED_FLOOR};
 use crate::method::distance::trajectory::{
     CoordinateWeights, COORDINATE_WEIGHT_TOTAL, MAX_COORDINATE_WEIGHT,
 };
@@ -45,7 +46,7 @@ pub fn learn_coordinate_weights(
     labels: &[u32],
     members: &[usize],
     rng: &mut Rng,
-) -> CoordinateWeights {
+) -> Result<CoordinateWeights> {
     let mut by_class: std::collections::BTreeMap<u32, Vec<usize>> = Default::default();
     for &m in members {
         by_class.entry(labels[m]).or_default().push(m);
@@ -53,7 +54,7 @@ pub fn learn_coordinate_weights(
     let classes: Vec<&Vec<usize>> = by_class.values().collect();
     let pairable: Vec<&Vec<usize>> = by_class.values().filter(|v| v.len() >= 2).collect();
     if classes.len() < 2 || pairable.is_empty() {
-        return CoordinateWeights::UNIFORM;
+        return Ok(CoordinateWeights::UNIFORM);
     }
     // Squared differences summed over the accepted pairs of two classes (kind 0) and of one
     // (kind 1), and the samples they summed over.
@@ -75,7 +76,8 @@ pub fn learn_coordinate_weights(
                 classes[cb][rng.below(classes[cb].len())],
             )
         };
-        if !accepts(model, &motions[a], &motions[b]) {
+        // Accepted pairs score below the floor (the cascade's walk, its one definition).
+        if score(model, &motions[a], &motions[b])? >= REJECTED_FLOOR {
             continue;
         }
         let kind = usize::from(same);
@@ -87,7 +89,7 @@ pub fn learn_coordinate_weights(
         }
     }
     if samples[0] == 0.0 || samples[1] == 0.0 {
-        return CoordinateWeights::UNIFORM;
+        return Ok(CoordinateWeights::UNIFORM);
     }
     let ratio: Vec<f64> = (0..SAMPLE_WIDTH)
         .map(|k| {
@@ -96,21 +98,7 @@ pub fn learn_coordinate_weights(
             (other / same).powf(WEIGHT_POWER)
         })
         .collect();
-    CoordinateWeights::new(&apportion(&ratio)).expect("apportioned weights are in range")
-}
-
-/// Whether the tree calls the pair similar: its walk, comparing only the joints on the path.
-fn accepts(model: &Model, a: &FeaturesView, b: &FeaturesView) -> bool {
-    let mut at = 0usize;
-    while let Some(joint) = model.nodes[at].joint {
-        let node = &model.nodes[at];
-        at = if joint_distance(a, b, joint) <= node.threshold {
-            node.similar
-        } else {
-            node.dissimilar
-        } as usize;
-    }
-    model.nodes[at].accepted
+    Ok(CoordinateWeights::new(&apportion(&ratio)).expect("apportioned weights are in range"))
 }
 
 /// Integer weights in proportion to `shares` (non-negative, not all zero), each at most
