@@ -22,10 +22,10 @@ METHODS = [("Cascade", "cascade (tree + learnt coordinate weights)"),
            ("PositionDtw", "DTW on positions"), ("VelocityDtw", "DTW on positions and velocities"),
            ("Embedding", "32-frame embedding, L2")]
 PROTOCOLS = {
-    "hdm05-actors": "HDM05 across actors: queries from one actor, gallery and training from the other two, each actor in turn",
-    "hdm05-loo": "HDM05 leave one out: every clip a query against all the others, the tree trained on the other nine tenths (ten folds)",
-    "bandai2-styles": "Bandai-2 across styles: queries in style `normal`, gallery and training from the other six",
-    "bandai2-loo": "Bandai-2 leave one out, as for HDM05",
+    "hdm05-actors": "HDM05 across actors: queries from one actor, gallery and training from the other two, each actor in turn (new clips of a performer the library lacks)",
+    "hdm05-loo": "HDM05 leave one out: every clip a query against all the others, the tree trained on the other nine tenths (ten folds; clips the library lacks, by performers it holds)",
+    "bandai2-styles": "Bandai-2 across styles: queries in style `normal`, gallery and training from the other six (new clips of a style the library lacks)",
+    "bandai2-loo": "Bandai-2 leave one out, as for HDM05 (takes of one class and style are near-duplicates, which flatters every method alike)",
 }
 
 
