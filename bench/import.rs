@@ -4,17 +4,22 @@
 //! without Postgres around them.
 //!
 //!     cargo run --release --no-default-features --example import -- [--data ../shared/data]
-//!         [--rounds 3] [--features] [--set bvh|amc] [--out bench/results]
+//!         [--rounds 3] [--features] [--set bvh|amc|exports] [--exports DIR] [--out bench/results]
 //!
-//! Prints frames a second for each set, the best of the rounds; with `--out`, also writes them
-//! to `import.md` there.
+//! `--exports DIR` adds FBX and glTF: DIR holds Blender's exports of Bandai-2 clips, NAME.fbx and
+//! NAME.glb for each, imported beside the same clips' BVH in the same run. The figures in
+//! bench/results/import.md are of every 14th clip (208):
+//!
+//!     $PGM_BLENDER_VENV/bin/python tests/blender_export.py DIR \
+//!         $(ls ../shared/data/bandai2/*.bvh.gz | awk 'NR % 14 == 1') Prints frames a second for each set, the best of the
+//! rounds; with `--out`, also writes them to `import.md` there.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 mod shared_files;
 
-use pg_motion::import::{amc, bvh};
+use pg_motion::import::{amc, bvh, fbx, gltf};
 use pg_motion::method::value::features::MotionFeatures;
 use shared_files::gunzip;
 
@@ -58,6 +63,22 @@ fn main() {
             (asf, gunzip(&p))
         })
         .collect();
+
+    // Blender's exports and the BVH they were made from, by name.
+    let exports: Vec<(String, Vec<u8>, Vec<u8>)> = value("--exports")
+        .filter(|_| wanted("exports"))
+        .map(|dir| {
+            files(Path::new(&dir), ".fbx")
+                .into_iter()
+                .map(|fbx| {
+                    let name = fbx.file_stem().unwrap().to_string_lossy().into_owned();
+                    let bvh = gunzip(&data.join("bandai2").join(format!("{name}.bvh.gz")));
+                    let glb = std::fs::read(fbx.with_extension("glb")).unwrap();
+                    (bvh, std::fs::read(&fbx).unwrap(), glb)
+                })
+                .collect()
+        })
+        .unwrap_or_default();
 
     let mut report = Vec::new();
     let mut run =
@@ -109,13 +130,55 @@ fn main() {
         },
         amc_texts.len(),
     );
+    let n = exports.len();
+    run(
+        "BVH (the Bandai-2 clips exported below)",
+        exports.iter().map(|e| e.0.len()).sum(),
+        &|i| bvh::import(&exports[i].0, None).unwrap().positions,
+        n,
+    );
+    run(
+        "FBX (Blender's exports of those clips)",
+        exports.iter().map(|e| e.1.len()).sum(),
+        &|i| fbx::import(&exports[i].1, None, None).unwrap().positions,
+        n,
+    );
+    // What ufbx's reading of the files costs alone (frames counted as the import gives them).
+    let fbx_frames: Vec<usize> = exports
+        .iter()
+        .map(|e| fbx::import(&e.1, None, None).unwrap().frames())
+        .collect();
+    run(
+        "FBX, the files read by ufbx and nothing posed (the share of the FBX import that is loading)",
+        exports.iter().map(|e| e.1.len()).sum(),
+        &|i| {
+            std::hint::black_box(fbx::takes(&exports[i].1).unwrap());
+            vec![0.0; fbx_frames[i] * 51]
+        },
+        n,
+    );
+    run(
+        "glTF, binary (Blender's exports of those clips)",
+        exports.iter().map(|e| e.2.len()).sum(),
+        &|i| {
+            gltf::import(&exports[i].2, None, None, None)
+                .unwrap()
+                .positions
+        },
+        n,
+    );
     if let Some(out) = value("--out") {
         let mut text = String::from("# The importers alone\n\n");
         text += &format!(
-            "Command: `cargo run --release --no-default-features --example import -- --rounds {rounds}{}` \
+            "Command: `cargo run --release --no-default-features --example import -- --rounds {rounds}{}{}` \
              (one thread, files decompressed in memory first; best of {rounds} rounds).\n\n",
-            if with_features { " --features" } else { "" }
+            if with_features { " --features" } else { "" },
+            if n > 0 { " --exports DIR" } else { "" }
         );
+        if n > 0 {
+            text += "DIR: Blender's FBX and glTF exports of Bandai-2 clips (`tests/blender_export.py`, \
+                     as `bench/import.rs` says).\n\n";
+        }
         for line in &report {
             text += &format!("- {line}\n");
         }

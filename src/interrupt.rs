@@ -7,10 +7,20 @@
 use std::sync::OnceLock;
 
 static CHECKER: OnceLock<fn()> = OnceLock::new();
+static PENDING: OnceLock<fn() -> bool> = OnceLock::new();
 
-/// Installs the function every [`check`] calls; the first one installed stays.
-pub fn install(checker: fn()) {
+/// Installs the function every [`check`] calls, and the one [`pending`] asks; the first ones
+/// installed stay.
+pub fn install(checker: fn(), pending: fn() -> bool) {
     let _ = CHECKER.set(checker);
+    let _ = PENDING.set(pending);
+}
+
+/// Whether a cancel or timeout is waiting, without acting on it: for code that cannot be left
+/// by an error in the middle (a C parser's callback), which stops and then calls [`check`].
+#[inline]
+pub fn pending() -> bool {
+    PENDING.get().is_some_and(|p| p())
 }
 
 /// Gives a pending cancel or timeout the chance to end the statement. Costs an atomic load and,

@@ -21,13 +21,14 @@ pub const MAX_SEGMENTS: usize = 5_000_000;
 pub const MAX_DURATIONS: usize = 100;
 /// Most hits one `motion_search` may ask for.
 pub const MAX_SEARCH_HITS: usize = 10_000;
-/// The most joints (BVH) or bones (ASF) a rig may have: production rigs with fingers and faces
-/// run to a few hundred, and forward kinematics visits up to this many a frame.
+/// The most joints (BVH), bones (ASF) or nodes (FBX, glTF: the rig's and every other object's) a
+/// file may have: production rigs with fingers and faces run to a few hundred, and forward
+/// kinematics visits up to this many a frame.
 pub const MAX_RIG_JOINTS: usize = 1_000;
 /// The largest ASF skeleton read, in bytes: real ones take a few kilobytes, and the parser keeps
 /// its tokens in memory.
 pub const MAX_SKELETON_BYTES: usize = 8 << 20;
-/// The largest BVH or AMC file the importers read: 512 MiB holds 100,000 frames (the most a clip
+/// The largest BVH, AMC, FBX or glTF file the importers read: 512 MiB holds 100,000 frames (the most a clip
 /// may have) of a rig of some 80 joints with six channels each, written with 11 characters a
 /// number; the bulk loader stops inflating a compressed file at this size.
 pub const MAX_FILE_BYTES: usize = 512 << 20;
@@ -64,7 +65,7 @@ pub const LIMITS: [(&str, i64, &str); 10] = [
     (
         "rig_joints",
         MAX_RIG_JOINTS as i64,
-        "joints of a BVH rig, bones of an ASF skeleton",
+        "joints of a BVH rig, bones of an ASF skeleton, nodes of an FBX or glTF file",
     ),
     (
         "skeleton_bytes",
@@ -74,7 +75,7 @@ pub const LIMITS: [(&str, i64, &str); 10] = [
     (
         "file_bytes",
         MAX_FILE_BYTES as i64,
-        "bytes of a BVH or AMC file",
+        "bytes of a BVH, AMC, FBX or glTF file",
     ),
     (
         "training_pairs",
@@ -183,7 +184,8 @@ pub fn check_fps(fps: f32) -> Result<()> {
 }
 
 /// Refuses a file over `MAX_FILE_BYTES` before any of it is read (`what`: "BVH", "AMC").
-pub fn check_file_size(what: &str, text: &str) -> Result<()> {
+pub fn check_file_size(what: &str, text: &(impl AsRef<[u8]> + ?Sized)) -> Result<()> {
+    let text = text.as_ref();
     if text.len() > MAX_FILE_BYTES {
         return Err(MotionError::new(
             ErrorKind::TooLarge,

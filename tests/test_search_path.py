@@ -21,6 +21,7 @@ import pytest
 
 from browser import start_viewer, stop_viewer
 from conftest import ROOT, load_generated
+from gltf_files import synthetic_gltf
 from pg_motion import register
 import pg_motion
 
@@ -234,6 +235,12 @@ ENTRY_POINTS = {
                        " SELECT motion.activate_model(1)",
     "scale out": "CALL public.motion_scale_out()",
     "import": "SELECT public.motion_joints_from_bvh(%(bvh)s)",
+    "import FBX and glTF": "SELECT public.motion_joints_from_gltf(%(gltf)s), public.motion_joints_from_gltf(%(gltf)s, fps => 60::pg_catalog.float8);"
+                           " SELECT * FROM public.motion_file_animations(%(gltf)s); SELECT * FROM public.motion_rig_presets();"
+                           " SELECT public.motion_joints_from_fbx(NULL::pg_catalog.bytea)",
+    "load FBX and glTF files": "SELECT motion.load_files('public.sp_lib'::pg_catalog.regclass, ARRAY['x'], ARRAY['y'], ARRAY['{}'],"
+                               " ARRAY['no-such-gltf'], ARRAY['gltf'], ARRAY[pg_catalog.encode(%(gltf)s, 'base64')],"
+                               " ARRAY[NULL::pg_catalog.text], ARRAY[NULL::pg_catalog.float4])",
     "load files": "SELECT motion.load_files('public.sp_lib'::pg_catalog.regclass, ARRAY['x'], ARRAY['y'], ARRAY['{}'],"
                   " ARRAY['no-such-hash'], ARRAY['bvh'], ARRAY[%(bvh)s], ARRAY[NULL::pg_catalog.text], ARRAY[120::pg_catalog.float4])",
 }
@@ -266,7 +273,7 @@ def test_enough_look_alikes_were_planted(hostile):
 @pytest.mark.parametrize("entry", sorted(ENTRY_POINTS))
 def test_no_planted_look_alike_runs_from_an_entry_point(database, hostile, entry, path):
     bvh = (hostile["folder"] / "clips").glob("*.bvh").__next__().read_text()
-    warnings, errors = run_watched(database, PATHS[path], ENTRY_POINTS[entry], {"bvh": bvh})
+    warnings, errors = run_watched(database, PATHS[path], ENTRY_POINTS[entry], {"bvh": bvh, "gltf": synthetic_gltf()})
     assert warnings == []
     allowed = {"scale out": {"55000"}}.get(entry, set())
     assert all(state in allowed for state, _ in errors), errors

@@ -18,6 +18,7 @@ import pytest
 
 from browser import FIGURE_PIXELS, chromium, chromium_missing, open_page, start_viewer, stop_viewer, wait_for, wait_for_page
 from conftest import ROOT, generate_motions, load_generated, restore_default_model
+from gltf_files import synthetic_gltf
 from pg_motion import join_clips, register
 from pg_motion.viewer import wire
 from pg_motion.viewer.server import CONTEXT_SECONDS
@@ -179,6 +180,17 @@ def test_an_uploaded_bvh_file_gets_answers(viewer, library, browser, conn):
     assert conn.execute("SELECT count(*) FROM viewer_motions").fetchone()[0] == rows
 
 
+def test_an_uploaded_gltf_file_gets_answers(viewer, library, browser, tmp_path):
+    clip = tmp_path / "walk_001.glb"
+    clip.write_bytes(synthetic_gltf(binary=True))
+    upload_in_page(browser, viewer, clip)
+    wait_for(browser, "location.hash.includes('upload=')")
+    wait_for_page(browser)
+    assert browser.execute_script("return window.pgm.figures") == K + 1
+    assert browser.find_element("css selector", ".figure.query .title").text == "query: walk_001"
+    assert min(figure_pixels(browser)) > 300
+
+
 def test_a_damaged_upload_shows_its_sqlstate_and_the_viewer_keeps_serving(viewer, library, browser, tmp_path):
     damaged = tmp_path / "damaged.bvh"
     text = library["upload"].read_text()
@@ -279,6 +291,12 @@ def test_uploads_are_checked_and_never_stored_by_a_read_only_viewer(viewer, libr
     assert status == 200 and body["frames"] > 0
     status, answers = get(viewer, "/api/query", table="viewer_motions", upload=body["upload"], k=3)
     assert status == 200 and len(answers["answers"]) == 3
+    # A glTF file goes in as it is, and is answered like a BVH one.
+    status, gltf = post_files(viewer, [("walk_001.glb", synthetic_gltf(binary=True))])
+    assert status == 200 and gltf["frames"] == 31 and gltf["fps"] == 30
+    status, answers = get(viewer, "/api/query", table="viewer_motions", upload=gltf["upload"], k=3)
+    assert status == 200 and len(answers["answers"]) == 3
+    assert post_files(viewer, [("a.fbx", b"not an fbx file")])[1]["sqlstate"] == "22P02"
     assert post_files(viewer, [("a.bvh", b"HIERARCHY\x00")])[1]["sqlstate"] == "22021"
     assert post_files(viewer, [("a.txt", b"x")])[1]["sqlstate"] == "22023"
     req = urllib.request.Request(viewer + "api/store", method="POST", data=json.dumps({"upload": body["upload"]}).encode(),

@@ -8,6 +8,9 @@ PG_BIN="${PG_BIN:-$("$PG_CONFIG" --bindir 2>/dev/null || echo /usr/lib/postgresq
 PGM_PORT="${PGM_PORT:-54329}"
 PGM_DB="${PGM_DB:-pg_motion}"
 PGM_VENV="${PGM_VENV:-$PGM_REPO/.venv}"
+# Blender as a Python module (tests/requirements-blender.txt), for the tests that make FBX and
+# glTF files with Blender's exporters: 1 GB installed, so kept outside the work tree, once a machine.
+export PGM_BLENDER_VENV="${PGM_BLENDER_VENV:-${XDG_CACHE_HOME:-$HOME/.cache}/pg_motion/blender-venv}"
 
 # The server runs as the `postgres` OS user when we are root (Postgres refuses root), as
 # ourselves otherwise.

@@ -4,7 +4,8 @@
 #   the system pg_config, the extension built (release) and installed, a Python venv with the main
 #   job's packages, the private cluster started and a database with the extension in it. With
 #   PGM_VIEWER=1 the viewer's three.js and the tests' Python packages too; with PGM_BROWSER=1
-#   Chromium for the browser tests as well; with PGM_CITUS=1 Citus.
+#   Chromium for the browser tests as well; with PGM_CITUS=1 Citus; with PGM_BLENDER=1 Blender as a
+#   Python module, for the tests that export FBX and glTF files.
 set -euo pipefail
 source "$(dirname "$0")/env.sh"
 cd "$PGM_REPO"
@@ -110,6 +111,22 @@ if [ "${PGM_BROWSER:-0}" = 1 ]; then
     say "installing ${missing[*]} (Debian packages), for the viewer's browser tests"
     "${SUDO[@]}" apt-get update -qq
     DEBIAN_FRONTEND=noninteractive "${SUDO[@]}" apt-get install -y -qq "${missing[@]}" >/dev/null
+  fi
+fi
+
+# Blender (bpy, Python 3.11 wheels) in an environment of its own outside the work tree, for the
+# tests that make FBX and glTF files with its exporters (PGM_BLENDER=1, as tools/test.sh --all
+# does); again when its list changes.
+if [ "${PGM_BLENDER:-0}" = 1 ]; then
+  blender_list="$PGM_REPO/tests/requirements-blender.txt"
+  want_bpy="$(md5sum < "$blender_list")"
+  if [ "$(cat "$PGM_BLENDER_VENV/requirements.md5" 2>/dev/null)" != "$want_bpy" ]; then
+    command -v python3.11 >/dev/null 2>&1 || { say "Blender's Python module needs python3.11"; exit 1; }
+    say "installing Blender as a Python module in $PGM_BLENDER_VENV"
+    rm -rf "$PGM_BLENDER_VENV"
+    python3.11 -m venv "$PGM_BLENDER_VENV"
+    "$PGM_BLENDER_VENV/bin/pip" install -q --disable-pip-version-check -r "$blender_list"
+    echo "$want_bpy" > "$PGM_BLENDER_VENV/requirements.md5"
   fi
 fi
 

@@ -16,13 +16,15 @@ if [ "${1:-}" = --all ]; then
 fi
 # Both tiers test the viewer in a real browser: its three.js and Chromium are set up too.
 if [ "$tier" = all ]; then
-  PGM_CITUS=1 PGM_VIEWER=1 PGM_BROWSER=1 "$PGM_REPO/tools/setup.sh"
+  PGM_CITUS=1 PGM_VIEWER=1 PGM_BROWSER=1 PGM_BLENDER=1 "$PGM_REPO/tools/setup.sh"
 else
   PGM_VIEWER=1 PGM_BROWSER=1 "$PGM_REPO/tools/setup.sh"
 fi
 say "cargo test (the method, without Postgres)"
 cargo test --release --no-default-features
 if [ "$tier" = all ]; then
+  say "cargo check of the fuzzing harness (fuzz/, its own workspace; bash fuzz/run.sh runs it)"
+  cargo check --quiet --manifest-path fuzz/Cargo.toml --bins
   say "pytest, every test (the extension, against the running server)"
   "$PGM_VENV/bin/python" -m pytest -q tests "$@"
 else

@@ -10,7 +10,8 @@ use pg_motion::method::value::features::{MotionFeatures};
 use pg_motion::method::value::params::{FeatureParams};
 use pg_motion::method::value::text::{from_text, to_text};
 use pg_motion::method::value::view::FeaturesView;
-use pg_motion::method::index::IndexKey;
+use pg_motion::method::distance::trajectory::CoordinateWeights;
+use pg_motion::method::index::{leaf_key, PreparedQuery};
 use pg_motion::method::tree::{Model, Node};
 
 fn reference() -> Vec<u8> {
@@ -78,6 +79,9 @@ fuzz_target!(|data: &[u8]| {
     );
     let (ab, ba) = (score(&model, &a, &b).unwrap(), score(&model, &b, &a).unwrap());
     assert_eq!(ab.to_bits(), ba.to_bits());
-    assert!(IndexKey::of(&a).score_lower_bound(&b) <= ab + 1e-12);
-    assert!(IndexKey::of(&b).score_lower_bound(&a) <= ab + 1e-12);
+    // Each value's leaf key bounds the pair, as the index uses it, under the uniform weights the
+    // model has.
+    let uniform = CoordinateWeights::UNIFORM;
+    assert!(PreparedQuery::new(&b, &uniform).score_lower_bound(&leaf_key(&a)) <= ab + 1e-12);
+    assert!(PreparedQuery::new(&a, &uniform).score_lower_bound(&leaf_key(&b)) <= ab + 1e-12);
 });

@@ -5,10 +5,12 @@
         [--labels clips.tsv | --label-pattern REGEX] [--fps 30] [--batch 200] [--batch-mb 2]
         [--workers 2] [--follow-links]
 
-- Reads .bvh, .amc and their .gz below the folders, and nothing outside them: symbolic links are
+- Reads .bvh, .amc and their .gz, .fbx, .glb and .gltf below the folders, and nothing outside them: symbolic links are
   reported and skipped unless --follow-links, and so are other files that are not regular files
   (FIFOs, sockets, devices) and names that are not UTF-8. A compressed file stops inflating at the
   size the server's importers read (motion_limits(): file_bytes) and is reported.
+- An FBX file loads its current take, a glTF file its first animation (at its keyframes' rate);
+  the rig is recognised by its joint names (motion_rig_presets()).
 - An .amc takes its skeleton from the TSV's `skeleton` column (a file in the same folder), else
   from the .asf in its folder whose name starts its own (HDM_bd.asf for HDM_bd_*.amc), else from
   the folder's only .asf.
@@ -30,6 +32,7 @@
 """
 
 import argparse
+import base64
 import collections
 import hashlib
 import json
@@ -63,7 +66,9 @@ except ImportError:  # platforms without ISA-L wheels
 # What reading a damaged, truncated or refused file raises: the file is reported and skipped.
 UNREADABLE = (OSError, ValueError, EOFError, InflateError)
 
-SUFFIXES = (".bvh", ".amc", ".bvh.gz", ".amc.gz")
+SUFFIXES = (".bvh", ".amc", ".bvh.gz", ".amc.gz", ".fbx", ".glb", ".gltf")
+# Binary formats, sent as base64 text (motion.load_files decodes them).
+BINARY_KINDS = {".fbx": "fbx", ".glb": "gltf", ".gltf": "gltf"}
 # Files read ahead of the server: two batches' worth at the default batch size.
 READ_AHEAD = 400
 # Text a batch carries: libpq moves what a send leaves unsent to the front of its buffer after
@@ -95,12 +100,15 @@ CREATE TRIGGER motion_features_fill BEFORE INSERT OR UPDATE ON {table}
 
 def file_kind(path):
     name = path.name.lower()
+    for suffix, kind in BINARY_KINDS.items():
+        if name.endswith(suffix):
+            return kind
     return "amc" if name.endswith((".amc", ".amc.gz")) else "bvh"
 
 
 def stem(path):
     name = path.name
-    for suffix in (".gz", ".bvh", ".amc"):
+    for suffix in (".gz", ".bvh", ".amc", ".fbx", ".glb", ".gltf"):
         if name.lower().endswith(suffix):
             name = name[: -len(suffix)]
     return name
@@ -159,14 +167,17 @@ def gunzip(data, limit):
 
 
 def read_file(path, limit, follow_links=False):
-    """A mocap file's text as UTF-8 bytes, and the SHA-256 of its uncompressed bytes. A file, or
-    what a compressed one inflates to, over `limit` bytes is refused once that much is read."""
+    """A mocap file's text as UTF-8 bytes (a binary FBX or glTF file's as base64), and the SHA-256
+    of its uncompressed bytes. A file, or what a compressed one inflates to, over `limit` bytes is
+    refused once that much is read."""
     with open_regular(path, follow_links) as f:
         data = f.read() if path.name.lower().endswith(".gz") else f.read(limit + 1)
     if path.name.lower().endswith(".gz"):
         data = gunzip(data, limit)
     elif len(data) > limit:
         raise Unreadable(f"the file has more than the {limit} bytes the importers read")
+    if file_kind(path) in BINARY_KINDS.values():
+        return Utf8(base64.b64encode(data)), hashlib.sha256(data).hexdigest()
     if b"\x00" in data:
         raise ValueError("the file contains a NUL byte: not a text mocap file")
     sha = hashlib.sha256(data).hexdigest()

@@ -7,13 +7,38 @@ COMMENT ON TYPE motion_clip IS
 CREATE FUNCTION motion_joints_from_bvh(bvh text, joint_map jsonb DEFAULT NULL) RETURNS motion_clip
     IMMUTABLE PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_joints_from_bvh_wrapper';
 COMMENT ON FUNCTION motion_joints_from_bvh(text, jsonb) IS
-    'World positions of the 17 canonical joints from a BVH file, by forward kinematics (any channel order, in the file''s units). Bandai Namco, Mixamo-style and CMU joint names map by themselves; joint_map {"canonical": "rig joint"} maps any other rig. NULL bvh gives NULL.';
+    'World positions of the 17 canonical joints from a BVH file, by forward kinematics (any channel order, in the file''s units). Bandai Namco, Mixamo-style and CMU joint names map by themselves, as do the rigs of motion_rig_presets(); joint_map {"canonical": "rig joint"} maps any other rig. NULL bvh gives NULL.';
 
 CREATE FUNCTION motion_joints_from_amc(asf text, amc text, fps real DEFAULT 120, joint_map jsonb DEFAULT NULL)
     RETURNS motion_clip
     IMMUTABLE PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_joints_from_amc_wrapper';
 COMMENT ON FUNCTION motion_joints_from_amc(text, text, real, jsonb) IS
     'World positions (metres) of the 17 canonical joints from an ASF skeleton and AMC motion (HDM05 and CMU conventions). AMC does not record its frame rate: fps gives it (HDM05 and CMU: 120). joint_map {"canonical": "bone"} names the bone that starts at a canonical joint.';
+
+CREATE FUNCTION motion_joints_from_fbx(data bytea, joint_map jsonb DEFAULT NULL, animation text DEFAULT NULL)
+    RETURNS motion_clip
+    IMMUTABLE PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_joints_from_fbx_wrapper';
+COMMENT ON FUNCTION motion_joints_from_fbx(bytea, jsonb, text) IS
+    'World positions (metres, Y up) of the 17 canonical joints from an FBX file (binary or ASCII), at the file''s frame rate: the take named by animation, or the file''s current one (motion_file_animations lists them). The rig is recognised by its joint names (motion_rig_presets()); joint_map {"canonical": "node"} maps any other. NULL data gives NULL.';
+
+CREATE FUNCTION motion_joints_from_gltf(data bytea, joint_map jsonb DEFAULT NULL, animation text DEFAULT NULL,
+                                        fps double precision DEFAULT NULL)
+    RETURNS motion_clip
+    IMMUTABLE PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_joints_from_gltf_wrapper';
+COMMENT ON FUNCTION motion_joints_from_gltf(bytea, jsonb, text, double precision) IS
+    'World positions (metres, Y up) of the 17 canonical joints from a glTF 2.0 file (.glb, or .gltf with embedded buffers): the animation named by animation, or the first, sampled at fps (by default the rate of its keyframes). The rig is recognised by its node names (motion_rig_presets()); joint_map {"canonical": "node"} maps any other. NULL data gives NULL.';
+
+CREATE FUNCTION motion_file_animations(data bytea)
+    RETURNS TABLE (animation text, start_seconds double precision, end_seconds double precision)
+    IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_file_animations_wrapper';
+COMMENT ON FUNCTION motion_file_animations(bytea) IS
+    'The animations an FBX file (its takes) or a glTF file holds, by the name motion_joints_from_fbx and motion_joints_from_gltf take, with the seconds each spans.';
+
+CREATE FUNCTION motion_rig_presets()
+    RETURNS TABLE (preset text, description text, joint text, names text[])
+    IMMUTABLE PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_rig_presets_wrapper';
+COMMENT ON FUNCTION motion_rig_presets() IS
+    'The humanoid rigs the importers recognise by their joint names, one row for each preset and canonical joint, with the names tried for it in order (case-insensitive, after any namespace such as Character1:). The FBX and glTF importers try the presets in the order listed; the BVH importer tries bvh first.';
 
 -- The frame rate as client libraries send it (double precision, numeric or integer); it has no
 -- default here, so that a call without one is not ambiguous.

@@ -6,7 +6,7 @@
 //! position channels repeat the offsets); rotations are about the moving axes in the order the
 //! channels list them, so `Zrotation Xrotation Yrotation` is `Rz Rx Ry`; angles in degrees.
 
-use super::joint_map::{parse_overrides, resolve, BVH_CANDIDATES};
+use super::joint_map::{parse_overrides, resolve_rig, BVH_PRESET_ORDER};
 use super::rotation::{add, apply, turn_moving, Axis, Mat3, Vec3, IDENTITY};
 use std::collections::HashSet;
 
@@ -337,9 +337,9 @@ pub fn import(text: &str, joint_map: Option<&serde_json::Value>) -> Result<Clip>
     let overrides = parse_overrides(joint_map)?;
     let mut lines = text.lines().enumerate();
     let (hierarchy, motion_at) = Hierarchy::parse(&mut lines)?;
-    let chosen = resolve(
+    let chosen = resolve_rig(
         &hierarchy.joint_names(),
-        &BVH_CANDIDATES,
+        &BVH_PRESET_ORDER,
         &overrides,
         "BVH rig",
     )?;

@@ -2,13 +2,18 @@
 //!
 //! - `bvh`: BVH hierarchies and motion, forward kinematics with any channel order.
 //! - `asf`, `amc`: ASF skeletons and AMC motion (Acclaim, as HDM05 and CMU write them).
-//! - `joint_map`: which joint or bone of a rig stands for each canonical joint.
+//! - `fbx`: FBX (binary and ASCII, through ufbx), its takes evaluated at the file's frame rate.
+//! - `gltf`: glTF 2.0 (`.glb`, `.gltf` with embedded buffers), animations sampled and posed.
+//! - `joint_map`: which joint or bone of a rig stands for each canonical joint, and the rig
+//!   presets that recognise the usual humanoid rigs by their names.
 //! - `resample`: changing a clip's frame rate.
 
 pub mod amc;
 pub mod asf;
 pub mod augment;
 pub mod bvh;
+pub mod fbx;
+pub mod gltf;
 pub mod joint_map;
 mod numbers;
 pub mod resample;
@@ -16,6 +21,8 @@ pub mod rotation;
 
 use crate::error::short;
 
+#[cfg(test)]
+mod exchange_tests;
 #[cfg(test)]
 mod tests;
 

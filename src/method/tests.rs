@@ -495,6 +495,16 @@ fn inputs_the_fuzzers_found_are_refused_or_round_trip() {
             }
         }
     }
+    for bytes in files("fbx") {
+        if let Ok(clip) = crate::import::fbx::import(&bytes, None, None) {
+            assert_eq!(clip.positions.len(), clip.frames() * VALUES_PER_FRAME);
+        }
+    }
+    for bytes in files("gltf") {
+        if let Ok(clip) = crate::import::gltf::import(&bytes, None, None, None) {
+            assert_eq!(clip.positions.len(), clip.frames() * VALUES_PER_FRAME);
+        }
+    }
 }
 
 /// The index bounds the cascade's score through `cascade::score_lower_bound`: under trees that

@@ -9,7 +9,7 @@ use super::arrays::RealArray;
 use super::errors::{raise, OrRaise};
 use super::feature_functions::{double_joints, real_arg, real_joints};
 use crate::error::MotionError;
-use crate::import::{amc, bvh, resample::resample, Clip};
+use crate::import::{amc, bvh, fbx, gltf, joint_map, resample::resample, Clip};
 use crate::limits::Recorded;
 
 /// An imported clip as a `motion_clip` value: the extension's own type, found beside the function
@@ -75,6 +75,89 @@ fn motion_joints_from_amc(
 ) -> Option<pgrx::composite_type!('static, "motion_clip")> {
     let clip = amc::import(asf?, amc?, fps?, joint_map_of(joint_map).as_ref()).or_raise();
     Some(clip_record(clip, fcinfo))
+}
+
+/// `motion_joints_from_fbx(data, joint_map, animation)`: see sql/install/import_functions.sql.
+#[pg_extern(sql = false)]
+fn motion_joints_from_fbx(
+    data: Option<&[u8]>,
+    joint_map: Option<AnyElement>,
+    animation: Option<&str>,
+    fcinfo: pg_sys::FunctionCallInfo,
+) -> Option<pgrx::composite_type!('static, "motion_clip")> {
+    let clip = fbx::import(data?, joint_map_of(joint_map).as_ref(), animation).or_raise();
+    Some(clip_record(clip, fcinfo))
+}
+
+/// `motion_joints_from_gltf(data, joint_map, animation, fps)`: see sql/install/import_functions.sql.
+#[pg_extern(sql = false)]
+fn motion_joints_from_gltf(
+    data: Option<&[u8]>,
+    joint_map: Option<AnyElement>,
+    animation: Option<&str>,
+    fps: Option<f64>,
+    fcinfo: pg_sys::FunctionCallInfo,
+) -> Option<pgrx::composite_type!('static, "motion_clip")> {
+    // The rate in double precision, as client libraries send it, read as real.
+    let fps = real_arg(fps, "fps");
+    let clip = gltf::import(data?, joint_map_of(joint_map).as_ref(), animation, fps).or_raise();
+    Some(clip_record(clip, fcinfo))
+}
+
+/// Whether `data` is glTF (a GLB container, or JSON) rather than FBX.
+fn is_gltf(data: &[u8]) -> bool {
+    let text = data.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(data);
+    data.starts_with(b"glTF") || text.iter().find(|b| !b.is_ascii_whitespace()) == Some(&b'{')
+}
+
+/// `motion_file_animations(data)`: the animations (FBX takes) an FBX or glTF file holds.
+#[pg_extern(sql = false)]
+fn motion_file_animations(
+    data: &[u8],
+) -> TableIterator<
+    'static,
+    (
+        name!(animation, String),
+        name!(start_seconds, f64),
+        name!(end_seconds, f64),
+    ),
+> {
+    let takes = if is_gltf(data) {
+        gltf::takes(data)
+    } else {
+        fbx::takes(data)
+    };
+    TableIterator::new(takes.or_raise())
+}
+
+/// `motion_rig_presets()`: the rigs the importers recognise by their joint names.
+#[pg_extern(sql = false)]
+fn motion_rig_presets() -> TableIterator<
+    'static,
+    (
+        name!(preset, &'static str),
+        name!(description, &'static str),
+        name!(joint, &'static str),
+        name!(names, Vec<String>),
+    ),
+> {
+    let namespaced = |p: &joint_map::RigPreset, n: &str| match p.namespace {
+        Some(ns) => format!("{ns}:{n}"),
+        None => n.to_string(),
+    };
+    TableIterator::new(joint_map::PRESETS.iter().flat_map(move |p| {
+        crate::method::coding::skeleton::JOINT_NAMES
+            .iter()
+            .zip(p.candidates)
+            .map(move |(joint, names)| {
+                (
+                    p.name,
+                    p.description,
+                    *joint,
+                    names.iter().map(|n| namespaced(p, n)).collect(),
+                )
+            })
+    }))
 }
 
 #[pg_extern(sql = false)]

@@ -2,7 +2,8 @@
 //! array arguments, and goes to the caller's table in one `INSERT ... SELECT` that parses them in
 //! the server; when that fails, the same arguments are inserted file by file, each in a
 //! subtransaction of its own, so that the good files load and each broken one is named with its
-//! error. The insert's plan is prepared once per backend and table (parsing and planning it cost
+//! error. FBX and glTF files, which are binary, come as base64 text. The insert's plan is
+//! prepared once per backend and table (parsing and planning it cost
 //! as much as a tenth of a batch), and the arrays are handed to it as they came, never copied.
 
 use std::cell::RefCell;
@@ -47,6 +48,10 @@ fn statement(target: &str, extension: &str, resample: bool) -> String {
          SELECT p.name, p.label, p.meta::pg_catalog.jsonb, p.sha, {fps}, {joints} \
          FROM (SELECT s.name, s.label, s.meta, s.sha, \
                       CASE WHEN s.kind OPERATOR(pg_catalog.=) 'bvh' THEN {extension}.motion_joints_from_bvh(s.body) \
+                           WHEN s.kind OPERATOR(pg_catalog.=) 'fbx' \
+                                THEN {extension}.motion_joints_from_fbx(pg_catalog.decode(s.body, 'base64')) \
+                           WHEN s.kind OPERATOR(pg_catalog.=) 'gltf' \
+                                THEN {extension}.motion_joints_from_gltf(pg_catalog.decode(s.body, 'base64')) \
                            ELSE {extension}.motion_joints_from_amc(s.asf, s.body, s.source_fps) END AS c \
                FROM ROWS FROM (pg_catalog.unnest($1), pg_catalog.unnest($2), pg_catalog.unnest($3), \
                                pg_catalog.unnest($4), pg_catalog.unnest($5), pg_catalog.unnest($6), \

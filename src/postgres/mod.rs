@@ -24,7 +24,14 @@ mod trigger;
 /// cancel requests and timeouts through `CHECK_FOR_INTERRUPTS`.
 #[pgrx::pg_guard]
 pub extern "C-unwind" fn _PG_init() {
-    crate::interrupt::install(|| {
-        pgrx::check_for_interrupts!();
-    });
+    crate::interrupt::install(
+        || {
+            pgrx::check_for_interrupts!();
+        },
+        // SAFETY: InterruptPending is a sig_atomic_t the signal handlers set; reading it is what
+        // CHECK_FOR_INTERRUPTS does first.
+        || unsafe {
+            std::ptr::read_volatile(std::ptr::addr_of!(pgrx::pg_sys::InterruptPending)) != 0
+        },
+    );
 }

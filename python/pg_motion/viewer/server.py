@@ -485,6 +485,14 @@ def make_routes(viewer):
                     sql.SQL("SELECT c.fps::pg_catalog.float8, c.joints, {ext}.motion_features(c.joints, c.fps)::pg_catalog.text"
                             " FROM {ext}.motion_joints_from_bvh(%s) c").format(ext=viewer.ext),
                     (decode_text(data, name),)).fetchone()
+            elif len(files) == 1 and set(files) <= {".fbx", ".glb", ".gltf"}:
+                # Binary files, sent as they are; the server recognises the rig by its names.
+                (suffix, (name, data)), = files.items()
+                function = "motion_joints_from_fbx" if suffix == ".fbx" else "motion_joints_from_gltf"
+                row = cur.execute(
+                    sql.SQL("SELECT c.fps::pg_catalog.float8, c.joints, {ext}.motion_features(c.joints, c.fps)::pg_catalog.text"
+                            " FROM {ext}.{f}(%s::pg_catalog.bytea) c").format(ext=viewer.ext, f=sql.Identifier(function)),
+                    (data,)).fetchone()
             elif set(files) == {".asf", ".amc"}:
                 name, amc = files[".amc"]
                 asf = decode_text(files[".asf"][1], files[".asf"][0])
@@ -493,7 +501,7 @@ def make_routes(viewer):
                             " FROM {ext}.motion_joints_from_amc(%s, %s, %s::pg_catalog.float4) c").format(ext=viewer.ext),
                     (asf, decode_text(amc, name), fps)).fetchone()
             else:
-                raise ViewerError("22023", "upload one .bvh file, or an .asf and an .amc file together")
+                raise ViewerError("22023", "upload one .bvh, .fbx, .glb or .gltf file, or an .asf and an .amc file together")
         fps, joints, features = row
         stem = pathlib.PurePath(name).stem
         token = viewer.uploads.add(Upload(stem, fps, np.asarray(joints, np.float32), features))

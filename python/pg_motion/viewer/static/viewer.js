@@ -113,11 +113,11 @@ function querySource(params, onChoose, most) {
     k.append(el('option', { value: n, text: String(n), selected: n === Number(params.k || 10) }));
   }
   const id = el('input', { name: 'id', type: 'number', min: 0, value: params.id || '', style: 'width:7em' });
-  const files = el('input', { name: 'file', type: 'file', multiple: true, accept: '.bvh,.asf,.amc,.gz' });
+  const files = el('input', { name: 'file', type: 'file', multiple: true, accept: '.bvh,.asf,.amc,.fbx,.glb,.gltf,.gz' });
   const fps = el('input', { name: 'fps', type: 'number', min: 1, value: '120', style: 'width:5em', title: 'frame rate of an AMC file' });
   const go = el('button', { class: 'primary', type: 'button', text: 'Use clip', onclick: () => onChoose({ table: table.value, id: id.value, k: k.value }) });
   const send = el('button', { type: 'button', text: 'Upload', onclick: () => guarded(async () => {
-    if (!files.files.length) throw new ApiError({ error: 'choose a .bvh file, or an .asf and an .amc file' });
+    if (!files.files.length) throw new ApiError({ error: 'choose a .bvh, .fbx, .glb or .gltf file, or an .asf and an .amc file' });
     const form = new FormData();
     for (const f of files.files) form.append('file', f, f.name);
     form.append('fps', fps.value);
@@ -129,7 +129,7 @@ function querySource(params, onChoose, most) {
   return el('div', { class: 'controls' }, el('label', {}, 'top k', k),
     el('fieldset', {}, el('legend', { text: 'A clip of the library' }),
       el('label', {}, 'table', table), el('label', {}, 'key', id), go),
-    el('fieldset', {}, el('legend', { text: 'Or a file (BVH, or ASF with AMC; gzipped too): not stored' }),
+    el('fieldset', {}, el('legend', { text: 'Or a file (BVH, FBX, glTF, or ASF with AMC; gzipped too): not stored' }),
       el('label', {}, 'file', files), el('label', {}, 'AMC fps', fps), send));
 }
 
