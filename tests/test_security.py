@@ -533,9 +533,11 @@ def test_statements_over_a_million_frame_take_end_soon_after_their_timeout(conn,
             state, seconds = timed_error(conn, sql)
             assert state == "57014", what
             # Without their checks these run for 5 to 30 s. The promise is 200 ms after the
-            # timeout (bench/takes_trigger.py measures it); a second of slack covers the disk
-            # stalls of a loaded machine, which the trigger's writes of a million rows meet.
-            assert seconds < 0.3 + 1.0, f"{what}: {seconds:.2f} s"
+            # timeout (bench/takes_trigger.py measures it); 2.5 s of slack cover the disk stalls
+            # of a loaded machine, which the trigger's writes of a million rows meet (a delete
+            # once took 1.3 s to end on a busy 2-core machine), and stay under the 5 s of a
+            # statement that never checks.
+            assert seconds < 0.3 + 2.5, f"{what}: {seconds:.2f} s"
     finally:
         conn.execute("RESET statement_timeout")
         conn.execute("DROP TABLE IF EXISTS long_takes, cut_segments, cut_takes")
