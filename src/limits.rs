@@ -28,9 +28,9 @@ pub const MAX_RIG_JOINTS: usize = 1_000;
 /// The largest ASF skeleton read, in bytes: real ones take a few kilobytes, and the parser keeps
 /// its tokens in memory.
 pub const MAX_SKELETON_BYTES: usize = 8 << 20;
-/// The largest BVH, AMC, FBX or glTF file the importers read: 512 MiB holds 100,000 frames (the most a clip
-/// may have) of a rig of some 80 joints with six channels each, written with 11 characters a
-/// number; the bulk loader stops inflating a compressed file at this size.
+/// The largest BVH, AMC, FBX or glTF file the importers read: 512 MiB holds 100,000 frames (the
+/// most a clip may have) of a rig of some 80 joints with six channels each, written with 11
+/// characters a number; the bulk loader stops inflating a compressed file at this size.
 pub const MAX_FILE_BYTES: usize = 512 << 20;
 /// Most training pairs a retrain may draw: about 20 s a million on one core, cancellable.
 pub const MAX_PAIRS: i64 = 1_000_000;
@@ -183,7 +183,7 @@ pub fn check_fps(fps: f32) -> Result<()> {
     Ok(())
 }
 
-/// Refuses a file over `MAX_FILE_BYTES` before any of it is read (`what`: "BVH", "AMC").
+/// Refuses a file over `MAX_FILE_BYTES` before any of it is read (`what`: "BVH", "FBX", ...).
 pub fn check_file_size(what: &str, text: &(impl AsRef<[u8]> + ?Sized)) -> Result<()> {
     let text = text.as_ref();
     if text.len() > MAX_FILE_BYTES {

@@ -5,9 +5,9 @@
         [--labels clips.tsv | --label-pattern REGEX] [--fps 30] [--batch 200] [--batch-mb 2]
         [--workers 2] [--follow-links]
 
-- Reads .bvh, .amc and their .gz, .fbx, .glb and .gltf below the folders, and nothing outside them: symbolic links are
-  reported and skipped unless --follow-links, and so are other files that are not regular files
-  (FIFOs, sockets, devices) and names that are not UTF-8. A compressed file stops inflating at the
+- Reads .bvh, .amc and their .gz, .fbx, .glb and .gltf below the folders, and nothing outside
+  them: symbolic links are reported and skipped unless --follow-links, and so are other files
+  that are not regular files (FIFOs, sockets, devices) and names that are not UTF-8. A compressed file stops inflating at the
   size the server's importers read (motion_limits(): file_bytes) and is reported.
 - An FBX file loads its current take, a glTF file its first animation (at its keyframes' rate);
   the rig is recognised by its joint names (motion_rig_presets()).
@@ -66,9 +66,9 @@ except ImportError:  # platforms without ISA-L wheels
 # What reading a damaged, truncated or refused file raises: the file is reported and skipped.
 UNREADABLE = (OSError, ValueError, EOFError, InflateError)
 
-SUFFIXES = (".bvh", ".amc", ".bvh.gz", ".amc.gz", ".fbx", ".glb", ".gltf")
 # Binary formats, sent as base64 text (motion.load_files decodes them).
 BINARY_KINDS = {".fbx": "fbx", ".glb": "gltf", ".gltf": "gltf"}
+SUFFIXES = (".bvh", ".amc", ".bvh.gz", ".amc.gz", *BINARY_KINDS)
 # Files read ahead of the server: two batches' worth at the default batch size.
 READ_AHEAD = 400
 # Text a batch carries: libpq moves what a send leaves unsent to the front of its buffer after
@@ -108,7 +108,7 @@ def file_kind(path):
 
 def stem(path):
     name = path.name
-    for suffix in (".gz", ".bvh", ".amc", ".fbx", ".glb", ".gltf"):
+    for suffix in (".gz", ".bvh", ".amc", *BINARY_KINDS):
         if name.lower().endswith(suffix):
             name = name[: -len(suffix)]
     return name

@@ -6,7 +6,7 @@
 //! position channels repeat the offsets); rotations are about the moving axes in the order the
 //! channels list them, so `Zrotation Xrotation Yrotation` is `Rz Rx Ry`; angles in degrees.
 
-use super::joint_map::{parse_overrides, resolve_rig, BVH_PRESET_ORDER};
+use super::joint_map::{parse_overrides, resolve_rig};
 use super::rotation::{add, apply, turn_moving, Axis, Mat3, Vec3, IDENTITY};
 use std::collections::HashSet;
 
@@ -337,12 +337,7 @@ pub fn import(text: &str, joint_map: Option<&serde_json::Value>) -> Result<Clip>
     let overrides = parse_overrides(joint_map)?;
     let mut lines = text.lines().enumerate();
     let (hierarchy, motion_at) = Hierarchy::parse(&mut lines)?;
-    let chosen = resolve_rig(
-        &hierarchy.joint_names(),
-        &BVH_PRESET_ORDER,
-        &overrides,
-        "BVH rig",
-    )?;
+    let chosen = resolve_rig(&hierarchy.joint_names(), Some("bvh"), &overrides, "BVH rig")?;
     let (needed, turned) = hierarchy.needed(&chosen);
 
     // MOTION: "Frames: N", "Frame Time: T", then N lines of channel_count values.

@@ -205,6 +205,20 @@ fn gltf_errors_say_what_is_wrong() {
 }
 
 #[test]
+fn a_files_animations_are_listed_whichever_its_format() {
+    let file = synthetic_gltf("LINEAR");
+    let listed = super::animations(&file).unwrap();
+    assert_eq!(listed.len(), 1);
+    assert_eq!(listed[0].0, "walk");
+    assert!((listed[0].2 - 1.0).abs() < 1e-6);
+    // Whitespace before the JSON still reads as glTF; anything else as FBX.
+    let padded = [&b" \n"[..], &file].concat();
+    assert_eq!(super::animations(&padded).unwrap(), listed);
+    let e = super::animations(b"; FBX 7.4.0 project file\n").unwrap_err();
+    assert!(e.message.starts_with("FBX"), "{e:?}");
+}
+
+#[test]
 fn fbx_refuses_what_is_not_fbx() {
     for bytes in [
         &b""[..],

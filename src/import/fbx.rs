@@ -7,15 +7,15 @@
 //! it loads no other file, and a pending cancel stops it at its next progress report.
 
 use super::bvh::fps_of_frame_time;
-use super::joint_map::{parse_overrides, resolve_rig, PRESET_ORDER};
+use super::joint_map::{parse_overrides, resolve_rig};
 use super::Clip;
 use crate::error::{short, ErrorKind, MotionError, Result};
 use crate::limits::{check_file_size, MAX_FPS, MAX_FRAMES, MAX_RIG_JOINTS};
 use crate::method::coding::skeleton::VALUES_PER_FRAME;
 
-/// What ufbx may allocate a byte of file, on top of `MEMORY_BASE`: a character's FBX with its
-/// animation loads in 3-10 times its size (ufbx's documentation, and the test files here), so 32
-/// leaves room without letting a small hostile file claim gigabytes.
+/// What ufbx may allocate a byte of file, on top of `MEMORY_BASE`: its scene of a file takes a
+/// few times the file's size, so 32 leaves room for any real file (the tests' 10,000-frame take
+/// of 11 MB loads within it) without letting a small hostile file claim gigabytes.
 const MEMORY_PER_FILE_BYTE: usize = 32;
 /// The allowance every file has, for ufbx's fixed tables: 64 MiB.
 const MEMORY_BASE: usize = 64 << 20;
@@ -106,7 +106,7 @@ pub fn import(
         .iter()
         .map(|n| n.element.name.to_string())
         .collect();
-    let chosen = resolve_rig(&names, &PRESET_ORDER, &overrides, "FBX rig")?;
+    let chosen = resolve_rig(&names, None, &overrides, "FBX rig")?;
 
     let (anim, begin, end) = match take {
         Some(name) => {

@@ -10,12 +10,12 @@
 use gltf::animation::util::ReadOutputs;
 use gltf::animation::{Interpolation, Property};
 
-use super::joint_map::{parse_overrides, resolve_rig, PRESET_ORDER};
+use super::joint_map::{parse_overrides, resolve_rig};
 use super::rotation::Vec3;
 use super::Clip;
 use crate::error::{short, ErrorKind, MotionError, Result};
 use crate::limits::{check_file_size, MAX_FPS, MAX_FRAMES, MAX_RIG_JOINTS};
-use crate::method::coding::skeleton::{JOINT_COUNT, VALUES_PER_FRAME};
+use crate::method::coding::skeleton::VALUES_PER_FRAME;
 
 fn err(why: impl std::fmt::Display) -> MotionError {
     MotionError::text(format!("glTF: {why}"))
@@ -469,7 +469,7 @@ pub fn import(
         .nodes()
         .map(|n| n.name().unwrap_or("").to_string())
         .collect();
-    let chosen = resolve_rig(&names, &PRESET_ORDER, &overrides, "glTF rig")?;
+    let chosen = resolve_rig(&names, None, &overrides, "glTF rig")?;
 
     let animations: Vec<gltf::Animation> = file.doc.animations().collect();
     let animation = match take {
@@ -546,7 +546,8 @@ pub fn import(
     }
     let frames = frames as usize;
 
-    let rest: Vec<Trs> = file
+    // Each node's local transform, its rest pose until a channel moves it.
+    let mut local: Vec<Trs> = file
         .doc
         .nodes()
         .map(|n| {
@@ -560,7 +561,6 @@ pub fn import(
         .collect();
     let moving: Vec<&Channel> = channels.iter().filter(|c| needed[c.node]).collect();
     let mut keys = vec![0usize; moving.len()];
-    let mut local = rest.clone();
     let mut world = vec![Affine::IDENTITY; node_count];
     let mut positions = Vec::with_capacity(frames * VALUES_PER_FRAME);
     for f in 0..frames {
@@ -582,7 +582,7 @@ pub fn import(
                 None => here,
             };
         }
-        for &j in chosen.iter().take(JOINT_COUNT) {
+        for &j in &chosen {
             positions.extend(world[j].t.map(|v| v as f32));
         }
     }

@@ -125,8 +125,8 @@ pub struct RigPreset {
 }
 
 /// The rigs recognised by their names, in the order the FBX and glTF importers try them (the BVH
-/// importer tries `bvh` first, as it always has): the first that names all 17 canonical joints,
-/// after the user's `joint_map`, is used.
+/// importer tries `bvh` first, as it always has; `resolve_rig`): the first that names all 17
+/// canonical joints, after the user's `joint_map`, is used.
 pub const PRESETS: [RigPreset; 6] = [
     RigPreset {
         name: "mixamo",
@@ -220,26 +220,6 @@ pub const PRESETS: [RigPreset; 6] = [
     },
 ];
 
-/// The order the BVH importer tries the presets in: its own names first, as before presets.
-pub const BVH_PRESET_ORDER: [&RigPreset; 6] = [
-    &PRESETS[5],
-    &PRESETS[0],
-    &PRESETS[1],
-    &PRESETS[2],
-    &PRESETS[3],
-    &PRESETS[4],
-];
-
-/// The order the FBX and glTF importers try them in, `PRESETS`'.
-pub const PRESET_ORDER: [&RigPreset; 6] = [
-    &PRESETS[0],
-    &PRESETS[1],
-    &PRESETS[2],
-    &PRESETS[3],
-    &PRESETS[4],
-    &PRESETS[5],
-];
-
 /// HumanIK's names, which Mixamo uses in its namespace.
 const HUMANIK: [&[&str]; JOINT_COUNT] = [
     &["Hips"],
@@ -260,11 +240,6 @@ const HUMANIK: [&[&str]; JOINT_COUNT] = [
     &["LeftHand"],
     &["RightHand"],
 ];
-
-/// The preset called `name`.
-pub fn preset(name: &str) -> Option<&'static RigPreset> {
-    PRESETS.iter().find(|p| p.name == name)
-}
 
 /// A rig joint's name without the namespace an exporter put before it, and that namespace.
 fn split_namespace(name: &str) -> (&str, &str) {
@@ -287,18 +262,24 @@ fn matches(preset: &RigPreset, name: &str, candidate: &str) -> bool {
     }
 }
 
-/// For each canonical joint, the index of the rig joint that stands for it, by the first of the
-/// `order` presets that names them all once `overrides` are applied.
+/// For each canonical joint, the index of the rig joint that stands for it, by the first preset
+/// that names them all once `overrides` are applied: `PRESETS` in their order, the one called
+/// `first` (if any) tried before the others.
 /// When none fits, the error names the preset that came closest and what it lacks.
 pub fn resolve_rig(
     rig: &[String],
-    order: &[&'static RigPreset],
+    first: Option<&str>,
     overrides: &[(usize, String)],
     what: &str,
 ) -> Result<[usize; JOINT_COUNT]> {
     let chosen = mapped(rig, overrides, what)?;
+    let order: Vec<&RigPreset> = PRESETS
+        .iter()
+        .filter(|p| Some(p.name) == first)
+        .chain(PRESETS.iter().filter(|p| Some(p.name) != first))
+        .collect();
     let mut closest: Option<(&RigPreset, Vec<&str>)> = None;
-    for preset in order {
+    for &preset in &order {
         let mut found = chosen;
         let mut missing = Vec::new();
         for joint in 0..JOINT_COUNT {

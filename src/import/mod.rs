@@ -61,6 +61,17 @@ pub(crate) fn short_lines(text: &str) -> impl Iterator<Item = &str> {
     })
 }
 
+/// The animations an FBX file (its takes) or a glTF file holds, as `(name, start seconds, end
+/// seconds)`: glTF when the bytes open as a GLB container or as JSON, FBX otherwise.
+pub fn animations(data: &[u8]) -> crate::error::Result<Vec<(String, f64, f64)>> {
+    let json = data.iter().find(|b| !b.is_ascii_whitespace()) == Some(&b'{');
+    if data.starts_with(b"glTF") || json {
+        gltf::takes(data)
+    } else {
+        fbx::takes(data)
+    }
+}
+
 /// Where in a file a parse error is, for messages: `line N`.
 pub(crate) fn at_line(line: usize) -> String {
     format!("line {line}")

@@ -104,12 +104,6 @@ fn motion_joints_from_gltf(
     Some(clip_record(clip, fcinfo))
 }
 
-/// Whether `data` is glTF (a GLB container, or JSON) rather than FBX.
-fn is_gltf(data: &[u8]) -> bool {
-    let text = data.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(data);
-    data.starts_with(b"glTF") || text.iter().find(|b| !b.is_ascii_whitespace()) == Some(&b'{')
-}
-
 /// `motion_file_animations(data)`: the animations (FBX takes) an FBX or glTF file holds.
 #[pg_extern(sql = false)]
 fn motion_file_animations(
@@ -122,12 +116,7 @@ fn motion_file_animations(
         name!(end_seconds, f64),
     ),
 > {
-    let takes = if is_gltf(data) {
-        gltf::takes(data)
-    } else {
-        fbx::takes(data)
-    };
-    TableIterator::new(takes.or_raise())
+    TableIterator::new(crate::import::animations(data).or_raise())
 }
 
 /// `motion_rig_presets()`: the rigs the importers recognise by their joint names.
