@@ -11,8 +11,10 @@
 //! bench/results/import.md are of every 14th clip (208):
 //!
 //!     $PGM_BLENDER_VENV/bin/python tests/blender_export.py DIR \
-//!         $(ls ../shared/data/bandai2/*.bvh.gz | awk 'NR % 14 == 1') Prints frames a second for each set, the best of the
-//! rounds; with `--out`, also writes them to `import.md` there.
+//!         $(ls ../shared/data/bandai2/*.bvh.gz | awk 'NR % 14 == 1')
+//!
+//! Prints frames a second for each set, the best of the rounds; with `--out`, also writes them
+//! to `import.md` there.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -141,6 +143,12 @@ fn main() {
         "FBX (Blender's exports of those clips)",
         exports.iter().map(|e| e.1.len()).sum(),
         &|i| fbx::import(&exports[i].1, None, None).unwrap().positions,
+        n,
+    );
+    run(
+        "FBX, every node posed by ufbx's evaluation of its properties (how 0.8.0 posed them)",
+        exports.iter().map(|e| e.1.len()).sum(),
+        &|i| fbx::import_posed(&exports[i].1, None, None, false).unwrap().positions,
         n,
     );
     // What ufbx's reading of the files costs alone (frames counted as the import gives them).
