@@ -146,18 +146,22 @@ fn main() {
         n,
     );
     run(
-        "FBX, every node posed by ufbx's evaluation of its properties (how 0.8.0 posed them)",
+        "FBX as 0.8.0 read it (ufbx inflating the arrays and evaluating every node's properties)",
         exports.iter().map(|e| e.1.len()).sum(),
-        &|i| fbx::import_posed(&exports[i].1, None, None, false).unwrap().positions,
+        &|i| {
+            fbx::import_reading(&exports[i].1, None, None, fbx::Reading::UFBX)
+                .unwrap()
+                .positions
+        },
         n,
     );
-    // What ufbx's reading of the files costs alone (frames counted as the import gives them).
+    // What reading the files costs alone (frames counted as the import gives them).
     let fbx_frames: Vec<usize> = exports
         .iter()
         .map(|e| fbx::import(&e.1, None, None).unwrap().frames())
         .collect();
     run(
-        "FBX, the files read by ufbx and nothing posed (the share of the FBX import that is loading)",
+        "FBX, the files read and nothing posed (the share of the FBX import that is reading)",
         exports.iter().map(|e| e.1.len()).sum(),
         &|i| {
             std::hint::black_box(fbx::takes(&exports[i].1).unwrap());

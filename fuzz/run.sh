@@ -1,27 +1,30 @@
 #!/usr/bin/env bash
 # Fuzzes the parsers that take untrusted input: motion_features text input and binary receive,
-# the BVH, ASF/AMC, FBX and glTF importers (cargo fuzz, libFuzzer, nightly Rust).
+# the BVH, ASF/AMC, FBX and glTF importers and the FBX array pass (cargo fuzz, libFuzzer,
+# nightly Rust).
 #   bash fuzz/run.sh [SECONDS_PER_TARGET]      default 120
-# Each target starts from fuzz/seeds/<target> and keeps what it finds in fuzz/corpus/<target>
-# (not committed); a crash is written to fuzz/artifacts/<target>/ and becomes a regression test.
+# Each target starts from fuzz/seeds/<target> (fbx_arrays from the FBX seeds) and keeps what it
+# finds in fuzz/corpus/<target> (not committed); a crash is written to fuzz/artifacts/<target>/
+# and becomes a regression test.
 # The summary (executions, corpus, crashes) goes first in bench/results/fuzz.md, above earlier runs.
 set -euo pipefail
 cd "$(dirname "$0")"
 seconds="${1:-120}"
 command -v cargo-fuzz >/dev/null 2>&1 || cargo install cargo-fuzz --locked
-# ufbx's C is built with the same coverage and address checks as the Rust around it.
+# ufbx's and libdeflate's C is built with the same coverage and address checks as the Rust.
 export CC=clang CFLAGS="-fsanitize=fuzzer-no-link,address"
 cargo +nightly fuzz build -O >/dev/null
 out=../bench/results/fuzz.md
-targets="${PGM_FUZZ_TARGETS:-text_input binary_receive bvh asf_amc fbx gltf}"
+targets="${PGM_FUZZ_TARGETS:-text_input binary_receive bvh asf_amc fbx fbx_arrays gltf}"
 # The targets run side by side, one job each, sharing the machine's cores.
 fuzz_one() {
   local target=$1
   mkdir -p "corpus/$target" "artifacts/$target"
   # FBX files, even tiny ones, carry a 100 kB header of templates.
   local max_len=65536
-  [ "$target" = fbx ] && max_len=262144
-  cargo +nightly fuzz run -O "$target" "corpus/$target" "seeds/$target" -- \
+  [ "${target%_arrays}" = fbx ] && max_len=262144
+  # The FBX passes share the FBX seeds.
+  cargo +nightly fuzz run -O "$target" "corpus/$target" "seeds/${target%_arrays}" -- \
     -max_total_time="$seconds" -max_len="$max_len" -rss_limit_mb=2048 -timeout=10 \
     -artifact_prefix="artifacts/$target/" >"artifacts/$target/last.log" 2>&1
 }

@@ -4,7 +4,12 @@
 //! transforms of the rig's nodes down from the scene's root.
 //!
 //! ufbx parses in C inside the backend: what it may allocate is capped (`MEMORY_PER_FILE_BYTE`),
-//! it loads no other file, and a pending cancel stops it at its next progress report.
+//! it loads no other file, and a pending cancel stops it at its next progress report. A binary
+//! file's compressed arrays are inflated before it reads them (`fbx_arrays`), within the same cap.
+//!
+//! A node that its take moves only through its translation, rotation and scaling curves is posed
+//! by sampling those curves from frame to frame (`Sampled`), where that gives ufbx's own pose;
+//! any other node by ufbx's evaluation of its properties at each frame.
 
 use super::bvh::fps_of_frame_time;
 use super::joint_map::{parse_overrides, resolve_rig};
@@ -24,8 +29,30 @@ fn err(why: impl std::fmt::Display) -> MotionError {
     MotionError::text(format!("FBX: {why}"))
 }
 
+/// How an import reads a file and poses its nodes: `Reading::FAST` is what `import` does;
+/// `Reading::UFBX` leaves both to ufbx, as 0.8.0 did (what the tests and `bench/import.rs`
+/// compare with).
+#[derive(Clone, Copy, Debug)]
+pub struct Reading {
+    /// Inflate a binary file's arrays before ufbx reads it (`fbx_arrays`).
+    pub inflate_first: bool,
+    /// Pose the nodes that allow it by sampling their curves (`Sampled`).
+    pub sample_curves: bool,
+}
+
+impl Reading {
+    pub const FAST: Reading = Reading {
+        inflate_first: true,
+        sample_curves: true,
+    };
+    pub const UFBX: Reading = Reading {
+        inflate_first: false,
+        sample_curves: false,
+    };
+}
+
 /// Loads `data` as a scene in metres, Y up, right-handed, without geometry.
-fn load(data: &[u8]) -> Result<ufbx::SceneRoot> {
+fn load(data: &[u8], reading: Reading) -> Result<ufbx::SceneRoot> {
     check_file_size("FBX", data)?;
     let limit = MEMORY_BASE.saturating_add(data.len().saturating_mul(MEMORY_PER_FILE_BYTE));
     let allocator = || ufbx::AllocatorOpts {
@@ -54,7 +81,12 @@ fn load(data: &[u8]) -> Result<ufbx::SceneRoot> {
         progress_interval_hint: 1 << 20,
         ..Default::default()
     };
-    let scene = ufbx::load_memory(data, opts);
+    // Blender's and most tools' key arrays inflate faster here than in ufbx (`fbx_arrays`).
+    let plain = reading
+        .inflate_first
+        .then(|| super::fbx_arrays::inflated(data, limit))
+        .flatten();
+    let scene = ufbx::load_memory(plain.as_deref().unwrap_or(data), opts);
     if cancelled {
         // The cancel that stopped the loader ends the statement here.
         crate::interrupt::check();
@@ -84,7 +116,7 @@ fn load(data: &[u8]) -> Result<ufbx::SceneRoot> {
 
 /// The file's takes as `(name, start seconds, end seconds)`.
 pub fn takes(data: &[u8]) -> Result<Vec<(String, f64, f64)>> {
-    let scene = load(data)?;
+    let scene = load(data, Reading::FAST)?;
     Ok(scene
         .anim_stacks
         .iter()
@@ -99,18 +131,17 @@ pub fn import(
     joint_map: Option<&serde_json::Value>,
     take: Option<&str>,
 ) -> Result<Clip> {
-    import_posed(data, joint_map, take, true)
+    import_reading(data, joint_map, take, Reading::FAST)
 }
 
-/// `import`, with `fast` false posing every node by ufbx's evaluation of its properties (what the
-/// tests and `bench/import.rs` compare the sampled nodes with).
-pub fn import_posed(
+/// `import`, reading the file and posing its nodes as `reading` says.
+pub fn import_reading(
     data: &[u8],
     joint_map: Option<&serde_json::Value>,
     take: Option<&str>,
-    fast: bool,
+    reading: Reading,
 ) -> Result<Clip> {
-    let scene = load(data)?;
+    let scene = load(data, reading)?;
     let overrides = parse_overrides(joint_map)?;
     let names: Vec<String> = scene
         .nodes
@@ -184,35 +215,48 @@ pub fn import_posed(
         .iter()
         .map(|&j| {
             let node = &scene.nodes[j];
-            (fast && !node.is_root)
+            (reading.sample_curves && !node.is_root)
                 .then(|| Sampled::new(anim, node, begin, end))
                 .flatten()
         })
         .collect();
-    let mut world = vec![ufbx::Matrix::default(); scene.nodes.len()];
+    // Frames are posed a block at a time, node by node: each curve's keys are then read in
+    // order for a block's frames rather than one key of every curve for each frame.
+    let mut world = vec![ufbx::Matrix::default(); scene.nodes.len() * FRAME_BLOCK];
+    let mut values = vec![[0.0; 9]; FRAME_BLOCK];
     let mut positions = Vec::with_capacity(frames * VALUES_PER_FRAME);
-    for f in 0..frames {
-        crate::interrupt::check_every(f);
-        let t = begin + f as f64 / fps;
+    for first in (0..frames).step_by(FRAME_BLOCK) {
+        crate::interrupt::check();
+        let block = FRAME_BLOCK.min(frames - first);
+        let times: Vec<f64> = (first..first + block)
+            .map(|f| begin + f as f64 / fps)
+            .collect();
         for (&j, poser) in order.iter().zip(&mut posers) {
             let node = &scene.nodes[j];
-            world[j] = if node.is_root {
-                // The root carries the conversion to metres and Y up, and is never animated.
-                node.node_to_world
-            } else {
-                let local = ufbx::transform_to_matrix(&match poser {
-                    Some(sampled) => sampled.at(t),
-                    None => ufbx::evaluate_transform(anim, node, t),
-                });
-                match parent[j] {
-                    Some(p) => ufbx::matrix_mul(&world[p], &local),
-                    None => local,
-                }
-            };
+            if let Some(sampled) = poser {
+                sampled.sample(&times, &mut values);
+            }
+            for (i, &t) in times.iter().enumerate() {
+                world[j * FRAME_BLOCK + i] = if node.is_root {
+                    // The root carries the conversion to metres and Y up, and is never animated.
+                    node.node_to_world
+                } else {
+                    let local = ufbx::transform_to_matrix(&match poser {
+                        Some(sampled) => sampled.compose(&values[i]),
+                        None => ufbx::evaluate_transform(anim, node, t),
+                    });
+                    match parent[j] {
+                        Some(p) => ufbx::matrix_mul(&world[p * FRAME_BLOCK + i], &local),
+                        None => local,
+                    }
+                };
+            }
         }
-        for &j in &chosen {
-            let m = &world[j];
-            positions.extend([m.m03 as f32, m.m13 as f32, m.m23 as f32]);
+        for i in 0..block {
+            for &j in &chosen {
+                let m = &world[j * FRAME_BLOCK + i];
+                positions.extend([m.m03 as f32, m.m13 as f32, m.m23 as f32]);
+            }
         }
     }
     if positions.iter().any(|v| !v.is_finite()) {
@@ -223,6 +267,9 @@ pub fn import_posed(
         positions,
     })
 }
+
+/// Frames posed together (a block's world matrices take 96 bytes a frame and node: 24 kB a node).
+const FRAME_BLOCK: usize = 256;
 
 /// The FBX properties a node's local transform is made of that a take animates here.
 const ANIMATED: [&str; 3] = ["Lcl Translation", "Lcl Rotation", "Lcl Scaling"];
@@ -241,7 +288,33 @@ struct Channel<'a> {
     next: usize,
 }
 
-impl Channel<'_> {
+impl<'a> Channel<'a> {
+    /// The channel of `curve`, or of `default` without one; a curve whose keys all hold one
+    /// value with flat tangents is that value at every time (Blender keys every channel of every
+    /// bone, most of them constant).
+    fn new(curve: Option<&'a ufbx::AnimCurve>, default: f64) -> Self {
+        if let Some(c) = curve {
+            let keys: &[ufbx::Keyframe] = &c.keyframes;
+            if let [first, rest @ ..] = keys {
+                let flat = |k: &ufbx::Keyframe| {
+                    k.value == first.value && k.left.dy == 0.0 && k.right.dy == 0.0
+                };
+                if flat(first) && rest.iter().all(flat) {
+                    return Channel {
+                        curve: None,
+                        default: first.value,
+                        next: 0,
+                    };
+                }
+            }
+        }
+        Channel {
+            curve,
+            default,
+            next: 0,
+        }
+    }
+
     /// The curve at `t`, as `ufbx::evaluate_curve` gives it: that function answers where `t`
     /// lies between two keys or beyond the curve; a key's own time and the ends are answered
     /// here as it answers them.
@@ -268,10 +341,64 @@ impl Channel<'_> {
             0 => keys[0].value,
             n if n == keys.len() => keys[n - 1].value,
             n if keys[n - 1].time == t => keys[n - 1].value,
-            _ => ufbx::evaluate_curve(curve, t, self.default),
+            n => between(&keys[n - 1], &keys[n], t)
+                .unwrap_or_else(|| ufbx::evaluate_curve(curve, t, self.default)),
         }
     }
 }
+
+/// A curve's value at `t` strictly between its keys `prev` and `next`, by the key's
+/// interpolation: constant, linear, or the cubic Bezier whose control points the keys' tangents
+/// place a third of the way in (FBX's `dx`, `dy`). `None` where the cubic's time is not a
+/// function of its parameter (a tangent reaching past the other key) or the solve does not
+/// settle: ufbx answers those.
+fn between(prev: &ufbx::Keyframe, next: &ufbx::Keyframe, t: f64) -> Option<f64> {
+    let step = 1.0 / (next.time - prev.time);
+    let x = (t - prev.time) * step;
+    match prev.interpolation {
+        ufbx::Interpolation::ConstantPrev => Some(prev.value),
+        ufbx::Interpolation::ConstantNext => Some(next.value),
+        ufbx::Interpolation::Linear => Some(prev.value * (1.0 - x) + next.value * x),
+        ufbx::Interpolation::Cubic => {
+            // The Bezier's time from 0 to 1 through control points c1 and c2: find the
+            // parameter s where it is x (Newton's method from s = x), then its value there.
+            let c1 = prev.right.dx as f64 * step;
+            let c2 = 1.0 - next.left.dx as f64 * step;
+            if !((0.0..=1.0).contains(&c1) && (0.0..=1.0).contains(&c2)) {
+                return None;
+            }
+            let (a, b, c) = (3.0 * c1 - 3.0 * c2 + 1.0, 3.0 * c2 - 6.0 * c1, 3.0 * c1);
+            let mut s = x;
+            let mut settled = false;
+            for _ in 0..BEZIER_STEPS {
+                let residual = ((a * s + b) * s + c) * s - x;
+                if residual.abs() <= BEZIER_RESIDUAL {
+                    settled = true;
+                    break;
+                }
+                let slope = (3.0 * a * s + 2.0 * b) * s + c;
+                if slope == 0.0 {
+                    break;
+                }
+                s -= residual / slope;
+            }
+            if !settled {
+                return None;
+            }
+            let (y0, y3) = (prev.value, next.value);
+            let (y1, y2) = (y0 + prev.right.dy as f64, y3 - next.left.dy as f64);
+            let r = 1.0 - s;
+            Some(r * r * r * y0 + 3.0 * (r * r * s * y1 + r * s * s * y2) + s * s * s * y3)
+        }
+    }
+}
+
+/// Newton steps a Bezier solve may take: with the control points inside the segment the time is
+/// monotone and a handful reach `BEZIER_RESIDUAL` (Blender's tangents, a third of the way in,
+/// make it a straight line: one step).
+const BEZIER_STEPS: usize = 12;
+/// Where the solved time is taken as exact: a few units in the last place of 1.
+const BEZIER_RESIDUAL: f64 = 1e-15;
 
 /// A node whose local transform a take changes only through its translation, rotation and
 /// scaling curves: posed from those curves and the node's fixed pivots, offsets and pre- and
@@ -286,8 +413,12 @@ struct Sampled<'a> {
     scale_offset: ufbx::Vec3,
     rotation_pivot: ufbx::Vec3,
     rotation_offset: ufbx::Vec3,
-    pre_rotation: ufbx::Vec3,
-    post_rotation: ufbx::Vec3,
+    /// The pre-rotation and the post-rotation's inverse; `None` for none.
+    pre_rotation: Option<ufbx::Quat>,
+    post_rotation_inverse: Option<ufbx::Quat>,
+    /// The last Euler rotation sampled and its quaternion (most frames of a slow joint repeat
+    /// it, every frame of a joint the take does not turn).
+    last_rotation: Option<([f64; 3], Option<ufbx::Quat>)>,
 }
 
 impl<'a> Sampled<'a> {
@@ -338,15 +469,14 @@ impl<'a> Sampled<'a> {
             let fixed = vec3(name, default);
             for (axis, fixed) in [fixed.x, fixed.y, fixed.z].into_iter().enumerate() {
                 channels.push(match value {
-                    Some(p) => Channel {
-                        curve: p.anim_value.curves[axis].as_deref(),
-                        default: [
+                    Some(p) => Channel::new(
+                        p.anim_value.curves[axis].as_deref(),
+                        [
                             p.anim_value.default_value.x,
                             p.anim_value.default_value.y,
                             p.anim_value.default_value.z,
                         ][axis],
-                        next: 0,
-                    },
+                    ),
                     None => Channel {
                         curve: None,
                         default: fixed,
@@ -363,8 +493,9 @@ impl<'a> Sampled<'a> {
             scale_offset: vec3("ScalingOffset", 0.0),
             rotation_pivot: vec3("RotationPivot", 0.0),
             rotation_offset: vec3("RotationOffset", 0.0),
-            pre_rotation: vec3("PreRotation", 0.0),
-            post_rotation: vec3("PostRotation", 0.0),
+            pre_rotation: rotation(vec3("PreRotation", 0.0), false),
+            post_rotation_inverse: rotation(vec3("PostRotation", 0.0), true),
+            last_rotation: None,
         };
         for t in [begin, 0.5 * (begin + end), end] {
             let mine = ufbx::transform_to_matrix(&sampled.at(t));
@@ -382,10 +513,22 @@ impl<'a> Sampled<'a> {
 
     /// The node's local transform at `t`.
     fn at(&mut self, t: f64) -> ufbx::Transform {
-        let mut v = [0.0; 9];
-        for (v, c) in v.iter_mut().zip(&mut self.channels) {
-            *v = c.at(t);
+        let mut v = [[0.0; 9]];
+        self.sample(&[t], &mut v);
+        self.compose(&v[0])
+    }
+
+    /// The node's channels at each of `times` (increasing) into `values`, a curve at a time.
+    fn sample(&mut self, times: &[f64], values: &mut [[f64; 9]]) {
+        for (k, c) in self.channels.iter_mut().enumerate() {
+            for (v, &t) in values.iter_mut().zip(times) {
+                v[k] = c.at(t);
+            }
         }
+    }
+
+    /// The local transform of the channels' values `v`.
+    fn compose(&mut self, v: &[f64; 9]) -> ufbx::Transform {
         let vec = |i: usize| ufbx::Vec3 {
             x: v[i],
             y: v[i + 1],
@@ -398,12 +541,26 @@ impl<'a> Sampled<'a> {
         x.add(self.scale_pivot);
         x.add(self.scale_offset);
         x.sub(self.rotation_pivot);
-        if self.use_rotation_space {
-            x.rotate(self.post_rotation, ufbx::RotationOrder::Xyz, true);
-            x.rotate(rotation, self.order, false);
-            x.rotate(self.pre_rotation, ufbx::RotationOrder::Xyz, false);
+        let order = if self.use_rotation_space {
+            self.order
         } else {
-            x.rotate(rotation, ufbx::RotationOrder::Xyz, false);
+            ufbx::RotationOrder::Xyz
+        };
+        let euler = [rotation.x, rotation.y, rotation.z];
+        let q = match self.last_rotation {
+            Some((last, q)) if last == euler => q,
+            _ => {
+                let q = rotation_in(rotation, order, false);
+                self.last_rotation = Some((euler, q));
+                q
+            }
+        };
+        if self.use_rotation_space {
+            x.rotate(self.post_rotation_inverse);
+            x.rotate(q);
+            x.rotate(self.pre_rotation);
+        } else {
+            x.rotate(q);
         }
         x.add(self.rotation_pivot);
         x.add(self.rotation_offset);
@@ -423,6 +580,24 @@ fn matrices_agree(a: &ufbx::Matrix, b: &ufbx::Matrix) -> bool {
         .iter()
         .zip(entries(b))
         .all(|(x, y)| (x - y).abs() <= SAMPLED_TOLERANCE * x.abs().max(y.abs()).max(1.0))
+}
+
+/// The rotation of the Euler angles `v` (degrees, FBX's fixed XYZ order for pre- and
+/// post-rotations), or its inverse; `None` for a zero rotation, which ufbx skips.
+fn rotation(v: ufbx::Vec3, inverse: bool) -> Option<ufbx::Quat> {
+    rotation_in(v, ufbx::RotationOrder::Xyz, inverse)
+}
+
+/// `rotation` in the order `order`.
+fn rotation_in(v: ufbx::Vec3, order: ufbx::RotationOrder, inverse: bool) -> Option<ufbx::Quat> {
+    if v.x == 0.0 && v.y == 0.0 && v.z == 0.0 {
+        return None;
+    }
+    let mut q = ufbx::euler_to_quat(v, order);
+    if inverse {
+        (q.x, q.y, q.z) = (-q.x, -q.y, -q.z);
+    }
+    Some(q)
 }
 
 /// A transform built up by the steps ufbx builds a node's with, each applied on the left.
@@ -466,16 +641,11 @@ impl Trs {
         (s.x, s.y, s.z) = (s.x * v.x, s.y * v.y, s.z * v.z);
     }
 
-    /// Rotates by the Euler angles `v` (degrees) in `order`, or by their inverse; a zero
-    /// rotation is skipped, as ufbx skips it.
-    fn rotate(&mut self, v: ufbx::Vec3, order: ufbx::RotationOrder, inverse: bool) {
-        if v.x == 0.0 && v.y == 0.0 && v.z == 0.0 {
+    /// Rotates by `q` (`None`: a zero rotation, skipped as ufbx skips it).
+    fn rotate(&mut self, q: Option<ufbx::Quat>) {
+        let Some(q) = q else {
             return;
-        }
-        let mut q = ufbx::euler_to_quat(v, order);
-        if inverse {
-            (q.x, q.y, q.z) = (-q.x, -q.y, -q.z);
-        }
+        };
         self.0.rotation = if self.0.rotation.w != 1.0 {
             ufbx::quat_mul(q, self.0.rotation)
         } else {
@@ -497,8 +667,8 @@ mod tests {
     #[test]
     fn sampled_nodes_pose_as_ufbx_evaluates_them() {
         let data = include_bytes!("../../fuzz/seeds/fbx/kick.fbx");
-        let sampled = import_posed(data, None, None, true).unwrap();
-        let evaluated = import_posed(data, None, None, false).unwrap();
+        let sampled = import_reading(data, None, None, Reading::FAST).unwrap();
+        let evaluated = import_reading(data, None, None, Reading::UFBX).unwrap();
         assert_eq!(sampled.positions.len(), evaluated.positions.len());
         assert!(sampled.frames() >= 4);
         let worst = sampled
@@ -509,7 +679,7 @@ mod tests {
             .fold(0.0f32, f32::max);
         assert!(worst <= 1e-6, "{worst} m apart");
         // Every animated node of the file took the sampled path.
-        let scene = load(data).unwrap();
+        let scene = load(data, Reading::UFBX).unwrap();
         let anim = &scene.anim;
         let (begin, end) = (anim.time_begin, anim.time_end);
         let posed = scene
@@ -519,5 +689,20 @@ mod tests {
             .filter(|n| Sampled::new(anim, n, begin, end).is_some())
             .count();
         assert_eq!(posed, scene.nodes.len() - 1);
+    }
+
+    /// The same file with its arrays compressed (the fuzzing seed) imports to the same values
+    /// whether its arrays are inflated first or by ufbx.
+    #[test]
+    fn inflating_first_changes_no_value() {
+        let data = include_bytes!("../../fuzz/seeds/fbx/kick_compressed.fbx");
+        let by_ufbx = Reading {
+            inflate_first: false,
+            sample_curves: true,
+        };
+        let first = import(data, None, None).unwrap();
+        assert_eq!(first, import_reading(data, None, None, by_ufbx).unwrap());
+        let plain = include_bytes!("../../fuzz/seeds/fbx/kick.fbx");
+        assert_eq!(first, import(plain, None, None).unwrap());
     }
 }

@@ -3,6 +3,7 @@
 //! - `bvh`: BVH hierarchies and motion, forward kinematics with any channel order.
 //! - `asf`, `amc`: ASF skeletons and AMC motion (Acclaim, as HDM05 and CMU write them).
 //! - `fbx`: FBX (binary and ASCII, through ufbx), its takes evaluated at the file's frame rate.
+//! - `fbx_arrays`: a binary FBX's compressed arrays inflated before ufbx reads it.
 //! - `gltf`: glTF 2.0 (`.glb`, `.gltf` with embedded buffers), animations sampled and posed.
 //! - `joint_map`: which joint or bone of a rig stands for each canonical joint, and the rig
 //!   presets that recognise the usual humanoid rigs by their names.
@@ -13,6 +14,7 @@ pub mod asf;
 pub mod augment;
 pub mod bvh;
 pub mod fbx;
+pub mod fbx_arrays;
 pub mod gltf;
 pub mod joint_map;
 mod numbers;
