@@ -155,6 +155,15 @@ fn main() {
         },
         n,
     );
+    // The faster reading changes no value: every file imports to the same bits both ways.
+    for (i, e) in exports.iter().enumerate() {
+        let fast = fbx::import(&e.1, None, None).unwrap();
+        let ufbx = fbx::import_reading(&e.1, None, None, fbx::Reading::UFBX).unwrap();
+        assert_eq!(
+            fast, ufbx,
+            "FBX file {i} imports differently read as 0.8.0 read it"
+        );
+    }
     // What reading the files costs alone (frames counted as the import gives them).
     let fbx_frames: Vec<usize> = exports
         .iter()

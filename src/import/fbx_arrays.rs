@@ -37,19 +37,7 @@ pub fn inflated(data: &[u8], allowance: usize) -> Option<Vec<u8>> {
     if data.len() < HEADER || !data.starts_with(MAGIC) {
         return None;
     }
-    let version = u32::from_le_bytes(data[23..27].try_into().unwrap());
-    let mut pass = Pass {
-        data,
-        wide: version >= WIDE_FROM_VERSION,
-        out: Vec::new(),
-        allowance,
-        inflater: libdeflater::Decompressor::new(),
-        records: 0,
-        compressed: 0,
-        seen: HashMap::new(),
-        #[cfg(test)]
-        deflating: false,
-    };
+    let mut pass = Pass::new(data, allowance);
     pass.file()?;
     (pass.compressed > 0).then_some(pass.out)
 }
@@ -75,7 +63,24 @@ struct Pass<'a> {
     deflating: bool,
 }
 
-impl Pass<'_> {
+impl<'a> Pass<'a> {
+    /// A pass over `data`, a file with the binary magic.
+    fn new(data: &'a [u8], allowance: usize) -> Self {
+        let version = u32::from_le_bytes(data[23..27].try_into().unwrap());
+        Pass {
+            data,
+            wide: version >= WIDE_FROM_VERSION,
+            out: Vec::new(),
+            allowance,
+            inflater: libdeflater::Decompressor::new(),
+            records: 0,
+            compressed: 0,
+            seen: HashMap::new(),
+            #[cfg(test)]
+            deflating: false,
+        }
+    }
+
     /// The header, the top-level records, the footer as it was. `None`: keep the file.
     fn file(&mut self) -> Option<()> {
         // Room for the plain file: an array inflates to a few times its stream.
@@ -290,17 +295,9 @@ mod tests {
             None,
             "the seed has no compressed array"
         );
-        let version = u32::from_le_bytes(plain[23..27].try_into().unwrap());
         let mut pass = Pass {
-            data: plain,
-            wide: version >= WIDE_FROM_VERSION,
-            out: Vec::new(),
-            allowance: usize::MAX,
-            inflater: libdeflater::Decompressor::new(),
-            records: 0,
-            compressed: 0,
-            seen: HashMap::new(),
             deflating: true,
+            ..Pass::new(plain, usize::MAX)
         };
         pass.file().unwrap();
         assert!(pass.compressed > 500);
@@ -320,17 +317,7 @@ mod tests {
         let seed: &[u8] = include_bytes!("../../fuzz/seeds/fbx/kick_compressed.fbx");
         assert_eq!(inflated(seed, usize::MAX).as_deref(), Some(plain));
         // Every curve is keyed at the same four times: one stream inflated, the rest copied.
-        let mut pass = Pass {
-            data: &compressed,
-            wide: false,
-            out: Vec::new(),
-            allowance: usize::MAX,
-            inflater: libdeflater::Decompressor::new(),
-            records: 0,
-            compressed: 0,
-            seen: HashMap::new(),
-            deflating: false,
-        };
+        let mut pass = Pass::new(&compressed, usize::MAX);
         pass.file().unwrap();
         assert!(
             pass.seen.len() * 4 < pass.compressed,
