@@ -221,23 +221,28 @@ pub fn import_reading(
         })
         .collect();
     // Frames are posed a block at a time, node by node: each curve's keys are then read in
-    // order for a block's frames rather than one key of every curve for each frame.
-    let mut world = vec![ufbx::Matrix::default(); scene.nodes.len() * FRAME_BLOCK];
+    // order for a block's frames rather than one key of every curve for each frame. A node's
+    // world matrices of the block are at its place in `order`.
+    let mut slot = vec![usize::MAX; scene.nodes.len()];
+    for (k, &j) in order.iter().enumerate() {
+        slot[j] = k;
+    }
+    let mut world = vec![ufbx::Matrix::default(); order.len() * FRAME_BLOCK];
     let mut values = vec![[0.0; 9]; FRAME_BLOCK];
     let mut positions = Vec::with_capacity(frames * VALUES_PER_FRAME);
     for first in (0..frames).step_by(FRAME_BLOCK) {
-        crate::interrupt::check();
         let block = FRAME_BLOCK.min(frames - first);
         let times: Vec<f64> = (first..first + block)
             .map(|f| begin + f as f64 / fps)
             .collect();
-        for (&j, poser) in order.iter().zip(&mut posers) {
+        for (k, (&j, poser)) in order.iter().zip(&mut posers).enumerate() {
+            crate::interrupt::check();
             let node = &scene.nodes[j];
             if let Some(sampled) = poser {
                 sampled.sample(&times, &mut values);
             }
             for (i, &t) in times.iter().enumerate() {
-                world[j * FRAME_BLOCK + i] = if node.is_root {
+                world[k * FRAME_BLOCK + i] = if node.is_root {
                     // The root carries the conversion to metres and Y up, and is never animated.
                     node.node_to_world
                 } else {
@@ -245,8 +250,9 @@ pub fn import_reading(
                         Some(sampled) => sampled.compose(&values[i]),
                         None => ufbx::evaluate_transform(anim, node, t),
                     });
+                    // A parent comes before its children in `order`: its slot is filled.
                     match parent[j] {
-                        Some(p) => ufbx::matrix_mul(&world[p * FRAME_BLOCK + i], &local),
+                        Some(p) => ufbx::matrix_mul(&world[slot[p] * FRAME_BLOCK + i], &local),
                         None => local,
                     }
                 };
@@ -254,7 +260,7 @@ pub fn import_reading(
         }
         for i in 0..block {
             for &j in &chosen {
-                let m = &world[j * FRAME_BLOCK + i];
+                let m = &world[slot[j] * FRAME_BLOCK + i];
                 positions.extend([m.m03 as f32, m.m13 as f32, m.m23 as f32]);
             }
         }
@@ -268,7 +274,8 @@ pub fn import_reading(
     })
 }
 
-/// Frames posed together (a block's world matrices take 96 bytes a frame and node: 24 kB a node).
+/// Frames posed together (a block's world matrices take 96 bytes a frame and node posed: 24 kB
+/// a node).
 const FRAME_BLOCK: usize = 256;
 
 /// The FBX properties a node's local transform is made of that a take animates here.
