@@ -229,12 +229,12 @@ pub fn import_reading(
     }
     let mut world = vec![ufbx::Matrix::default(); order.len() * FRAME_BLOCK];
     let mut values = vec![[0.0; 9]; FRAME_BLOCK];
+    let mut times = Vec::with_capacity(FRAME_BLOCK);
     let mut positions = Vec::with_capacity(frames * VALUES_PER_FRAME);
     for first in (0..frames).step_by(FRAME_BLOCK) {
         let block = FRAME_BLOCK.min(frames - first);
-        let times: Vec<f64> = (first..first + block)
-            .map(|f| begin + f as f64 / fps)
-            .collect();
+        times.clear();
+        times.extend((first..first + block).map(|f| begin + f as f64 / fps));
         for (k, (&j, poser)) in order.iter().zip(&mut posers).enumerate() {
             crate::interrupt::check();
             let node = &scene.nodes[j];
