@@ -13,8 +13,8 @@
 //!     $PGM_BLENDER_VENV/bin/python tests/blender_export.py DIR \
 //!         $(ls ../shared/data/bandai2/*.bvh.gz | awk 'NR % 14 == 1')
 //!
-//! Prints frames a second for each set, the best of the rounds; with `--out`, also writes them
-//! to `import.md` there.
+//! Prints frames a second for each set, the best of the rounds (which take turns over the sets);
+//! with `--out`, also writes them to `import.md` there.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -82,79 +82,6 @@ fn main() {
         })
         .unwrap_or_default();
 
-    let mut report = Vec::new();
-    let mut run =
-        |name: &str, bytes: usize, import: &dyn Fn(usize) -> Vec<f32>, count: usize| {
-            if count == 0 {
-                return;
-            }
-            let mut best = f64::INFINITY;
-            let mut frames = 0usize;
-            for _ in 0..rounds {
-                let started = Instant::now();
-                frames = 0;
-                for i in 0..count {
-                    let positions = import(i);
-                    frames += positions.len() / 51;
-                    if with_features {
-                        let f =
-                            MotionFeatures::compute(&positions, 30.0, Default::default()).unwrap();
-                        std::hint::black_box(f);
-                    }
-                }
-                best = best.min(started.elapsed().as_secs_f64());
-            }
-            let line =
-                format!(
-            "{name}: {count} files, {:.1} MB, {frames} frames, {best:.3} s, {:.0} frames/s{}",
-            bytes as f64 / 1e6,
-            frames as f64 / best,
-            if with_features { " (with features)" } else { "" }
-        );
-            println!("{line}");
-            report.push(line);
-        };
-    let bvh_bytes = bvh_texts.iter().map(String::len).sum();
-    run(
-        "BVH (Bandai-2)",
-        bvh_bytes,
-        &|i| bvh::import(&bvh_texts[i], None).unwrap().positions,
-        bvh_texts.len(),
-    );
-    let amc_bytes = amc_texts.iter().map(|(_, a)| a.len()).sum();
-    run(
-        "ASF/AMC (HDM05)",
-        amc_bytes,
-        &|i| {
-            amc::import(&amc_texts[i].0, &amc_texts[i].1, 120.0, None)
-                .unwrap()
-                .positions
-        },
-        amc_texts.len(),
-    );
-    let n = exports.len();
-    run(
-        "BVH (the Bandai-2 clips exported below)",
-        exports.iter().map(|e| e.0.len()).sum(),
-        &|i| bvh::import(&exports[i].0, None).unwrap().positions,
-        n,
-    );
-    run(
-        "FBX (Blender's exports of those clips)",
-        exports.iter().map(|e| e.1.len()).sum(),
-        &|i| fbx::import(&exports[i].1, None, None).unwrap().positions,
-        n,
-    );
-    run(
-        "FBX as 0.8.0 read it (ufbx inflating the arrays and evaluating every node's properties)",
-        exports.iter().map(|e| e.1.len()).sum(),
-        &|i| {
-            fbx::import_reading(&exports[i].1, None, None, fbx::Reading::UFBX)
-                .unwrap()
-                .positions
-        },
-        n,
-    );
     // The faster reading changes no value: every file imports to the same bits both ways.
     for (i, e) in exports.iter().enumerate() {
         let fast = fbx::import(&e.1, None, None).unwrap();
@@ -164,35 +91,118 @@ fn main() {
             "FBX file {i} imports differently read as 0.8.0 read it"
         );
     }
-    // What reading the files costs alone (frames counted as the import gives them).
+    // Frames of each FBX file, for the line that only reads the files.
     let fbx_frames: Vec<usize> = exports
         .iter()
         .map(|e| fbx::import(&e.1, None, None).unwrap().frames())
         .collect();
-    run(
-        "FBX, the files read and nothing posed (the share of the FBX import that is reading)",
-        exports.iter().map(|e| e.1.len()).sum(),
-        &|i| {
-            std::hint::black_box(fbx::takes(&exports[i].1).unwrap());
-            vec![0.0; fbx_frames[i] * 51]
-        },
-        n,
-    );
-    run(
-        "glTF, binary (Blender's exports of those clips)",
-        exports.iter().map(|e| e.2.len()).sum(),
-        &|i| {
-            gltf::import(&exports[i].2, None, None, None)
-                .unwrap()
-                .positions
-        },
-        n,
-    );
+
+    // Each set: its name, its bytes, its files, and the import of file i.
+    type Import<'a> = Box<dyn Fn(usize) -> Vec<f32> + 'a>;
+    let n = exports.len();
+    let fbx_bytes = exports.iter().map(|e| e.1.len()).sum();
+    let sets: Vec<(&str, usize, usize, Import)> = vec![
+        (
+            "BVH (Bandai-2)",
+            bvh_texts.iter().map(String::len).sum(),
+            bvh_texts.len(),
+            Box::new(|i| bvh::import(&bvh_texts[i], None).unwrap().positions),
+        ),
+        (
+            "ASF/AMC (HDM05)",
+            amc_texts.iter().map(|(_, a)| a.len()).sum(),
+            amc_texts.len(),
+            Box::new(|i| {
+                amc::import(&amc_texts[i].0, &amc_texts[i].1, 120.0, None)
+                    .unwrap()
+                    .positions
+            }),
+        ),
+        (
+            "BVH (the Bandai-2 clips exported below)",
+            exports.iter().map(|e| e.0.len()).sum(),
+            n,
+            Box::new(|i| bvh::import(&exports[i].0, None).unwrap().positions),
+        ),
+        (
+            "FBX (Blender's exports of those clips)",
+            fbx_bytes,
+            n,
+            Box::new(|i| fbx::import(&exports[i].1, None, None).unwrap().positions),
+        ),
+        (
+            "FBX as 0.8.0 read it (ufbx inflating the arrays and evaluating every node's properties)",
+            fbx_bytes,
+            n,
+            Box::new(|i| {
+                fbx::import_reading(&exports[i].1, None, None, fbx::Reading::UFBX)
+                    .unwrap()
+                    .positions
+            }),
+        ),
+        (
+            "FBX, the files read and nothing posed (the share of the FBX import that is reading)",
+            fbx_bytes,
+            n,
+            Box::new(|i| {
+                std::hint::black_box(fbx::takes(&exports[i].1).unwrap());
+                vec![0.0; fbx_frames[i] * 51]
+            }),
+        ),
+        (
+            "glTF, binary (Blender's exports of those clips)",
+            exports.iter().map(|e| e.2.len()).sum(),
+            n,
+            Box::new(|i| {
+                gltf::import(&exports[i].2, None, None, None)
+                    .unwrap()
+                    .positions
+            }),
+        ),
+    ];
+    let sets: Vec<_> = sets.into_iter().filter(|s| s.2 > 0).collect();
+
+    // The rounds take turns over the sets, so that a spell of this machine running slower falls
+    // on every set alike rather than on whichever was timed then; each set's best round counts.
+    let mut best = vec![f64::INFINITY; sets.len()];
+    let mut frames = vec![0usize; sets.len()];
+    for _ in 0..rounds {
+        for (k, (_, _, count, import)) in sets.iter().enumerate() {
+            let started = Instant::now();
+            frames[k] = 0;
+            for i in 0..*count {
+                let positions = import(i);
+                frames[k] += positions.len() / 51;
+                if with_features {
+                    let f = MotionFeatures::compute(&positions, 30.0, Default::default()).unwrap();
+                    std::hint::black_box(f);
+                }
+            }
+            best[k] = best[k].min(started.elapsed().as_secs_f64());
+        }
+    }
+    let mut report = Vec::new();
+    for (k, (name, bytes, count, _)) in sets.iter().enumerate() {
+        let line = format!(
+            "{name}: {count} files, {:.1} MB, {} frames, {:.3} s, {:.0} frames/s{}",
+            *bytes as f64 / 1e6,
+            frames[k],
+            best[k],
+            frames[k] as f64 / best[k],
+            if with_features {
+                " (with features)"
+            } else {
+                ""
+            }
+        );
+        println!("{line}");
+        report.push(line);
+    }
     if let Some(out) = value("--out") {
         let mut text = String::from("# The importers alone\n\n");
         text += &format!(
             "Command: `cargo run --release --no-default-features --example import -- --rounds {rounds}{}{}` \
-             (one thread, files decompressed in memory first; best of {rounds} rounds).\n\n",
+             (one thread, files decompressed in memory first; best of {rounds} rounds taking turns over the sets).\n\n",
             if with_features { " --features" } else { "" },
             if n > 0 { " --exports DIR" } else { "" }
         );
