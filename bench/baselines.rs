@@ -55,15 +55,25 @@ pub fn l2(a: &[f32], b: &[f32]) -> f64 {
 }
 
 /// Multivariate DTW between two clips of possibly different lengths: squared Euclidean local cost
-/// over the 51 coordinates, band of 15% of the longer clip (widened to the length difference so a
-/// path exists), root mean square along the best path normalised by the longer length.
-pub fn position_dtw(a: &[f32], b: &[f32]) -> f64 {
-    multivariate_dtw(a, b, SAMPLE_WIDTH)
+/// over a frame's `width` coordinates (51, or a part's), band of 15% of the longer clip (widened
+/// to the length difference so a path exists), root mean square along the best path normalised by
+/// the longer length.
+pub fn position_dtw(a: &[f32], b: &[f32], width: usize) -> f64 {
+    multivariate_dtw(a, b, width)
 }
 
-/// `position_dtw` over positions with velocities (`positions_and_velocities`, 102 a frame).
-pub fn velocity_dtw(a: &[f32], b: &[f32]) -> f64 {
-    multivariate_dtw(a, b, 2 * SAMPLE_WIDTH)
+/// `position_dtw` over positions with velocities (`positions_and_velocities`, twice the
+/// positions' `width` a frame).
+pub fn velocity_dtw(a: &[f32], b: &[f32], width: usize) -> f64 {
+    multivariate_dtw(a, b, 2 * width)
+}
+
+/// The coordinates of `rows` (each `mask.len()` wide) that `mask` keeps: a part's, for comparing
+/// it alone.
+pub fn keep(rows: &[f32], mask: &[bool]) -> Vec<f32> {
+    rows.chunks_exact(mask.len())
+        .flat_map(|row| row.iter().zip(mask).filter(|(_, &k)| k).map(|(&v, _)| v))
+        .collect()
 }
 
 /// The DTW of `position_dtw` over frames of `width` values.

@@ -99,7 +99,7 @@ def measure(c, sql, qids):
 def uniform_copy_of_active_model(c):
     """A copy of the active model with uniform coordinate weights (NULL), inactive; returns
     (active id, copy id)."""
-    active = c.execute("SELECT model_id FROM motion.models WHERE is_active").fetchone()[0]
+    active = c.execute("SELECT model_id FROM motion.models WHERE is_active AND part IS NULL").fetchone()[0]
     copy = c.execute(
         "INSERT INTO motion.models (source, params, motions, classes, pairs, held_out_pairs, held_out_accuracy,"
         " tree_nodes, tree_leaves, joint_order, joint_weights, is_active)"

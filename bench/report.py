@@ -1,12 +1,14 @@
 #!/usr/bin/env python3
 """Turns bench/results/retrieval.json (and similarity_sql.json where present) into
-bench/results/retrieval.md and PNG plots beside it.
+bench/results/retrieval.md and PNG plots beside it; with --parts, bench/results/parts/*/ (the runs
+of bench/parts.sh) into bench/results/parts.md.
 
-    .venv/bin/python bench/report.py
+    .venv/bin/python bench/report.py [--parts]
 """
 
 import json
 import pathlib
+import sys
 
 import matplotlib
 
@@ -129,5 +131,57 @@ def main():
     print(f"wrote {RESULTS / 'retrieval.md'}")
 
 
+# The methods of a part's run, in the order parts.md gives them.
+PART_METHODS = [("Cascade", "`<~>`, the part's model retrained on the fold's training clips"),
+                ("DefaultModel", "`<~>`, the part's default-like model (every development clip but the queries)"),
+                ("Untrained", "`<~>`, the part untrained (its joints' trajectory alone)"),
+                ("VelocityDtw", "DTW on the same joints' positions and velocities"),
+                ("PositionDtw", "DTW on the same joints' positions"),
+                ("AllJoint", "weighted all-joint, the same joints"),
+                ("Embedding", "32-frame embedding of the same joints, L2")]
+HALVES = ("halves: clips stitched at the root from the upper body (chest, head, arms) of one clip and the root and legs "
+          "of a clip of another class, both of other actors (HDM05) or styles (Bandai-2) than the queries; "
+          "a clip is relevant when the half the query asks for (`judge`) is of the query's class")
+
+
+def parts_report():
+    runs = sorted(p for p in (RESULTS / "parts").iterdir() if (p / "retrieval.json").exists())
+    lines = ["# Queries by part of the body", "",
+             "Every method restricted to the part: the cascade's models trained for it (as `motion_retrain(..., part => ...)` does), "
+             "DTW, the all-joint baseline and the embedding over the part's joints alone. Written by `bench/report.py --parts` "
+             "from the runs of `bench/parts.sh`.", "",
+             "Protocols: `actors` and `styles` as in [retrieval.md](retrieval.md) (new clips of a performer or style the library "
+             f"lacks); {HALVES}.", "", "## mAP (mean over folds)", ""]
+    cost = ["", "## Cost per pair, one thread, same run", "",
+            "Microseconds per comparison over the largest timed gallery (its N), the fastest of the run's rounds.", "",
+            "| run | fold | N | `<~>` retrained | `<~>` untrained | DTW positions | DTW positions + velocities | DTW positions / `<~>` |",
+            "|---|---|---|---|---|---|---|---|"]
+    for run in runs:
+        r = json.loads((run / "retrieval.json").read_text())
+        part = r.get("part") or "whole body"
+        judged = f", halves judged by the {r['judge']} half" if r.get("judge") else ""
+        lines += [f"### {run.name}: {part}{judged}", "", f"`{r['command']}` ({r['total_seconds']:.0f} s)", "",
+                  "| protocol | " + " | ".join(label for key, label in PART_METHODS) + " |",
+                  "|---|" + "---|" * len(PART_METHODS)]
+        splits = []
+        for f in r["folds"]:
+            if split_of(f) not in splits:
+                splits.append(split_of(f))
+        for split in splits:
+            fs = [f for f in r["folds"] if split_of(f) == split]
+            cells = [f"{mean(f['quality'][key]['map'] for f in fs):.3f}" if key in fs[0]["quality"] else "-"
+                     for key, _ in PART_METHODS]
+            lines.append(f"| {split} | " + " | ".join(cells) + " |")
+        lines.append("")
+        for name, by_n in r["seconds_per_query"].items():
+            n = max(by_n, key=int)
+            t = by_n[n]
+            us = lambda key: f"{t[key] / int(n) * 1e6:.1f}" if key in t else "-"  # noqa: E731
+            cost.append(f"| {run.name} | {name} | {n} | {us('Cascade')} | {us('Untrained')} | {us('PositionDtw')} | "
+                        f"{us('VelocityDtw')} | {t['PositionDtw'] / t['Cascade']:.1f} |")
+    (RESULTS / "parts.md").write_text("\n".join(lines + cost) + "\n")
+    print(f"wrote {RESULTS / 'parts.md'}")
+
+
 if __name__ == "__main__":
-    main()
+    parts_report() if "--parts" in sys.argv[1:] else main()

@@ -21,6 +21,16 @@
 //! `--default-model` adds the cascade under a model trained as the installed default is, with
 //! motion_retrain's defaults over every development clip of both sets but the fold's queries:
 //! how far a user who never retrains is from one who retrains on their own library.
+//!
+//! `--part NAME` (a name of `motion_part_names()`, or joints joined by `+`) restricts every method
+//! to a part of the body: the cascade's models are trained for the part (`motion_retrain(...,
+//! part => NAME)`), `Untrained` is the part's ranking before any training, and DTW, the embedding
+//! and the all-joint baseline see the part's coordinates alone. The `halves` protocol asks with
+//! the clips of one actor (HDM05) or style (Bandai-2), as `actors` and `styles` do, against clips
+//! stitched from the other actors' or styles' clips at the root, the upper body (chest, head, arms) of one clip on the root and legs of a clip
+//! of another class; a gallery clip is relevant when the half `--judge upper|lower` names (by
+//! default the half of the part: lower for a part of the legs alone, else upper) is of the query's
+//! class. Models learn from the other actors' whole clips.
 //! Writes `retrieval.json` (every number) into the output folder.
 
 use std::collections::BTreeMap;
@@ -31,19 +41,23 @@ mod baselines;
 mod shared_files;
 
 use baselines::{
-    embedding, l2, position_dtw, positions_and_velocities, positions_for_dtw, velocity_dtw,
+    embedding, keep, l2, position_dtw, positions_and_velocities, positions_for_dtw, velocity_dtw,
 };
 use pg_motion::import::{amc, bvh, resample::resample};
 use pg_motion::method::coding::skeleton::VALUES_PER_FRAME;
 use pg_motion::method::distance::cascade::{all_joint_distance, walk};
+use pg_motion::method::parts::Part;
 use pg_motion::method::tree::{train, Model, TrainOptions, TrainParams};
 use pg_motion::method::value::features::MotionFeatures;
+use pg_motion::method::value::trajectory::SAMPLE_WIDTH;
 use pg_motion::method::value::view::FeaturesView;
 use shared_files::gunzip;
 
 struct Clip {
     label: String,
     group: String,
+    /// The joint positions at 30 fps (`VALUES_PER_FRAME` a frame), for stitching clips.
+    values: Vec<f32>,
     view: FeaturesView<'static>,
     positions: Vec<f32>,
     /// Positions with velocities, for `velocity_dtw`.
@@ -81,15 +95,110 @@ fn clip(values: Vec<f32>, fps: f32, label: &str, group: &str) -> Clip {
         (values, fps)
     };
     let f = MotionFeatures::compute(&values, fps, Default::default()).unwrap();
+    // The baselines see the part's coordinates alone (all 51 for the whole body).
+    let inside = coordinates();
     let positions = positions_for_dtw(&values);
+    let motion = positions_and_velocities(&positions, fps, velocity_seconds());
     Clip {
         label: label.to_string(),
         group: group.to_string(),
         view: FeaturesView::owned(f),
-        motion: positions_and_velocities(&positions, fps, velocity_seconds()),
-        positions,
-        embedding: embedding(&values),
+        motion: keep(&motion, &[inside, inside].concat()),
+        positions: keep(&positions, &inside),
+        embedding: keep(&embedding(&values), &inside),
+        values,
     }
+}
+
+/// `--part NAME`: the part every method is restricted to.
+fn part() -> Option<Part> {
+    let args: Vec<String> = std::env::args().collect();
+    args.iter()
+        .position(|a| a == "--part")
+        .and_then(|i| args.get(i + 1))
+        .map(|p| Part::parse(p).expect("--part takes a part's name or joints joined by +"))
+}
+
+/// The trajectory coordinates the baselines compare: the part's, or all.
+fn coordinates() -> [bool; SAMPLE_WIDTH] {
+    part().map_or([true; SAMPLE_WIDTH], |p| p.coordinates())
+}
+
+/// Coordinates a frame of `Clip::positions` holds.
+fn width() -> usize {
+    coordinates().iter().filter(|&&c| c).count()
+}
+
+/// `--judge upper|lower`: which half of a stitched clip its label is; by default the part's.
+fn judge_lower() -> bool {
+    let args: Vec<String> = std::env::args().collect();
+    match args
+        .iter()
+        .position(|a| a == "--judge")
+        .and_then(|i| args.get(i + 1))
+    {
+        Some(half) => half == "lower",
+        None => part().is_some_and(|p| {
+            let legs = Part::named("legs").unwrap().bits();
+            p.bits() & !(legs | 1) == 0
+        }),
+    }
+}
+
+/// A clip of `upper`'s upper body carried onto `lower`'s root, with `lower`'s root and legs, as
+/// long as the shorter; labelled by the half `judge_lower` names. In each frame the upper body is
+/// turned about the vertical through the root so that its hips would face as `lower`'s do: it
+/// moves relative to the legs as it moved relative to its own.
+fn stitched(upper: &Clip, lower: &Clip) -> Clip {
+    use pg_motion::method::coding::skeleton::{JOINT_COUNT, LHIP, RHIP};
+    let top = Part::named("upper_body").unwrap();
+    let frames = (upper.values.len().min(lower.values.len())) / VALUES_PER_FRAME;
+    let mut values = lower.values[..frames * VALUES_PER_FRAME].to_vec();
+    // The heading of a frame's hips: the angle of lhip - rhip in the ground plane (x, z).
+    let heading = |v: &[f32]| {
+        let (x, z) = (v[3 * LHIP] - v[3 * RHIP], v[3 * LHIP + 2] - v[3 * RHIP + 2]);
+        z.atan2(x)
+    };
+    for f in 0..frames {
+        let at = f * VALUES_PER_FRAME;
+        let (u, l) = (
+            &upper.values[at..at + VALUES_PER_FRAME],
+            &lower.values[at..at + VALUES_PER_FRAME],
+        );
+        let (sin, cos) = (heading(l) - heading(u)).sin_cos();
+        for j in (0..JOINT_COUNT).filter(|&j| top.has(j)) {
+            let (x, y, z) = (u[3 * j] - u[0], u[3 * j + 1] - u[1], u[3 * j + 2] - u[2]);
+            values[at + 3 * j] = l[0] + x * cos - z * sin;
+            values[at + 3 * j + 1] = l[1] + y;
+            values[at + 3 * j + 2] = l[2] + x * sin + z * cos;
+        }
+    }
+    let label = if judge_lower() {
+        &lower.label
+    } else {
+        &upper.label
+    };
+    clip(values, 30.0, label, &lower.group)
+}
+
+/// The stitched gallery of `clips`: each clip's upper body on the legs of a clip of the same
+/// actor (or style) and another class, a third of the actor's clips along (then onwards to the next of
+/// another class), so that partners vary.
+fn stitched_clips(clips: &[Clip]) -> Vec<Clip> {
+    let mut out = Vec::new();
+    let groups: std::collections::BTreeSet<&str> = clips.iter().map(|c| c.group.as_str()).collect();
+    for group in groups {
+        let own: Vec<&Clip> = clips.iter().filter(|c| c.group == group).collect();
+        let n = own.len();
+        for (i, upper) in own.iter().enumerate() {
+            let partner = (0..n)
+                .map(|t| own[(i + n / 3 + t) % n])
+                .find(|c| c.label != upper.label)
+                .expect("an actor with clips of two classes");
+            out.push(stitched(upper, partner));
+        }
+    }
+    out
 }
 
 fn load_hdm05(dir: &Path) -> Vec<Clip> {
@@ -161,6 +270,9 @@ enum Method {
     Uniform,
     /// The default-like model with uniform coordinate weights (`--uniform --default-model`).
     DefaultUniform,
+    /// The part's ranking before any training (`--part`): every pair accepted, ranked by the
+    /// trajectory of its joints, uniformly weighted.
+    Untrained,
 }
 
 const ALL_METHODS: [Method; 5] = [
@@ -193,6 +305,9 @@ fn methods() -> Vec<Method> {
     if default_model_wanted() {
         out.insert(1, Method::DefaultModel);
     }
+    if part().is_some() {
+        out.insert(1, Method::Untrained);
+    }
     if std::env::args().any(|a| a == "--uniform") {
         out.insert(1, Method::Uniform);
         if default_model_wanted() {
@@ -220,6 +335,8 @@ struct Fold<'a> {
     uniform: Model,
     /// The same of the default-like model.
     default_uniform: Option<Model>,
+    /// With `--part`: the part's untrained model.
+    untrained: Option<Model>,
 }
 
 fn score(method: Method, fold: &Fold, q: &Clip, g: &Clip) -> f64 {
@@ -232,8 +349,12 @@ fn score(method: Method, fold: &Fold, q: &Clip, g: &Clip) -> f64 {
             pg_motion::method::distance::cascade::score(model, &q.view, &g.view).unwrap()
         }
         Method::AllJoint => all_joint_distance(&fold.weights, &q.view, &g.view),
-        Method::PositionDtw => position_dtw(&q.positions, &g.positions),
-        Method::VelocityDtw => velocity_dtw(&q.motion, &g.motion),
+        Method::PositionDtw => position_dtw(&q.positions, &g.positions, width()),
+        Method::VelocityDtw => velocity_dtw(&q.motion, &g.motion, width()),
+        Method::Untrained => {
+            let model = fold.untrained.as_ref().expect("--part");
+            pg_motion::method::distance::cascade::score(model, &q.view, &g.view).unwrap()
+        }
         Method::Embedding => l2(&q.embedding, &g.embedding),
         Method::DefaultUniform => {
             let model = fold.default_uniform.as_ref().expect("--default-model");
@@ -469,7 +590,7 @@ fn micro(clips: &[Clip]) {
         trajectory_distance(a.view.trajectory(), b.view.trajectory(), 0.025)
     });
     time("position_dtw (baseline)", &|a, b| {
-        position_dtw(&a.positions, &b.positions)
+        position_dtw(&a.positions, &b.positions, width())
     });
 }
 
@@ -494,6 +615,7 @@ const LOO_FOLDS: usize = 10;
 fn fold_specs<'a>(
     set: &str,
     clips: &'a [Clip],
+    stitched: &'a [Clip],
     protocols: &[String],
     styles: &[String],
     sample_queries: usize,
@@ -509,12 +631,12 @@ fn fold_specs<'a>(
     };
     let mut out = Vec::new();
     let cross = if set == "hdm05" { "actors" } else { "styles" };
+    let groups: Vec<String> = if set == "hdm05" {
+        vec!["bd".into(), "bk".into(), "dg".into()]
+    } else {
+        styles.to_vec()
+    };
     if protocols.iter().any(|p| p == cross) {
-        let groups: Vec<String> = if set == "hdm05" {
-            vec!["bd".into(), "bk".into(), "dg".into()]
-        } else {
-            styles.to_vec()
-        };
         for (k, group) in groups.iter().enumerate() {
             let held: Vec<&Clip> = all.iter().copied().filter(|c| &c.group == group).collect();
             let rest: Vec<&Clip> = all.iter().copied().filter(|c| &c.group != group).collect();
@@ -523,6 +645,20 @@ fn fold_specs<'a>(
                 queries: sample(held.clone(), groups.len()),
                 gallery: rest.clone(),
                 training: rest,
+                held_back: held,
+                queries_in_gallery: false,
+                timed: k == 0,
+            });
+        }
+    }
+    if protocols.iter().any(|p| p == "halves") {
+        for (k, group) in groups.iter().enumerate() {
+            let held: Vec<&Clip> = all.iter().copied().filter(|c| &c.group == group).collect();
+            out.push(FoldSpec {
+                name: format!("{set}-halves:{group}"),
+                queries: sample(held.clone(), groups.len()),
+                gallery: stitched.iter().filter(|c| &c.group != group).collect(),
+                training: all.iter().copied().filter(|c| &c.group != group).collect(),
                 held_back: held,
                 queries_in_gallery: false,
                 timed: k == 0,
@@ -551,6 +687,17 @@ fn fold_specs<'a>(
         }
     }
     out
+}
+
+/// `model` with uniform coordinate weights (over its part's coordinates, for a part's model).
+fn uniform_weights(model: &Model) -> Model {
+    use pg_motion::method::distance::trajectory::CoordinateWeights;
+    Model {
+        coordinates: model.part.map_or(CoordinateWeights::UNIFORM, |p| {
+            CoordinateWeights::within(&p.coordinates())
+        }),
+        ..model.clone()
+    }
 }
 
 fn labels_of(clips: &[&Clip]) -> Vec<u32> {
@@ -599,6 +746,7 @@ fn main() {
         max_depth: number("--max-depth").map(|v| v as i64),
         accept_share: number("--accept-share"),
         threshold_slack: number("--threshold-slack"),
+        part: part(),
         seed: number("--seed").map(|v| v as i64),
     })
     .expect("training options in range");
@@ -631,7 +779,12 @@ fn main() {
         })
         .collect();
     for (set, clips) in &loaded {
-        for spec in fold_specs(set, clips, &protocols, &styles, sample_queries) {
+        let stitched = if protocols.iter().any(|p| p == "halves") {
+            stitched_clips(clips)
+        } else {
+            Vec::new()
+        };
+        for spec in fold_specs(set, clips, &stitched, &protocols, &styles, sample_queries) {
             let views: Vec<FeaturesView> = spec.training.iter().map(|c| c.view.clone()).collect();
             let t = Instant::now();
             let trained = train(&views, &labels_of(&spec.training), &params).unwrap();
@@ -652,20 +805,21 @@ fn main() {
                 gallery: spec.gallery,
                 queries_in_gallery: spec.queries_in_gallery,
                 model: trained.model.clone(),
-                default_uniform: default_model.as_ref().map(|m| Model::new(m.nodes.clone())),
+                default_uniform: default_model.as_ref().map(uniform_weights),
                 default_model,
                 weights,
-                uniform: Model::new(trained.model.nodes.clone()),
+                uniform: uniform_weights(&trained.model),
+                untrained: part().map(Model::untrained_part),
             };
             let name = spec.name;
             let r = run_fold(&name, &fold, threads, train_seconds, &trained);
             let map = |m: &str| r.quality.get(m).map(|q| q.map).unwrap_or(f64::NAN);
             eprintln!(
-                "{name}: {} x {}; tree {} leaves ({:.1} s, held-out {:.3}); recall {:.3} precision {:.3}; mAP cascade {:.3} uniform weights {:.3} default model {:.3} all-joint {:.3} dtw {:.3} dtw+velocity {:.3} embedding {:.3}; comparisons {:.2}, accepted {:.3} ({:.0} s)",
+                "{name}: {} x {}; tree {} leaves ({:.1} s, held-out {:.3}); recall {:.3} precision {:.3}; mAP cascade {:.3} untrained part {:.3} uniform weights {:.3} default model {:.3} all-joint {:.3} dtw {:.3} dtw+velocity {:.3} embedding {:.3}; comparisons {:.2}, accepted {:.3} ({:.0} s)",
                 r.queries, r.gallery, r.tree_leaves, train_seconds, r.held_out_accuracy,
                 r.accepted_recall.values().sum::<f64>() / r.accepted_recall.len() as f64,
                 r.accepted_precision.values().sum::<f64>() / r.accepted_precision.len() as f64,
-                map("Cascade"), map("Uniform"), map("DefaultModel"), map("AllJoint"), map("PositionDtw"), map("VelocityDtw"), map("Embedding"),
+                map("Cascade"), map("Untrained"), map("Uniform"), map("DefaultModel"), map("AllJoint"), map("PositionDtw"), map("VelocityDtw"), map("Embedding"),
                 r.cascade_joint_comparisons, r.cascade_accepted_share, started.elapsed().as_secs_f64()
             );
             if spec.timed {
@@ -690,6 +844,8 @@ fn main() {
         "timing_queries": timing_queries,
         "timing_rounds": TIMING_ROUNDS,
         "velocity_seconds": velocity_seconds(),
+        "part": part().map(|p| p.name()),
+        "judge": if protocols.iter().any(|p| p == "halves") { Some(if judge_lower() { "lower" } else { "upper" }) } else { None },
         "sample_queries": sample_queries,
         "folds": folds_out,
         "seconds_per_query": timings,

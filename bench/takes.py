@@ -155,7 +155,7 @@ def main():
     trigger_args = ", ".join(["'bench_take_segments'", "'id'", "'joints'", "'fps'"] + [repr(str(v)) for v in ladder])
     rng = random.Random(SEED)
     with connect() as c:
-        active = c.execute("SELECT model_id FROM motion.models WHERE is_active").fetchone()[0]
+        active = c.execute("SELECT model_id FROM motion.models WHERE is_active AND part IS NULL").fetchone()[0]
         names = c.execute("SELECT motion_joint_names()").fetchone()[0]
         c.execute("DROP TABLE IF EXISTS bench_take_clips, bench_take_segments, bench_takes")
         c.execute("CREATE TABLE bench_takes (id bigserial PRIMARY KEY, fold text, fps real NOT NULL, joints real[] NOT NULL)")

@@ -100,7 +100,7 @@ def test_damaged_binary_input_is_rejected_and_nothing_is_written(conn, walk):
     with conn.cursor(binary=True) as cur:
         raw = cur.execute("SELECT f FROM walk").fetchone()[0]
     conn.execute("CREATE TEMP TABLE damaged (f motion_features)")
-    for damaged in (raw[:-1], b"\x09" + raw[1:], raw[:-1] + b"\x63", raw[:40] + b"\x01" + raw[41:]):
+    for damaged in (raw[:-1], b"\x09" + raw[1:], raw[:-1] + b"\x63", raw[:42] + b"\x80" + raw[43:]):
         with pytest.raises(psycopg.Error) as info:
             copy_in(conn, "damaged", binary_copy_of([raw, damaged]))
         assert info.value.sqlstate == "22P03", str(info.value)

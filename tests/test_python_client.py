@@ -99,6 +99,13 @@ def test_motion_features_come_back_as_objects_that_agree_with_the_server(client,
             assert f.speed[joint] == pytest.approx(speed, rel=1e-6)
     assert np.array_equal(binary.trajectory, text.trajectory)
     assert binary.code_samples is not None and all(len(v) == 16 for v in binary.code_samples.values())
+    assert binary.part is None and text.part is None
+    # A query of a part of the body carries its joints, in either form.
+    for binary_form in (True, False):
+        part = client.execute("SELECT motion_part(motion_features(%s, 30.0), 'lower_body')", (frames,),
+                              binary=binary_form).fetchone()[0]
+        assert part.part == ("root", "lhip", "rhip", "lknee", "rknee", "lankle", "rankle", "ltoe", "rtoe")
+        assert np.array_equal(part.trajectory, binary.trajectory)
     # Arrays of values and NULLs load too.
     many = client.execute("SELECT ARRAY[motion_features(%s, 30.0), NULL]", (frames,), binary=True).fetchone()[0]
     assert many[0].codes["lwrist"].tolist() == binary.codes["lwrist"].tolist() and many[1] is None

@@ -233,7 +233,9 @@ def test_text_input_refuses_trajectories_of_another_shape(conn, clips):
 
 def test_every_value_binary_input_accepts_compares_indexes_dumps_and_restores(conn, database, clips, tmp_path):
     """Random mutations of real values through binary receive: what is accepted is symmetric under
-    <~>, the index returns what a scan returns, and a dump and restore gives back the same bytes."""
+    <~>, the index returns what a scan returns, and a dump and restore gives back the same bytes.
+    A mutation of the part field that names joints of the skeleton makes a part query: it is
+    compared with the whole-body rows through the index, as a query, and dumped too."""
     rows = conn.execute("SELECT motion_features_send(features) FROM sec ORDER BY id").fetchall()
     rng = random.Random(3)
     accepted, refused = [], 0
@@ -259,25 +261,40 @@ def test_every_value_binary_input_accepts_compares_indexes_dumps_and_restores(co
                 refused += 1
     conn.execute("INSERT INTO fuzzed (features) SELECT features FROM sec")
     assert refused > 0 and len(accepted) > len(rows)
-    n = conn.execute("SELECT count(*) FROM fuzzed").fetchone()[0]
+    # The part queries among them leave the table that is indexed.
+    conn.execute("DROP TABLE IF EXISTS fuzzed_parts")
+    conn.execute("CREATE TABLE fuzzed_parts AS SELECT * FROM fuzzed WHERE features::text LIKE '%\"part\":%'")
+    conn.execute("DELETE FROM fuzzed WHERE id IN (SELECT id FROM fuzzed_parts)")
+    n = conn.execute("SELECT max(id) FROM fuzzed").fetchone()[0]
     asym = conn.execute("SELECT count(*) FROM fuzzed a, fuzzed b WHERE a.id % 7 = 0"
                         " AND (a.features <~> b.features) IS DISTINCT FROM (b.features <~> a.features)").fetchone()[0]
     assert asym == 0
+    asym = conn.execute("SELECT count(*) FROM fuzzed_parts a, fuzzed b"
+                        " WHERE (a.features <~> b.features) IS DISTINCT FROM (b.features <~> a.features)").fetchone()[0]
+    assert asym == 0
     conn.execute("CREATE INDEX fuzzed_features ON fuzzed USING gist (features)")
     try:
-        query = "SELECT id FROM fuzzed ORDER BY features <~> (SELECT features FROM fuzzed WHERE id = %s), id LIMIT 10"
+        query = "SELECT id FROM fuzzed ORDER BY features <~> (SELECT features FROM {} WHERE id = %s), id LIMIT 10"
+        parts = [r[0] for r in conn.execute("SELECT id FROM fuzzed_parts ORDER BY id")]
         for qid in range(1, n + 1, max(1, n // 25)):
-            by_index, by_scan = by_index_and_by_scan(conn, query, (qid,))
+            by_index, by_scan = by_index_and_by_scan(conn, query.format("fuzzed"), (qid,))
+            assert by_index == by_scan, qid
+        for qid in parts:
+            by_index, by_scan = by_index_and_by_scan(conn, query.format("fuzzed_parts"), (qid,))
             assert by_index == by_scan, qid
         before = conn.execute("SELECT id, motion_features_send(features) FROM fuzzed ORDER BY id").fetchall()
         dump = tmp_path / "fuzzed.sql"
-        subprocess.run([PG_BIN / "pg_dump", "--table=fuzzed", f"--file={dump}", database], check=True)
-        conn.execute("DROP TABLE fuzzed")
+        before_parts = conn.execute("SELECT id, motion_features_send(features) FROM fuzzed_parts ORDER BY id").fetchall()
+        subprocess.run([PG_BIN / "pg_dump", "--table=fuzzed", "--table=fuzzed_parts", f"--file={dump}", database],
+                       check=True)
+        conn.execute("DROP TABLE fuzzed, fuzzed_parts")
         subprocess.run([PG_BIN / "psql", "-q", "-v", "ON_ERROR_STOP=1", "-d", database, "-f", dump],
                        check=True, capture_output=True)
         assert conn.execute("SELECT id, motion_features_send(features) FROM fuzzed ORDER BY id").fetchall() == before
+        assert conn.execute("SELECT id, motion_features_send(features) FROM fuzzed_parts ORDER BY id").fetchall() \
+            == before_parts
     finally:
-        conn.execute("DROP TABLE IF EXISTS fuzzed")
+        conn.execute("DROP TABLE IF EXISTS fuzzed, fuzzed_parts")
 
 
 def test_a_long_lived_connection_sees_a_recreated_and_retrained_model(database, clips, tmp_path):

@@ -12,7 +12,7 @@ SELECT model_id, is_active, tree_leaves, round(held_out_accuracy::numeric, 3) AS
        round(held_out_precision_at_10::numeric, 3) AS precision_at_10, compared_model_id,
        round(compared_precision_at_10::numeric, 3) AS compared_precision, activation
 FROM motion.models ORDER BY model_id DESC LIMIT 1;
-SELECT model_id AS active_model, motion_tree_order() AS joint_order FROM motion.models WHERE is_active;
+SELECT model_id AS active_model, motion_tree_order() AS joint_order FROM motion.models WHERE is_active AND part IS NULL;
 
 \echo 'The ten clips that move most like the first clip of each of three labels:'
 SELECT q.label AS query_label, q.name AS query, r.rank, r.name, r.label, round(r.score::numeric, 4) AS score

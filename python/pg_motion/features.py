@@ -2,7 +2,7 @@
 sends (`motion_features_send`, the stored bytes) or from its JSON text form.
 
 The binary layout is the extension's stored format (src/method/format.rs, format version 2):
-a 44-byte little-endian header, 16 speeds and 16 noise shares (f32), 16 x 16 code samples (u8),
+a 44-byte little-endian header (its last field the part of the body a query compares), 16 speeds and 16 noise shares (f32), 16 x 16 code samples (u8),
 16 x 51 trajectory bytes (i8), then each coded joint's codes as runs. A value of another format
 version is refused, as the server refuses it.
 """
@@ -34,7 +34,8 @@ class MotionFeatures:
     transformation speed (transitions per second) and noise share; `trajectory` is the compact
     body-normalised trajectory, samples x 17 rows (the 16 joints, then the root) x (left, up,
     front), in steps of `quantum` body scales. `code_samples` (16 per joint) comes with the
-    binary form only."""
+    binary form only. `part` is None for the whole body, and for a query of a part of the body
+    (`motion_part`) its joints in motion_joint_names() order."""
 
     frames: int
     fps: float
@@ -50,6 +51,7 @@ class MotionFeatures:
     codes: Dict[str, np.ndarray]
     trajectory: np.ndarray
     code_samples: Optional[Dict[str, np.ndarray]] = None
+    part: Optional[Tuple[str, ...]] = None
 
     def runs(self, joint: str) -> List[Tuple[int, int]]:
         """The joint's codes as runs: (space, frames) in order."""
@@ -66,13 +68,18 @@ class MotionFeatures:
         if len(data) < RUNS_AT:
             raise ValueError(f"a motion_features value holds at least {RUNS_AT} bytes, not {len(data)}")
         (version, coded, frames, fps, body_scale, lambda_scale, speed_scale, noise_epsilon,
-         noise_min_frames, code_samples, trajectory_samples, quantum, reserved) = HEADER.unpack_from(data)
+         noise_min_frames, code_samples, trajectory_samples, quantum, part_bits) = HEADER.unpack_from(data)
         if version != FORMAT_VERSION:
             raise ValueError(f"motion_features format version {version}; this client reads {FORMAT_VERSION}")
-        if (coded, code_samples, trajectory_samples, reserved) != (CODED_JOINTS, CODE_SAMPLES, TRAJECTORY_SAMPLES, 0):
+        if (coded, code_samples, trajectory_samples) != (CODED_JOINTS, CODE_SAMPLES, TRAJECTORY_SAMPLES):
             raise ValueError("a motion_features value of another layout")
         if len(joints) != CODED_JOINTS:
             raise ValueError(f"{len(joints)} joint names for {CODED_JOINTS} coded joints")
+        # The part: a bit per joint of motion_joint_names(), the root first (0: the whole body).
+        every = ("root",) + tuple(joints)
+        if part_bits >> len(every):
+            raise ValueError(f"a part of joints beyond the skeleton's ({part_bits:#x})")
+        part = tuple(j for i, j in enumerate(every) if part_bits >> i & 1) or None
         speed = np.frombuffer(data, "<f4", CODED_JOINTS, SPEED_AT)
         noise = np.frombuffer(data, "<f4", CODED_JOINTS, NOISE_AT)
         samples = np.frombuffer(data, np.uint8, CODED_JOINTS * CODE_SAMPLES, CODE_SAMPLES_AT)
@@ -86,7 +93,8 @@ class MotionFeatures:
                    float(noise_epsilon), noise_min_frames, float(quantum), tuple(joints),
                    {j: float(v) for j, v in zip(joints, speed)}, {j: float(v) for j, v in zip(joints, noise)},
                    codes, trajectory.reshape(TRAJECTORY_SAMPLES, SAMPLE_WIDTH // 3, 3).copy(),
-                   {j: samples[i * CODE_SAMPLES:(i + 1) * CODE_SAMPLES].copy() for i, j in enumerate(joints)})
+                   {j: samples[i * CODE_SAMPLES:(i + 1) * CODE_SAMPLES].copy() for i, j in enumerate(joints)},
+                   part)
 
     @classmethod
     def from_text(cls, text: str, joints: Tuple[str, ...]) -> "MotionFeatures":
@@ -105,7 +113,8 @@ class MotionFeatures:
                    float(t["quantum"]), tuple(joints),
                    {j: float(v["joints"][j]["speed"]) for j in joints},
                    {j: float(v["joints"][j]["noise"]) for j in joints},
-                   codes, trajectory.reshape(t["samples"], SAMPLE_WIDTH // 3, 3).copy())
+                   codes, trajectory.reshape(t["samples"], SAMPLE_WIDTH // 3, 3).copy(),
+                   part=tuple(v["part"]) if "part" in v else None)
 
 
 def _decode_runs(data: bytes, at: int, frames: int):

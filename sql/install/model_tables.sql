@@ -25,11 +25,12 @@ CREATE TABLE motion.models (
     compared_model_id integer,
     compared_precision_at_10 double precision,
     activation        text,
-    coordinate_weights smallint[]
+    coordinate_weights smallint[],
+    part              text
 );
 COMMENT ON SEQUENCE motion.models_model_id_seq IS 'Numbers the models.';
-CREATE UNIQUE INDEX models_one_active ON motion.models ((true)) WHERE is_active;
-COMMENT ON TABLE motion.models IS 'Learnt LSID3 decision trees over pairs of motions; the row with is_active sets the joint order of <~>.';
+CREATE UNIQUE INDEX models_one_active ON motion.models ((coalesce(part, ''))) WHERE is_active;
+COMMENT ON TABLE motion.models IS 'Learnt LSID3 decision trees over pairs of motions; the active row of the whole body (part NULL) sets the joint order of <~>, the active row of a part that of queries restricted to it (motion_part).';
 COMMENT ON COLUMN motion.models.model_id IS 'Model number (1 is the default model installed with the extension).';
 COMMENT ON COLUMN motion.models.created_at IS 'When the model was trained.';
 COMMENT ON COLUMN motion.models.source IS 'What it was trained on: table and columns.';
@@ -44,12 +45,13 @@ COMMENT ON COLUMN motion.models.tree_leaves IS 'Leaves of the tree.';
 COMMENT ON COLUMN motion.models.joint_order IS 'The joints in the order the tree asks them (breadth first), then the rest by weight.';
 COMMENT ON COLUMN motion.models.joint_weights IS 'Per-joint weights of motion_distance_all, in motion_joint_names() order without the root.';
 COMMENT ON COLUMN motion.models.training_seconds IS 'Time the training took.';
-COMMENT ON COLUMN motion.models.is_active IS 'Whether <~> uses this model (at most one row).';
+COMMENT ON COLUMN motion.models.is_active IS 'Whether <~> uses this model (at most one row for the whole body and one for each part).';
 COMMENT ON COLUMN motion.models.held_out_queries IS 'Held-out motions (kept out of training, every class among them) a retrain ranked with this model and with the model it was compared with.';
 COMMENT ON COLUMN motion.models.held_out_precision_at_10 IS 'This model''s mean precision at 10 over those queries (motion_model_fit''s measure).';
 COMMENT ON COLUMN motion.models.compared_model_id IS 'The model that was active when this one was trained, which the retrain compared it with.';
 COMMENT ON COLUMN motion.models.compared_precision_at_10 IS 'That model''s precision at 10 over the same queries.';
 COMMENT ON COLUMN motion.models.coordinate_weights IS 'How the re-ranking trajectory DTW weighs each of its 51 coordinates (x, y, z of the 16 joints of motion_joint_names() after the root, then of the root), learnt from the training pairs; they sum to 51 times the uniform weight, 8; NULL is uniform.';
+COMMENT ON COLUMN motion.models.part IS 'The part of the body the model compares (a name of motion_part_names(), or joint names joined by +): its tree splits on the part''s joints and its coordinate weights are zero elsewhere. NULL for the whole body.';
 COMMENT ON COLUMN motion.models.activation IS 'What the retrain decided and why: activated as not worse than the model it was compared with, kept inactive as worse, or as the caller asked.';
 
 CREATE TABLE motion.model_nodes (
@@ -81,14 +83,15 @@ COMMENT ON COLUMN motion.model_nodes.same_class_pairs IS 'Same-class training pa
 COMMENT ON COLUMN motion.model_nodes.calls_similar IS 'For a leaf: whether the tree calls the pairs reaching it similar (they are then ranked by trajectory DTW).';
 COMMENT ON COLUMN motion.model_nodes.gain IS 'For a split: its information gain on the training pairs.';
 
--- Inserting an active model deactivates the one before it, so "at most one active" holds however
+-- Inserting an active model deactivates the one before it of its part, so "at most one active" holds however
 -- a row arrives: through motion.store_model, or through COPY when pg_restore loads a dump. The
 -- default model comes with CREATE EXTENSION: a dump's copy of it only says whether it was active.
 CREATE FUNCTION motion.models_keep_one_active() RETURNS trigger
     LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp AS $$
 BEGIN
     IF NEW.is_active THEN
-        UPDATE motion.models m SET is_active = false WHERE m.is_active AND m.model_id <> NEW.model_id;
+        UPDATE motion.models m SET is_active = false
+        WHERE m.is_active AND m.model_id <> NEW.model_id AND m.part IS NOT DISTINCT FROM NEW.part;
     END IF;
     IF NEW.model_id = 1 AND EXISTS (SELECT 1 FROM motion.models m WHERE m.model_id = 1) THEN
         UPDATE motion.models m SET is_active = NEW.is_active WHERE m.model_id = 1;
@@ -98,11 +101,11 @@ BEGIN
 END
 $$;
 COMMENT ON FUNCTION motion.models_keep_one_active() IS
-    'Trigger function: a model inserted as active deactivates the others; a restored copy of the default model only sets whether it is active.';
+    'Trigger function: a model inserted as active deactivates the others of its part; a restored copy of the default model only sets whether it is active.';
 CREATE TRIGGER models_keep_one_active BEFORE INSERT ON motion.models
     FOR EACH ROW EXECUTE FUNCTION motion.models_keep_one_active();
 COMMENT ON TRIGGER models_keep_one_active ON motion.models IS
-    'Keeps at most one model active when rows are inserted (also by pg_restore).';
+    'Keeps at most one model of each part active when rows are inserted (also by pg_restore).';
 
 -- pg_dump keeps the models trained in a database, whether the default one is active (its nodes
 -- come with CREATE EXTENSION) and the counter that numbers them; pg_restore puts them back.

@@ -7,11 +7,16 @@
 CREATE FUNCTION motion.train_model(
     features motion_features[], labels text[], r integer, pairs integer, min_leaf integer,
     max_depth integer, accept_share double precision, threshold_slack double precision, seed bigint,
-    compare_with integer DEFAULT NULL
+    compare_with integer DEFAULT NULL, part text DEFAULT NULL
 ) RETURNS jsonb
-    VOLATILE PARALLEL RESTRICTED LANGUAGE c AS 'MODULE_PATHNAME', 'motion_train_model_checked_wrapper';
-COMMENT ON FUNCTION motion.train_model(motion_features[], text[], integer, integer, integer, integer, double precision, double precision, bigint, integer) IS
-    'Learns a tree from motions and their labels and returns it as jsonb (nodes, joint order, weights, held-out accuracy), with its check: its precision at 10 on held-out motions, and that of model compare_with on the same queries; motion_retrain stores it.';
+    VOLATILE PARALLEL RESTRICTED LANGUAGE c AS 'MODULE_PATHNAME', 'motion_train_model_part_wrapper';
+COMMENT ON FUNCTION motion.train_model(motion_features[], text[], integer, integer, integer, integer, double precision, double precision, bigint, integer, text) IS
+    'Learns a tree from motions and their labels and returns it as jsonb (nodes, joint order, weights, held-out accuracy), with its check: its precision at 10 on held-out motions, and that of model compare_with on the same queries; motion_retrain stores it. With part (a name of motion_part_names(), or joint names joined by +), the tree and the weights are of that part''s joints alone, and without compare_with it is compared with the part''s untrained ranking.';
+
+CREATE FUNCTION motion.part_name(part text) RETURNS text
+    IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_part_name_wrapper';
+COMMENT ON FUNCTION motion.part_name(text) IS
+    'The name motion.models.part stores a part under: a name of motion_part_names(), or the joints of a list joined by + in motion_joint_names() order. An unknown part is 22023.';
 
 CREATE FUNCTION motion.store_model(tree jsonb, source text, params jsonb, activate boolean)
     RETURNS integer
@@ -28,14 +33,14 @@ BEGIN
                                   held_out_accuracy, tree_nodes, tree_leaves, joint_order,
                                   joint_weights, training_seconds, held_out_queries,
                                   held_out_precision_at_10, compared_model_id,
-                                  compared_precision_at_10, activation, coordinate_weights)
+                                  compared_precision_at_10, activation, coordinate_weights, part)
     VALUES (source, params, (tree->>'motions')::int, (tree->>'classes')::int, (tree->>'pairs')::int,
             (tree->>'held_out_pairs')::int, (tree->>'held_out_accuracy')::float8,
             (tree->>'tree_nodes')::int, (tree->>'tree_leaves')::int, tree_joint_order, tree_joint_weights,
             (tree->>'seconds')::float8, (tree->'check'->>'queries')::int,
             (tree->'check'->>'precision_at_10')::float8, (tree->'check'->>'compared_model_id')::int,
             (tree->'check'->>'compared_precision_at_10')::float8, tree->>'activation',
-            tree_coordinate_weights)
+            tree_coordinate_weights, tree->>'part')
     RETURNING model_id INTO new_id;
     -- The nodes by the table's own column names (the names the trainer's rows use).
     INSERT INTO motion.model_nodes
@@ -58,12 +63,14 @@ BEGIN
     IF NOT EXISTS (SELECT 1 FROM motion.models m WHERE m.model_id = activate_model.model_id) THEN
         RAISE EXCEPTION 'pg_motion has no model %', activate_model.model_id USING ERRCODE = '42704';
     END IF;
-    UPDATE motion.models m SET is_active = false WHERE m.is_active AND m.model_id <> activate_model.model_id;
+    UPDATE motion.models m SET is_active = false
+    WHERE m.is_active AND m.model_id <> activate_model.model_id
+      AND m.part IS NOT DISTINCT FROM (SELECT n.part FROM motion.models n WHERE n.model_id = activate_model.model_id);
     UPDATE motion.models m SET is_active = true WHERE m.model_id = activate_model.model_id;
 END
 $$;
 COMMENT ON FUNCTION motion.activate_model(integer) IS
-    'Makes a model the one <~> uses (statements that started before keep the model they began with).';
+    'Makes a model the one <~> uses for its part, or for the whole body (statements that started before keep the model they began with).';
 
 CREATE PROCEDURE motion_retrain(
     source regclass,
@@ -76,7 +83,8 @@ CREATE PROCEDURE motion_retrain(
     accept_share double precision DEFAULT NULL,
     threshold_slack double precision DEFAULT NULL,
     seed bigint DEFAULT NULL,
-    activate boolean DEFAULT NULL
+    activate boolean DEFAULT NULL,
+    part text DEFAULT NULL
 ) LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp AS $$
 DECLARE
     started timestamptz := clock_timestamp();
@@ -94,6 +102,7 @@ DECLARE
     labels text[];
     tree jsonb;
     new_id integer;
+    compared text;
 BEGIN
     IF source IS NULL OR features_column IS NULL OR label_column IS NULL THEN
         RAISE EXCEPTION 'motion_retrain: source, features_column and label_column must not be NULL'
@@ -145,11 +154,14 @@ BEGIN
                    ' array_agg(%2$I::text ORDER BY %2$I::text, md5(@extschema@.motion_features_send(%1$I))) FROM %3$s',
                    features_column, label_column, source)
         INTO feats, labels;
-    -- The new tree, checked against the active model on the same held-out motions.
-    active_id := (SELECT m.model_id FROM motion.models m WHERE m.is_active);
+    -- The new tree, checked against the active model of its part on the same held-out motions.
+    -- The part by the name models store it under (an unknown one is refused here, 22023).
+    part := motion.part_name(part);
+    active_id := (SELECT m.model_id FROM motion.models m WHERE m.is_active AND m.part IS NOT DISTINCT FROM motion_retrain.part);
     tree := motion.train_model(coalesce(feats, '{}'), coalesce(labels, '{}'), r, pairs, min_leaf,
-                                  max_depth, accept_share, threshold_slack, seed, active_id);
+                                  max_depth, accept_share, threshold_slack, seed, active_id, part);
     new_precision := (tree->'check'->>'precision_at_10')::float8;
+    compared := coalesce('model ' || active_id, 'the untrained ranking of part ' || part);
     old_precision := (tree->'check'->>'compared_precision_at_10')::float8;
     IF activate IS NOT NULL THEN
         activating := activate;
@@ -160,35 +172,38 @@ BEGIN
                          ELSE 'activated: the held-out motions could not rank either model' END;
     ELSIF new_precision >= old_precision THEN
         activating := true;
-        decision := format('activated: not worse than model %s on the held-out motions', active_id);
+        decision := format('activated: not worse than %s on the held-out motions', compared);
     ELSE
         activating := false;
-        decision := format('not activated: worse than model %s on the held-out motions, which stays active', active_id);
+        decision := format('not activated: worse than %s on the held-out motions, which stays %s', compared,
+                           CASE WHEN active_id IS NULL THEN 'in use' ELSE 'active' END);
     END IF;
     tree := tree || jsonb_build_object('activation', decision);
     -- The parameters as training used them, defaults filled in.
     new_id := motion.store_model(tree, format('%s (%I, %I)', source, features_column, label_column),
                                     tree->'params', activating);
-    RAISE NOTICE 'motion_retrain: model % %; held-out precision at 10 % against % for model % (% queries), from % motions in % classes: held-out pair accuracy %, % leaves (% nodes), joint order %, % s',
+    RAISE NOTICE 'motion_retrain: model % %; held-out precision at 10 % against % for % (% queries), from % motions in % classes: held-out pair accuracy %, % leaves (% nodes), joint order %, % s%',
         new_id, decision, coalesce(round(new_precision::numeric, 3)::text, 'none'),
-        coalesce(round(old_precision::numeric, 3)::text, 'none'), coalesce(active_id::text, '(none active)'),
+        coalesce(round(old_precision::numeric, 3)::text, 'none'), coalesce(compared, '(none active)'),
         tree->'check'->>'queries', tree->>'motions', tree->>'classes',
         round((tree->>'held_out_accuracy')::numeric, 3), tree->>'tree_leaves', tree->>'tree_nodes',
         array_to_string(ARRAY(SELECT jsonb_array_elements_text(tree->'joint_order')), ' > '),
-        round(extract(epoch FROM clock_timestamp() - started)::numeric, 2)
+        round(extract(epoch FROM clock_timestamp() - started)::numeric, 2),
+        coalesce('; a model of part ' || part || ', for queries restricted to it (motion_part)', '')
         USING HINT = CASE WHEN activating THEN
             'Retrain when the library gains performers, rigs, frame rates or classes the model was not trained on; motion_model_fit tells how well the active model fits a labelled table.'
             ELSE format('SELECT motion.activate_model(%s) uses it anyway; CALL motion_retrain(..., activate => true) activates without the check.', new_id) END;
 END
 $$;
-COMMENT ON PROCEDURE motion_retrain(regclass, name, name, integer, integer, integer, integer, double precision, double precision, bigint, boolean) IS
-    'Learns a new LSID3 tree (r = 0 is ID3) from balanced same-class / different-class pairs of the labelled rows (a share of each class held out), ranks the held-out rows with it and with the active model, stores it in motion.models and makes it the one <~> uses where it is not worse (activate => true: always; false: never), in one transaction. Parameters left NULL take their defaults (r 2, pairs 4000, min_leaf 40, max_depth 6, accept_share 0.2, threshold_slack 1.1, seed 1). Reports both models'' held-out precision at 10, the decision, accuracy on held-out pairs, tree size, joint order and time with a NOTICE.';
+COMMENT ON PROCEDURE motion_retrain(regclass, name, name, integer, integer, integer, integer, double precision, double precision, bigint, boolean, text) IS
+    'Learns a new LSID3 tree (r = 0 is ID3) from balanced same-class / different-class pairs of the labelled rows (a share of each class held out), ranks the held-out rows with it and with the active model, stores it in motion.models and makes it the one <~> uses where it is not worse (activate => true: always; false: never), in one transaction. Parameters left NULL take their defaults (r 2, pairs 4000, min_leaf 40, max_depth 6, accept_share 0.2, threshold_slack 1.1, seed 1). Reports both models'' held-out precision at 10, the decision, accuracy on held-out pairs, tree size, joint order and time with a NOTICE. With part (a name of motion_part_names(), or joint names joined by +), the tree splits on that part''s joints alone and is compared with, and replaces, the part''s active model: queries restricted to the part (motion_part) then use it.';
 
 CREATE FUNCTION motion_model_fit(
     source regclass,
     features_column name,
     label_column name,
-    queries integer DEFAULT 200
+    queries integer DEFAULT 200,
+    part text DEFAULT NULL
 ) RETURNS TABLE (
     model_id integer,
     labelled_rows bigint,
@@ -218,7 +233,8 @@ BEGIN
         RAISE EXCEPTION 'motion_model_fit: queries must be from 1 to 100000, not %', coalesce(queries::text, 'NULL')
             USING ERRCODE = 'invalid_parameter_value';
     END IF;
-    model_id := (SELECT m.model_id FROM motion.models m WHERE m.is_active);
+    part := motion.part_name(part);
+    model_id := (SELECT m.model_id FROM motion.models m WHERE m.is_active AND m.part IS NOT DISTINCT FROM motion_model_fit.part);
     EXECUTE format('SELECT count(*), count(DISTINCT %2$I) FROM %3$s WHERE %1$I IS NOT NULL AND %2$I IS NOT NULL',
                    features_column, label_column, source)
         INTO labelled_rows, classes;
@@ -232,6 +248,10 @@ BEGIN
         ' WHERE %1$I IS NOT NULL AND %2$I IS NOT NULL ORDER BY 3, 2 LIMIT $1',
         features_column, label_column, source) USING queries
     LOOP
+        -- A part's queries are the rows restricted to it (their digests are the rows').
+        IF part IS NOT NULL THEN
+            query.f := @extschema@.motion_part(query.f, part);
+        END IF;
         queries_used := queries_used + 1;
         EXECUTE format($q$
             SELECT array_agg(x.l ORDER BY x.d), array_agg(x.digest ORDER BY x.d) FROM (
@@ -275,12 +295,12 @@ BEGIN
     RETURN NEXT;
 END
 $function$;
-COMMENT ON FUNCTION motion_model_fit(regclass, name, name, integer) IS
-    'How well the active model fits a table''s labelled rows: for a fixed sample of up to queries rows (default 200), the share of its 10 nearest other rows under <~> that have its label (precision_at_10), and over its pairs with every other labelled row the share of same-label pairs the tree accepts (score below 1) and of other-label pairs it rejects. Costs queries x rows comparisons. Compare the figures before and after CALL motion_retrain(..., activate => false) and motion.activate_model.';
+COMMENT ON FUNCTION motion_model_fit(regclass, name, name, integer, text) IS
+    'How well the active model (of part, a name of motion_part_names() or joint names joined by +, if given) fits a table''s labelled rows: for a fixed sample of up to queries rows (default 200), the share of its 10 nearest other rows under <~> that have its label (precision_at_10), and over its pairs with every other labelled row the share of same-label pairs the tree accepts (score below 1) and of other-label pairs it rejects. Costs queries x rows comparisons. Compare the figures before and after CALL motion_retrain(..., activate => false) and motion.activate_model.';
 
 -- Training and writing models is for the roles that own the model tables: the extension's owner
 -- grants it to others (README, "Security").
-REVOKE EXECUTE ON FUNCTION motion.train_model(motion_features[], text[], integer, integer, integer, integer, double precision, double precision, bigint, integer) FROM PUBLIC;
+REVOKE EXECUTE ON FUNCTION motion.train_model(motion_features[], text[], integer, integer, integer, integer, double precision, double precision, bigint, integer, text) FROM PUBLIC;
 REVOKE EXECUTE ON FUNCTION motion.store_model(jsonb, text, jsonb, boolean) FROM PUBLIC;
 REVOKE EXECUTE ON FUNCTION motion.activate_model(integer) FROM PUBLIC;
-REVOKE EXECUTE ON PROCEDURE motion_retrain(regclass, name, name, integer, integer, integer, integer, double precision, double precision, bigint, boolean) FROM PUBLIC;
+REVOKE EXECUTE ON PROCEDURE motion_retrain(regclass, name, name, integer, integer, integer, integer, double precision, double precision, bigint, boolean, text) FROM PUBLIC;

@@ -61,7 +61,7 @@ BEGIN
     ALTER TABLE motion.model_nodes ADD CONSTRAINT model_nodes_model_id_fkey
         FOREIGN KEY (model_id) REFERENCES motion.models ON DELETE CASCADE;
     RAISE NOTICE 'motion_scale_out: every node now ranks with the coordinator''s models (model % active)',
-        (SELECT m.model_id FROM motion.models m WHERE m.is_active);
+        (SELECT m.model_id FROM motion.models m WHERE m.is_active AND m.part IS NULL);
 END
 $$;
 COMMENT ON PROCEDURE motion_scale_out() IS

@@ -38,9 +38,25 @@ CREATE FUNCTION motion_explain(a motion_features, b motion_features) RETURNS jso
 COMMENT ON FUNCTION motion_explain(motion_features, motion_features) IS
     'Why a <~> b is what it is: every node visited (joint, distance, threshold, branch), the leaf, the trajectory distance where paid, the score, and the joints never compared.';
 
+-- Parts of the body: a query restricted to some joints compares those alone, by its part's model.
+CREATE FUNCTION motion_part(features motion_features, part text) RETURNS motion_features
+    IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_part_named_wrapper';
+COMMENT ON FUNCTION motion_part(motion_features, text) IS
+    'The value as a query of a part of the body (motion_part_names()): ORDER BY features <~> motion_part(q, ''arms'') LIMIT 10 compares the arms alone, through the index, by the active model of the part (or, where the part has none, by the trajectory of its joints alone). An unknown name is 22023, its HINT lists the parts.';
+
+CREATE FUNCTION motion_part(features motion_features, joints text[]) RETURNS motion_features
+    IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_part_joints_wrapper';
+COMMENT ON FUNCTION motion_part(motion_features, text[]) IS
+    'The value as a query of these joints (names of motion_joint_names(), any case): compares them alone, as motion_part(features, part) does for a named part.';
+
+CREATE FUNCTION motion_part_names() RETURNS TABLE (part text, joints text[])
+    IMMUTABLE PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_part_names_wrapper';
+COMMENT ON FUNCTION motion_part_names() IS
+    'The named parts of the body motion_part takes, with their joints; the lower body holds the root (where the body travels).';
+
 CREATE FUNCTION motion_tree_order() RETURNS text[]
     STABLE PARALLEL SAFE LANGUAGE sql
-    AS $$ SELECT joint_order FROM motion.models WHERE is_active $$;
+    AS $$ SELECT joint_order FROM motion.models WHERE is_active AND part IS NULL $$;
 COMMENT ON FUNCTION motion_tree_order() IS
     'The active model''s joints by how much they decide similarity: in the order its tree asks them, then the rest by weight. NULL without an active model.';
 

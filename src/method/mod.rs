@@ -9,12 +9,14 @@
 //!   its accepted pairs are ranked by;
 //! - `fit`: how well a model ranks labelled motions (a retrain's check, `motion_model_fit`'s measure);
 //! - `index`: the GiST keys, the bound they give, the page split;
+//! - `parts`: the parts of the body a query may be restricted to;
 //! - `segments`: long takes cut into windows.
 
 pub mod coding;
 pub mod distance;
 pub mod fit;
 pub mod index;
+pub mod parts;
 pub mod segments;
 pub mod tree;
 pub mod value;

@@ -180,10 +180,20 @@ fn binary_format_round_trips_and_rejects_damage() {
     let mut s = bytes.clone();
     s[crate::method::value::format::HEADER_BYTES] ^= 1;
     assert!(MotionFeatures::decode_checked(&s, InvalidBinary).is_err());
-    // Reserved field set.
-    let mut r = bytes;
-    r[40] = 1;
+    // A part naming joints beyond the skeleton's.
+    let mut r = bytes.clone();
+    r[42] = 0x80;
     assert!(MotionFeatures::decode_checked(&r, InvalidBinary).is_err());
+    // A part of the skeleton's joints reads back as that part, the rest unchanged.
+    let arms = crate::method::parts::Part::named("arms").unwrap();
+    let restricted = crate::method::value::format::with_part(&bytes, Some(arms)).unwrap();
+    let back = MotionFeatures::decode_checked(&restricted, InvalidBinary).unwrap();
+    assert_eq!(back.part, Some(arms));
+    assert_eq!(back.encode(), restricted);
+    assert_eq!(
+        crate::method::value::format::with_part(&restricted, None).unwrap(),
+        bytes
+    );
 }
 
 #[test]
@@ -206,6 +216,24 @@ fn text_format_round_trips_exactly() {
     let back = from_text(&text).unwrap();
     assert_eq!(back.encode(), f.encode());
     assert_eq!(to_text(&back), text);
+    // A part query's text lists its part's joints and reads back to it.
+    let legs = MotionFeatures {
+        part: Some(crate::method::parts::Part::named("legs").unwrap()),
+        ..f
+    };
+    let text = to_text(&legs);
+    let joints = r#""part":["lhip","rhip","lknee","rknee","lankle","rankle","ltoe","rtoe"]"#;
+    assert!(text.contains(joints), "{text}");
+    assert_eq!(from_text(&text).unwrap().encode(), legs.encode());
+    for broken in [
+        r#""part":["lhip","tail"]"#,
+        r#""part":"legs""#,
+        r#""part":[]"#,
+    ] {
+        let bad = text.replace(joints, broken);
+        let e = from_text(&bad).unwrap_err();
+        assert_eq!(e.kind, crate::error::ErrorKind::InvalidText, "{bad}");
+    }
 }
 
 #[test]
@@ -518,6 +546,7 @@ fn the_index_bound_follows_the_score_the_cascade_gives() {
         trajectory_distance, trajectory_distance_weighted, CoordinateWeights,
     };
     use crate::method::index::{leaf_key, IndexKey, PreparedQuery};
+    use crate::method::parts::Part;
     use crate::method::tree::ranking::apportion;
     use crate::method::tree::{Model, Node};
     use crate::method::value::trajectory::QUANTUM;
@@ -561,6 +590,18 @@ fn the_index_bound_follows_the_score_the_cascade_gives() {
             coordinates: skewed,
             ..Model::new(vec![split(3, 0.2), leaf(true, 9), leaf(false, 1)])
         },
+        // Parts: weights zero outside the part's joints, summing to less than the whole body's
+        // where the part is small.
+        Model::untrained_part(Part::named("arms").unwrap()),
+        Model::untrained_part(Part::named("head_hands").unwrap()),
+        Model::untrained_part(Part::named("lower_body").unwrap()),
+        Model {
+            part: Some(Part::named("legs").unwrap()),
+            coordinates: CoordinateWeights::within(&Part::named("legs").unwrap().coordinates()),
+            ..Model::new(vec![split(5, 0.2), leaf(true, 9), leaf(false, 1)])
+        }
+        .with_part(Some(Part::named("legs").unwrap()))
+        .unwrap(),
     ];
     let values: Vec<MotionFeatures> = (0..10)
         .map(|s| features(&walk_clip(30 + 6 * s as usize, 30.0, s)))

@@ -11,8 +11,9 @@
 use pgrx::prelude::*;
 use pgrx::{FromDatum, Internal, IntoDatum, PgMemoryContexts};
 
-use super::errors::OrRaise;
+use super::errors::{raise, OrRaise};
 use super::model_tables::statement_coordinate_weights;
+use crate::error::MotionError;
 use crate::method::distance::trajectory::CoordinateWeights;
 use crate::method::index::{growth_of, leaf_key, pick_split, union_of, IndexKey, PreparedQuery};
 use crate::method::value::view::FeaturesView;
@@ -48,7 +49,7 @@ struct CachedQuery {
 }
 
 /// The prepared form of `query` for this call site, under the coordinate weights of the model the
-/// statement ranks with. GiST calls distance (or consistent) for every entry it looks at with the
+/// statement ranks the query's part with (zero outside a part's joints, which the bound allows). GiST calls distance (or consistent) for every entry it looks at with the
 /// same query, so the query is parsed and widened once and kept in the function's `fn_extra`,
 /// keyed by its bytes (as pg_trgm's GiST distance keys its query) and the weights, and freed with
 /// the function's memory context. Comparing 1.5 kB of bytes costs a small fraction of one bound.
@@ -58,11 +59,12 @@ struct CachedQuery {
 /// `fn_mcxt`, and nothing but this function stores into this support function's `fn_extra`.
 /// The reference is valid until the next call of this function on the same `flinfo`.
 unsafe fn prepared_query<'a>(fcinfo: pg_sys::FunctionCallInfo, query: &[u8]) -> &'a PreparedQuery {
-    let weights = statement_coordinate_weights();
+    let view = FeaturesView::parse(query).or_raise();
+    let weights = statement_coordinate_weights(view.part);
     let fresh = || CachedQuery {
         bytes: query.to_vec(),
         weights,
-        prepared: PreparedQuery::new(&FeaturesView::parse(query).or_raise(), &weights),
+        prepared: PreparedQuery::new(&view, &weights),
     };
     // SAFETY: the caller's contract; the slot, when set, was made below by
     // leak_and_drop_on_delete in fn_mcxt and is dropped only when that context goes.
@@ -125,7 +127,9 @@ unsafe fn set<T>(out: &mut Internal, value: T) {
 
 /// compress(GISTENTRY *entry) -> GISTENTRY *: a leaf entry carries a heap value, which becomes its
 /// key (its trajectory); other entries already hold keys and pass through. The new entry is
-/// palloc'd in the caller's memory context.
+/// palloc'd in the caller's memory context. A value restricted to a part is a query, never a
+/// row of an index: its comparisons take its part's model, which the statement's bounds for
+/// whole-body queries do not.
 #[pg_extern(sql = false)]
 fn motion_gist_compress(entry_in: Internal) -> Internal {
     // SAFETY: GiST passes a GISTENTRY.
@@ -135,7 +139,17 @@ fn motion_gist_compress(entry_in: Internal) -> Internal {
     }
     // SAFETY: a leaf entry's key is the indexed column's value, a motion_features varlena.
     let bytes = unsafe { <&[u8]>::from_datum(e.key, false) }.expect("a leaf holds a value");
-    let key = leaf_key(&FeaturesView::parse(bytes).or_raise());
+    let view = FeaturesView::parse(bytes).or_raise();
+    if let Some(part) = view.part {
+        raise(
+            MotionError::invalid(format!(
+                "a motion_features value restricted to part {} cannot be indexed",
+                part.name()
+            ))
+            .with_hint("motion_part makes a query; store and index the whole-body value."),
+        );
+    }
+    let key = leaf_key(&view);
     let out = pg_sys::GISTENTRY {
         key: key.into_datum().expect("a key datum"),
         rel: e.rel,

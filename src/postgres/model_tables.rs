@@ -10,6 +10,10 @@
 //! agree, a cursor keeps its model from fetch to fetch, and inside a procedure or DO block the
 //! next statement after a retrain (a new snapshot, or a new command id) sees the new model.
 //!
+//! Each part of the body has its own active model (`motion.models.part`); a part with none
+//! compares by an untrained model of its joints (`Model::untrained_part`), kept in the same cache
+//! under a key no stored model has.
+//!
 //! In a Citus cluster the model tables are reference tables (`CALL motion_scale_out()`): every
 //! node holds a copy of their one shard, written together by each retrain. `<~>` then runs inside
 //! queries on shards, where Citus refuses to start another distributed query, so a node reads its
@@ -26,12 +30,14 @@ use super::errors::raise;
 use crate::error::{ErrorKind, MotionError};
 use crate::method::coding::skeleton::CODED_JOINT_COUNT;
 use crate::method::distance::trajectory::CoordinateWeights;
+use crate::method::parts::Part;
 use crate::method::tree::model::NodeRow;
 use crate::method::tree::Model;
 
 /// A model as the operator uses it.
 pub struct LoadedModel {
-    pub id: i32,
+    /// Its `model_id`; `None` for a part's untrained model.
+    pub id: Option<i32>,
     pub key: ModelKey,
     pub model: Model,
     pub weights: [f64; CODED_JOINT_COUNT],
@@ -42,7 +48,8 @@ thread_local! {
 }
 
 /// What identifies a stored model: its id, its training time (microseconds since 2000) and the
-/// OID of the table that holds it.
+/// OID of the table that holds it. A part's untrained model has table 0 and the part's bits as
+/// its id.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct ModelKey {
     pub id: i32,
@@ -50,8 +57,10 @@ pub struct ModelKey {
     pub table: u32,
 }
 
-/// Models kept per backend (the active one and a few recent ones).
-const CACHE_SIZE: usize = 4;
+/// Models kept per backend: the whole body's and each named part's active one, with room for a
+/// few recent ones (a model is a few kilobytes), so that a statement comparing every part never
+/// reads a model twice.
+const CACHE_SIZE: usize = 16;
 
 fn error(kind: ErrorKind, message: String, hint: &str) -> ! {
     let error = MotionError::new(kind, message);
@@ -170,26 +179,74 @@ fn model_key_where(
     .unwrap_or_else(|e| spi_error(e))
 }
 
-/// The key of the active model, under the current snapshot.
-fn active_model_key() -> ModelKey {
-    model_key_where(&model_tables(), "is_active", &[]).unwrap_or_else(|| {
-        error(
+/// The key of the active model of `part` (`None`: the whole body), under the current snapshot;
+/// a part without one has its untrained model's key.
+fn active_model_key(part: Option<Part>) -> ModelKey {
+    let name = part.map(Part::name);
+    let key = model_key_where(
+        &model_tables(),
+        "is_active AND (part OPERATOR(pg_catalog.=) $1 OR (part IS NULL AND $1 IS NULL))",
+        &[name.clone().into()],
+    );
+    match (key, part) {
+        (Some(key), _) => key,
+        (None, Some(part)) => ModelKey {
+            id: part.bits() as i32,
+            trained: 0,
+            table: 0,
+        },
+        (None, None) => error(
             ErrorKind::NotReady,
             "pg_motion has no active model".into(),
             "Train one with CALL motion_retrain('table', 'features', 'label'), or activate one: SELECT motion.activate_model(N).",
-        )
-    })
+        ),
+    }
+}
+
+/// The joint weights of the all-joint baseline for `model`: its tree's, zero outside its part.
+fn joint_weights(
+    model: &crate::method::tree::Model,
+    stored: Option<Vec<f64>>,
+) -> [f64; CODED_JOINT_COUNT] {
+    let mut out = match stored {
+        Some(w) if w.len() == CODED_JOINT_COUNT => {
+            let mut out = [0.0; CODED_JOINT_COUNT];
+            out.copy_from_slice(&w);
+            out
+        }
+        _ => model.joint_weights(),
+    };
+    // A part's model stores its tree's weights (`Model::joint_weights`), zero outside the part
+    // already; masked again so that a row edited by hand cannot weigh other joints.
+    if let Some(part) = model.part {
+        for (slot, w) in out.iter_mut().enumerate() {
+            if part.coded_bits() & (1 << slot) == 0 {
+                *w = 0.0;
+            }
+        }
+    }
+    out
 }
 
 fn read_model(key: ModelKey) -> LoadedModel {
+    if key.table == 0 {
+        let part = Part::from_bits(key.id as u32).expect("an untrained model's key holds its part");
+        let model = crate::method::tree::Model::untrained_part(part);
+        return LoadedModel {
+            id: None,
+            key,
+            weights: joint_weights(&model, None),
+            model,
+        };
+    }
     let id = key.id;
     let tables = model_tables();
-    let (rows, weights, coordinates) = super::spi::read(|client| {
+    let (rows, weights, coordinates, part) = super::spi::read(|client| {
         let args = [id.into()];
-        let (mut weights, mut coordinates) = (None, None);
+        let (mut weights, mut coordinates, mut part) = (None, None, None);
         for row in client.select(
             &format!(
-                "SELECT m.joint_weights, m.coordinate_weights FROM {} m WHERE m.model_id OPERATOR(pg_catalog.=) $1",
+                "SELECT m.joint_weights, m.coordinate_weights, m.part FROM {} m WHERE m.model_id OPERATOR(pg_catalog.=) $1",
                 tables.models
             ),
             Some(1),
@@ -197,6 +254,7 @@ fn read_model(key: ModelKey) -> LoadedModel {
         )? {
             weights = row.get::<Vec<f64>>(1)?;
             coordinates = row.get::<Vec<Option<i16>>>(2)?;
+            part = row.get::<String>(3)?;
         }
         let mut rows = Vec::new();
         for row in client.select(
@@ -217,7 +275,7 @@ fn read_model(key: ModelKey) -> LoadedModel {
                 }));
             }
         }
-        Ok::<_, pgrx::spi::SpiError>((rows, weights, coordinates))
+        Ok::<_, pgrx::spi::SpiError>((rows, weights, coordinates, part))
     })
     .unwrap_or_else(|e| spi_error(e));
     let mut model = Model::from_rows(&rows).unwrap_or_else(|why| {
@@ -242,16 +300,29 @@ fn read_model(key: ModelKey) -> LoadedModel {
             )
         });
     }
-    let weights = match weights {
-        Some(w) if w.len() == CODED_JOINT_COUNT => {
-            let mut out = [0.0; CODED_JOINT_COUNT];
-            out.copy_from_slice(&w);
-            out
-        }
-        _ => model.joint_weights(),
-    };
+    let part = part.map(|name| {
+        Part::parse(&name).unwrap_or_else(|e| {
+            error(
+                ErrorKind::Corrupted,
+                format!(
+                    "model {id} is of part \"{}\", which does not read: {}",
+                    crate::error::short(&name),
+                    e.message
+                ),
+                "",
+            )
+        })
+    });
+    let model = model.with_part(part).unwrap_or_else(|why| {
+        error(
+            ErrorKind::Corrupted,
+            format!("model {id} is not a valid model of its part: {why}"),
+            "",
+        )
+    });
+    let weights = joint_weights(&model, weights);
     LoadedModel {
-        id,
+        id: Some(id),
         key,
         model,
         weights,
@@ -317,29 +388,47 @@ fn statement_key() -> Option<StatementKey> {
     }
 }
 
+/// A statement, and the model it chose for each part it compared (`None`: the whole body).
+type StatementChoice = (Option<StatementKey>, Vec<(Option<Part>, ModelKey)>);
+
 thread_local! {
-    /// The model the last statement chose, so that every call site of one statement asks once.
-    static STATEMENT_CHOICE: std::cell::Cell<Option<(StatementKey, ModelKey)>> = const { std::cell::Cell::new(None) };
+    /// The models the last statement chose, by part, so that every call site of one statement
+    /// asks once for each part it compares.
+    static STATEMENT_CHOICE: RefCell<StatementChoice> = const { RefCell::new((None, Vec::new())) };
 }
 
-/// The active model's key as the statement with `key` sees it, asked once per statement.
-fn statement_choice(key: Option<StatementKey>) -> ModelKey {
-    if let (Some(key), Some((k, model))) = (key, STATEMENT_CHOICE.with(|c| c.get())) {
-        if k == key {
+/// The key of `part`'s active model as the statement with `key` sees it, asked once per
+/// statement and part.
+fn statement_choice(key: Option<StatementKey>, part: Option<Part>) -> ModelKey {
+    if let Some(key) = key {
+        let known = STATEMENT_CHOICE.with(|c| {
+            let c = c.borrow();
+            (c.0 == Some(key))
+                .then(|| c.1.iter().find(|(p, _)| *p == part).map(|(_, m)| *m))
+                .flatten()
+        });
+        if let Some(model) = known {
             return model;
         }
     }
-    let model = active_model_key();
+    let model = active_model_key(part);
     if let Some(key) = key {
-        STATEMENT_CHOICE.with(|c| c.set(Some((key, model))));
+        STATEMENT_CHOICE.with(|c| {
+            let mut c = c.borrow_mut();
+            // Bounded: a statement comparing more than CACHE_SIZE parts starts the list anew.
+            if c.0 != Some(key) || c.1.len() >= CACHE_SIZE {
+                *c = (Some(key), Vec::new());
+            }
+            c.1.push((part, model));
+        });
     }
     model
 }
 
-/// The coordinate weights of the model the running statement ranks with: the index's bounds weigh
-/// by them, as the `<~>` that rechecks them does.
-pub fn statement_coordinate_weights() -> CoordinateWeights {
-    model_by_key(statement_choice(statement_key()))
+/// The coordinate weights of the model the running statement ranks `part` with: the index's
+/// bounds weigh by them, as the `<~>` that rechecks them does.
+pub fn statement_coordinate_weights(part: Option<Part>) -> CoordinateWeights {
+    model_by_key(statement_choice(statement_key(), part))
         .model
         .coordinates
 }
@@ -348,12 +437,13 @@ pub fn statement_coordinate_weights() -> CoordinateWeights {
 #[derive(Clone, Copy)]
 struct CallSiteChoice {
     statement: StatementKey,
+    part: Option<Part>,
     model: ModelKey,
 }
 
-/// The model this call site uses: the statement's choice, kept in the call site's `fn_extra`
-/// while the statement key stays the same.
-pub fn statement_model(fcinfo: pg_sys::FunctionCallInfo) -> Rc<LoadedModel> {
+/// The model this call site compares `part` with (`None`: the whole body): the statement's
+/// choice, kept in the call site's `fn_extra` while the statement key and the part stay the same.
+pub fn statement_model(fcinfo: pg_sys::FunctionCallInfo, part: Option<Part>) -> Rc<LoadedModel> {
     let key = statement_key();
     // SAFETY: Postgres passes a valid fcinfo whose flinfo (when set) lives as long as the
     // expression; fn_extra is ours, and we only ever store a CallSiteChoice there, allocated in
@@ -361,15 +451,15 @@ pub fn statement_model(fcinfo: pg_sys::FunctionCallInfo) -> Rc<LoadedModel> {
     unsafe {
         let flinfo = (*fcinfo).flinfo;
         if flinfo.is_null() {
-            return model_by_key(statement_choice(key));
+            return model_by_key(statement_choice(key, part));
         }
         let slot = (*flinfo).fn_extra as *mut CallSiteChoice;
         if let (false, Some(key)) = (slot.is_null(), key) {
-            if (*slot).statement == key {
+            if (*slot).statement == key && (*slot).part == part {
                 return model_by_key((*slot).model);
             }
         }
-        let model = model_by_key(statement_choice(key));
+        let model = model_by_key(statement_choice(key, part));
         if let Some(key) = key {
             let slot = if slot.is_null() {
                 let fresh = pg_sys::MemoryContextAlloc(
@@ -383,6 +473,7 @@ pub fn statement_model(fcinfo: pg_sys::FunctionCallInfo) -> Rc<LoadedModel> {
             };
             slot.write(CallSiteChoice {
                 statement: key,
+                part,
                 model: model.key,
             });
         }

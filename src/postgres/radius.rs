@@ -5,8 +5,7 @@ use pgrx::prelude::*;
 use pgrx::FromDatum;
 
 use super::errors::{raise, OrRaise};
-use super::model_tables::statement_model;
-use super::similarity::{count_evaluation, view};
+use super::similarity::{count_evaluation, pair_model, view};
 use crate::error::{ErrorKind, MotionError};
 
 /// The query and radius of a `motion_radius` value.
@@ -41,8 +40,8 @@ fn motion_within_radius(
     // SAFETY: the function is STRICT and declared on motion_radius, so the composite arrives as a
     // non-null motion_radius datum (read here rather than by pgrx's composite support).
     let (q, radius) = unsafe { radius_query(query.unwrap().expect("a motion_radius")) };
-    let model = statement_model(fcinfo);
+    let (a, b) = (view(features), view(&q));
+    let model = pair_model(fcinfo, &a, &b);
     count_evaluation();
-    crate::method::distance::cascade::score(&model.model, &view(features), &view(&q)).or_raise()
-        < radius
+    crate::method::distance::cascade::score(&model.model, &a, &b).or_raise() < radius
 }

@@ -12,7 +12,8 @@ use super::errors::{raise, OrRaise};
 use super::model_tables::model_by_id;
 use crate::error::{ErrorKind, MotionError};
 use crate::method::fit::{check_sets, precision_at_10};
-use crate::method::tree::{train, TrainOptions, TrainParams};
+use crate::method::parts::Part;
+use crate::method::tree::{train, Model, TrainOptions, TrainParams};
 use crate::method::value::view::FeaturesView;
 use crate::rng::Rng;
 
@@ -65,6 +66,7 @@ fn options(
         accept_share,
         threshold_slack,
         seed,
+        part: None,
     }
 }
 
@@ -97,6 +99,44 @@ fn motion_train_model_checked(
             threshold_slack,
             seed,
         ),
+        Some(compare_with),
+    )
+}
+
+/// `motion.train_model(..., compare_with, part)`: as above, for the part of the body `part` names
+/// (NULL: the whole body). Without a model to compare with, a part's new tree is compared with
+/// the untrained model its queries use until it has one.
+#[allow(clippy::too_many_arguments)]
+#[pg_extern(sql = false)]
+fn motion_train_model_part(
+    features: Option<Array<'_, &[u8]>>,
+    labels: Option<Array<'_, &str>>,
+    r: Option<i32>,
+    pairs: Option<i32>,
+    min_leaf: Option<i32>,
+    max_depth: Option<i32>,
+    accept_share: Option<f64>,
+    threshold_slack: Option<f64>,
+    seed: Option<i64>,
+    compare_with: Option<i32>,
+    part: Option<&str>,
+) -> JsonB {
+    let part = part.map(|p| Part::parse(p).or_raise());
+    train_model(
+        features,
+        labels,
+        TrainOptions {
+            part,
+            ..options(
+                r,
+                pairs,
+                min_leaf,
+                max_depth,
+                accept_share,
+                threshold_slack,
+                seed,
+            )
+        },
         Some(compare_with),
     )
 }
@@ -163,12 +203,17 @@ fn train_model(
             "candidates": candidates.len(),
             "precision_at_10": precision(model),
             "compared_model_id": compare_with,
-            "compared_precision_at_10": compare_with.and_then(|id| precision(&model_by_id(id).model)),
+            "compared_precision_at_10": match (compare_with, params.part) {
+                (Some(id), _) => precision(&model_by_id(id).model),
+                (None, Some(part)) => precision(&Model::untrained_part(part)),
+                (None, None) => None,
+            },
         })
     });
     JsonB(json!({
         "check": check,
         "params": params.to_json(),
+        "part": params.part.map(|p| p.name()),
         "nodes": model.rows(),
         "tree_nodes": model.nodes.len(),
         "tree_leaves": model.leaves(),

@@ -6,11 +6,15 @@ use pgrx::prelude::*;
 use pgrx::JsonB;
 use serde_json::json;
 
+use super::errors::raise;
 use super::errors::OrRaise;
 use super::model_tables::{model_by_id, statement_model};
+use crate::error::{ErrorKind, MotionError};
 use crate::method::coding::skeleton::{coded_joint, CODED_JOINT_COUNT, JOINT_NAMES};
 use crate::method::distance::cascade::{all_joint_distance, walk};
 use crate::method::distance::joint::{joint_distance, joint_lower_bound};
+use crate::method::parts::{pair_part, Part, NAMED};
+use crate::method::value::format::with_part;
 use crate::method::value::view::FeaturesView;
 
 thread_local! {
@@ -38,11 +42,21 @@ pub fn view(bytes: &[u8]) -> FeaturesView<'_> {
     FeaturesView::parse(bytes).or_raise()
 }
 
+/// The model the running statement compares `a` and `b` with: their part's.
+pub fn pair_model(
+    fcinfo: pg_sys::FunctionCallInfo,
+    a: &FeaturesView,
+    b: &FeaturesView,
+) -> std::rc::Rc<super::model_tables::LoadedModel> {
+    statement_model(fcinfo, pair_part(a.part, b.part).or_raise())
+}
+
 #[pg_extern(sql = false)]
 fn motion_similarity(a: &[u8], b: &[u8], fcinfo: pg_sys::FunctionCallInfo) -> f64 {
-    let model = statement_model(fcinfo);
+    let (a, b) = (view(a), view(b));
+    let model = pair_model(fcinfo, &a, &b);
     count_evaluation();
-    crate::method::distance::cascade::score(&model.model, &view(a), &view(b)).or_raise()
+    crate::method::distance::cascade::score(&model.model, &a, &b).or_raise()
 }
 
 #[pg_extern(sql = false)]
@@ -59,22 +73,31 @@ fn motion_joint_lower_bound(a: &[u8], b: &[u8], joint: &str) -> f64 {
 
 #[pg_extern(sql = false)]
 fn motion_distance_all(a: &[u8], b: &[u8], fcinfo: pg_sys::FunctionCallInfo) -> f64 {
-    let model = statement_model(fcinfo);
-    all_joint_distance(&model.weights, &view(a), &view(b))
+    let (a, b) = (view(a), view(b));
+    let model = pair_model(fcinfo, &a, &b);
+    all_joint_distance(&model.weights, &a, &b)
 }
 
 #[pg_extern(sql = false)]
 fn motion_explain(a: &[u8], b: &[u8], fcinfo: pg_sys::FunctionCallInfo) -> JsonB {
-    let model = statement_model(fcinfo);
-    let w = walk(&model.model, &view(a), &view(b)).or_raise();
+    let (a, b) = (view(a), view(b));
+    let model = pair_model(fcinfo, &a, &b);
+    let w = walk(&model.model, &a, &b).or_raise();
     let visited: Vec<usize> = w.visits.iter().map(|v| v.joint).collect();
     let skipped: Vec<&str> = (0..CODED_JOINT_COUNT)
         .filter(|j| !visited.contains(j))
+        .filter(|j| {
+            model
+                .model
+                .part
+                .is_none_or(|p| p.coded_bits() & (1 << j) != 0)
+        })
         .map(|j| JOINT_NAMES[j + 1])
         .collect();
     let leaf = &model.model.nodes[w.leaf];
     JsonB(json!({
         "model_id": model.id,
+        "part": model.model.part.map(|p| p.name()),
         "score": w.score,
         "similar": w.accepted,
         "nodes": w.visits.iter().map(|v| json!({
@@ -96,11 +119,48 @@ fn motion_explain(a: &[u8], b: &[u8], fcinfo: pg_sys::FunctionCallInfo) -> JsonB
     }))
 }
 
+/// `motion_part(features, part)`: the value as a query of a named part.
+#[pg_extern(sql = false)]
+fn motion_part_named(features: &[u8], part: &str) -> Vec<u8> {
+    with_part(features, Some(Part::named(part).or_raise())).or_raise()
+}
+
+/// `motion_part(features, joints)`: the value as a query of these joints.
+#[pg_extern(sql = false)]
+fn motion_part_joints(features: &[u8], joints: Array<'_, &str>) -> Vec<u8> {
+    if joints.contains_nulls() {
+        raise(MotionError::new(
+            ErrorKind::NullValue,
+            "motion_part: the joints hold a NULL",
+        ));
+    }
+    let part = Part::of_names(joints.iter_deny_null()).or_raise();
+    with_part(features, Some(part)).or_raise()
+}
+
+/// `motion.part_name(part)`: the name models store the part under.
+#[pg_extern(sql = false)]
+fn motion_part_name(part: &str) -> String {
+    Part::parse(part).or_raise().name()
+}
+
+/// `motion_part_names()`: the named parts and their joints.
+#[pg_extern(sql = false)]
+fn motion_part_names(
+) -> TableIterator<'static, (name!(part, &'static str), name!(joints, Vec<&'static str>))> {
+    TableIterator::new(NAMED.iter().map(|(name, _)| {
+        let part = Part::named(name).expect("a named part");
+        (*name, part.joints().map(|j| JOINT_NAMES[j]).collect())
+    }))
+}
+
 #[pg_extern(sql = false)]
 fn motion_tree_dot(model_id: Option<i32>, fcinfo: pg_sys::FunctionCallInfo) -> String {
     let model = match model_id {
         Some(id) => model_by_id(id),
-        None => statement_model(fcinfo),
+        None => statement_model(fcinfo, None),
     };
-    model.model.to_dot(&format!("pg_motion model {}", model.id))
+    model
+        .model
+        .to_dot(&format!("pg_motion model {}", model.id.unwrap_or(0)))
 }

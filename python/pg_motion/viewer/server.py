@@ -271,7 +271,7 @@ def make_routes(viewer):
         with viewer.connection() as conn:
             libraries = catalog.all_libraries(conn, viewer.features_type)
             segments = catalog.all_segments(conn, viewer.features_type, viewer.segments_trigger)
-            model = conn.execute("SELECT model_id FROM motion.models WHERE is_active").fetchone()
+            model = conn.execute("SELECT model_id FROM motion.models WHERE is_active AND part IS NULL").fetchone()
         return {
             "database": viewer.database,
             "read_only": not viewer.allow_store,

@@ -55,7 +55,8 @@ const _: () = assert!(255 * MAX_COORDINATE_WEIGHT as i32 <= i16::MAX as i32);
 /// pairs (docs/method.md, "Re-ranking"): the local cost of two samples is
 /// `sum_k w_k (a_k - b_k)^2 / MEAN_COORDINATE_WEIGHT`, so equal weights give the unweighted
 /// distance to the last bit. Non-negative, each at most `MAX_COORDINATE_WEIGHT`, summing to
-/// `COORDINATE_WEIGHT_TOTAL`.
+/// `COORDINATE_WEIGHT_TOTAL` for the whole body; a part's are zero outside its joints and sum to
+/// the total or, for a part too small to reach it, to less (never to zero).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct CoordinateWeights {
     /// The weights widened to `LANES` lanes, the padding lanes zero.
@@ -74,8 +75,8 @@ impl CoordinateWeights {
         CoordinateWeights { lanes }
     };
 
-    /// Checked weights: 51 of them, each in `0..=MAX_COORDINATE_WEIGHT`, summing to
-    /// `COORDINATE_WEIGHT_TOTAL`.
+    /// Checked weights: 51 of them, each in `0..=MAX_COORDINATE_WEIGHT`, summing to at least 1
+    /// and at most `COORDINATE_WEIGHT_TOTAL`.
     pub fn new(weights: &[i64]) -> Result<Self, String> {
         if weights.len() != SAMPLE_WIDTH {
             return Err(format!(
@@ -92,9 +93,9 @@ impl CoordinateWeights {
             ));
         }
         let total: i64 = weights.iter().sum();
-        if total != COORDINATE_WEIGHT_TOTAL as i64 {
+        if !(1..=COORDINATE_WEIGHT_TOTAL as i64).contains(&total) {
             return Err(format!(
-                "coordinate weights summing to {total}, they sum to {COORDINATE_WEIGHT_TOTAL}"
+                "coordinate weights summing to {total}, they sum to 1 to {COORDINATE_WEIGHT_TOTAL}"
             ));
         }
         let mut lanes = [0i16; LANES];
@@ -102,6 +103,20 @@ impl CoordinateWeights {
             *lane = w as i16;
         }
         Ok(CoordinateWeights { lanes })
+    }
+
+    /// Equal weights on the coordinates `inside` sets (at least one), zero elsewhere, as near the
+    /// mean as the cap lets them sum to the total.
+    pub fn within(inside: &[bool; SAMPLE_WIDTH]) -> Self {
+        let n = inside.iter().filter(|&&i| i).count().max(1) as u32;
+        let total = COORDINATE_WEIGHT_TOTAL.min(n * MAX_COORDINATE_WEIGHT as u32);
+        // The units left by dividing go one each to the first coordinates inside.
+        let (each, left) = (total / n, total % n);
+        let mut weights = [0i64; SAMPLE_WIDTH];
+        for (rank, k) in (0..SAMPLE_WIDTH).filter(|&k| inside[k]).enumerate() {
+            weights[k] = i64::from(each + u32::from((rank as u32) < left));
+        }
+        CoordinateWeights::new(&weights).expect("equal weights within range")
     }
 
     /// The 51 weights.

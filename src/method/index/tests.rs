@@ -34,6 +34,14 @@ fn weight_sets() -> Vec<CoordinateWeights> {
             .collect();
         out.push(CoordinateWeights::new(&apportion(&shares)).unwrap());
     }
+    // A part's: zero outside its joints, summing below the whole body's total.
+    for part in ["head_hands", "lower_body"] {
+        out.push(CoordinateWeights::within(
+            &crate::method::parts::Part::named(part)
+                .unwrap()
+                .coordinates(),
+        ));
+    }
     out
 }
 

@@ -258,21 +258,18 @@ fn grow(
     at
 }
 
-/// Learns a tree from examples.
+/// Learns a tree from examples, splitting on every coded joint.
 pub fn learn(examples: &[Example], params: &GrowParams) -> Model {
+    learn_on(examples, params, crate::method::parts::ALL_CODED)
+}
+
+/// Learns a tree from examples that splits only on the coded joints whose bits `attrs` sets (a
+/// part's `coded_bits`); with none, the tree is one leaf.
+pub fn learn_on(examples: &[Example], params: &GrowParams, attrs: u32) -> Model {
     let mut rng = crate::rng::Rng::new(params.seed);
     let idx: Vec<u32> = (0..examples.len() as u32).collect();
     let mut nodes = Vec::new();
-    grow(
-        examples,
-        &idx,
-        (1 << CODED_JOINT_COUNT) - 1,
-        0,
-        params,
-        &mut rng,
-        &mut nodes,
-        true,
-    );
+    grow(examples, &idx, attrs, 0, params, &mut rng, &mut nodes, true);
     Model::new(nodes)
 }
 
@@ -336,6 +333,31 @@ mod tests {
             ..Default::default()
         };
         assert_eq!(learn(&examples, &p), learn(&examples, &p));
+    }
+
+    #[test]
+    fn a_part_s_tree_splits_on_the_part_s_joints_alone() {
+        // Joints 0 and 1 decide the classes; a part without them must do without them.
+        let examples = xor_examples(600, 3);
+        let p = GrowParams {
+            r: 2,
+            min_leaf: 5,
+            ..Default::default()
+        };
+        let everywhere = learn(&examples, &p);
+        assert!(everywhere
+            .nodes
+            .iter()
+            .any(|n| matches!(n.joint, Some(0 | 1))));
+        let attrs = 0b1111_0000_0000_1100;
+        let within = learn_on(&examples, &p, attrs);
+        assert!(within.nodes.iter().any(|n| n.joint.is_some()));
+        for n in &within.nodes {
+            if let Some(j) = n.joint {
+                assert!(attrs & (1 << j) != 0, "split on joint {j}");
+            }
+        }
+        assert_eq!(learn_on(&examples, &p, 0).nodes.len(), 1);
     }
 
     #[test]

@@ -7,7 +7,7 @@ pub mod model;
 pub mod pairs;
 pub mod ranking;
 
-pub use grow::{learn, GrowParams};
+pub use grow::{learn, learn_on, GrowParams};
 pub use model::{Model, Node};
 
 /// One training example: the 16 joint distances of a pair of motions, and whether the two are of
@@ -27,6 +27,8 @@ pub struct TrainParams {
     /// Share of each class's motions kept out of training: their pairs measure the accuracy, and
     /// they are the queries of a retrain's check.
     pub held_out_share: f64,
+    /// The part of the body the model compares; `None` for the whole body.
+    pub part: Option<crate::method::parts::Part>,
 }
 
 impl Default for TrainParams {
@@ -36,6 +38,7 @@ impl Default for TrainParams {
             // Enough pairs that every split's threshold is learnt from hundreds of them.
             pairs: 4000,
             held_out_share: 0.2,
+            part: None,
         }
     }
 }
@@ -51,6 +54,8 @@ pub struct TrainOptions {
     pub accept_share: Option<f64>,
     pub threshold_slack: Option<f64>,
     pub seed: Option<i64>,
+    /// The part of the body to train for; `None` for the whole body.
+    pub part: Option<crate::method::parts::Part>,
 }
 
 impl TrainParams {
@@ -101,13 +106,14 @@ impl TrainParams {
             },
             pairs: whole(o.pairs, d.pairs, 20, crate::limits::MAX_PAIRS, "pairs")?,
             held_out_share: d.held_out_share,
+            part: o.part,
         })
     }
 
     /// The parameters as `motion.models.params` keeps them (the names of `motion_retrain`'s
     /// arguments).
     pub fn to_json(&self) -> serde_json::Value {
-        serde_json::json!({
+        let mut params = serde_json::json!({
             "r": self.grow.r,
             "pairs": self.pairs,
             "min_leaf": self.grow.min_leaf,
@@ -115,7 +121,11 @@ impl TrainParams {
             "accept_share": self.grow.accept_share,
             "threshold_slack": self.grow.threshold_slack,
             "seed": self.grow.seed as i64,
-        })
+        });
+        if let Some(part) = self.part {
+            params["part"] = part.name().into();
+        }
+        params
     }
 }
 
@@ -202,7 +212,11 @@ pub fn train(
     let train_examples = pairs::balanced_pairs(motions, labels, training, params.pairs, &mut rng);
     let test_examples =
         pairs::balanced_pairs(motions, labels, held_out, params.pairs / 4, &mut rng);
-    let mut model = learn(&train_examples, &params.grow);
+    let attrs = params
+        .part
+        .map_or(crate::method::parts::ALL_CODED, |p| p.coded_bits());
+    let mut model = learn_on(&train_examples, &params.grow, attrs);
+    model.part = params.part;
     // From a stream of its own, so that the tree is the one the seed always gave.
     let mut ranking_rng = crate::rng::Rng::new(params.grow.seed ^ RANKING_STREAM);
     model.coordinates =

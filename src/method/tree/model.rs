@@ -3,6 +3,7 @@
 
 use crate::method::coding::skeleton::{CODED_JOINT_COUNT, JOINT_NAMES};
 use crate::method::distance::trajectory::CoordinateWeights;
+use crate::method::parts::Part;
 
 /// One node. A split node compares joint `joint` and goes to `similar` when `d_j <= threshold`,
 /// else to `dissimilar`; a leaf has no joint. Every node keeps the training pairs that reached it.
@@ -43,6 +44,9 @@ pub struct Model {
     /// How the re-ranking trajectory DTW weighs each coordinate (uniform for a model stored
     /// without them).
     pub coordinates: CoordinateWeights,
+    /// The part of the body the model compares (its tree splits on the part's joints and its
+    /// coordinate weights are zero elsewhere); `None` for the whole body.
+    pub part: Option<Part>,
 }
 
 impl Model {
@@ -51,6 +55,27 @@ impl Model {
         Model {
             nodes,
             coordinates: CoordinateWeights::UNIFORM,
+            part: None,
+        }
+    }
+
+    /// What a part without a tree of its own compares by: one leaf that accepts every pair, so
+    /// every pair is ranked by the trajectory of the part's joints alone, uniformly weighted.
+    pub fn untrained_part(part: Part) -> Self {
+        let leaf = Node {
+            joint: None,
+            threshold: 0.0,
+            similar: 0,
+            dissimilar: 0,
+            pairs: 0,
+            same_pairs: 0,
+            accepted: true,
+            gain: 0.0,
+        };
+        Model {
+            nodes: vec![leaf],
+            coordinates: CoordinateWeights::within(&part.coordinates()),
+            part: Some(part),
         }
     }
 
@@ -92,8 +117,13 @@ impl Model {
         let top = imp.iter().cloned().fold(0.0, f64::max);
         let floor = if top > 0.0 { 0.05 * top } else { 1.0 };
         let mut w = imp;
-        for v in w.iter_mut() {
-            *v += floor;
+        for (slot, v) in w.iter_mut().enumerate() {
+            // A part's model weighs its own joints alone.
+            *v = if self.part.is_none_or(|p| p.coded_bits() & (1 << slot) != 0) {
+                *v + floor
+            } else {
+                0.0
+            };
         }
         w
     }
@@ -114,8 +144,10 @@ impl Model {
             }
         }
         let w = self.joint_weights();
+        // A part's model orders the part's joints alone.
+        let inside = |j: &usize| self.part.is_none_or(|p| p.coded_bits() & (1 << j) != 0);
         let mut rest: Vec<usize> = (0..CODED_JOINT_COUNT)
-            .filter(|j| !order.contains(j))
+            .filter(|j| !order.contains(j) && inside(j))
             .collect();
         rest.sort_by(|&a, &b| w[b].total_cmp(&w[a]).then(a.cmp(&b)));
         order.extend(rest);
@@ -185,7 +217,41 @@ impl Model {
                 }
             }
         }
+        if let Some(part) = self.part {
+            if let Some(j) = self
+                .nodes
+                .iter()
+                .filter_map(|n| n.joint)
+                .find(|&j| part.coded_bits() & (1 << j) == 0)
+            {
+                return Err(format!(
+                    "a model of part {} splits on joint {}, outside the part",
+                    part.name(),
+                    JOINT_NAMES[j + 1]
+                ));
+            }
+            let inside = part.coordinates();
+            if self
+                .coordinates
+                .weights()
+                .iter()
+                .zip(inside)
+                .any(|(&w, inside)| w != 0 && !inside)
+            {
+                return Err(format!(
+                    "a model of part {} weighs coordinates outside the part",
+                    part.name()
+                ));
+            }
+        }
         Ok(())
+    }
+
+    /// The model as a model of `part`, checked (see [`Model::check`]).
+    pub fn with_part(mut self, part: Option<Part>) -> Result<Model, String> {
+        self.part = part;
+        self.check()?;
+        Ok(self)
     }
 }
 
@@ -269,6 +335,7 @@ impl Model {
 #[cfg(test)]
 mod row_tests {
     use super::*;
+    use crate::method::distance::trajectory::{COORDINATE_WEIGHT_TOTAL, MAX_COORDINATE_WEIGHT};
 
     #[test]
     fn a_tree_goes_through_its_rows_and_back_unchanged() {
@@ -303,5 +370,33 @@ mod row_tests {
         let mut shuffled = back.clone();
         shuffled.swap(1, 2);
         assert!(Model::from_rows(&shuffled).is_err());
+        // As a part's model: a split inside the part stands, one outside it or weights outside
+        // it do not; the joint order lists the part's joints alone.
+        let legs = Part::named("legs").unwrap();
+        let of_legs = Model {
+            coordinates: CoordinateWeights::within(&legs.coordinates()),
+            ..model.clone()
+        }
+        .with_part(Some(legs))
+        .unwrap();
+        assert_eq!(of_legs.joint_order().len(), 8);
+        assert!(of_legs
+            .joint_order()
+            .iter()
+            .all(|&j| legs.coded_bits() & (1 << j) != 0));
+        let arms = Part::named("arms").unwrap();
+        let e = of_legs.clone().with_part(Some(arms)).unwrap_err();
+        assert!(e.contains("outside the part"), "{e}");
+        assert!(
+            model.clone().with_part(Some(legs)).is_err(),
+            "uniform weights reach the arms"
+        );
+        let untrained = Model::untrained_part(arms);
+        assert_eq!(untrained.clone().with_part(Some(arms)).unwrap(), untrained);
+        let sum = |m: &Model| m.coordinates.weights().iter().sum::<i64>();
+        assert_eq!(sum(&untrained), COORDINATE_WEIGHT_TOTAL as i64);
+        // One joint's three coordinates cannot reach the total under the cap.
+        let wrist = Model::untrained_part(Part::of_names(["rwrist"]).unwrap());
+        assert_eq!(sum(&wrist), 3 * MAX_COORDINATE_WEIGHT as i64);
     }
 }

@@ -39,7 +39,7 @@ pub const RANKING_PAIRS: usize = 20_000;
 /// (`pairs::balanced_pairs`). Counting every pair instead, a model learnt on Bandai-2 and HDM05
 /// together weighed what tells the two sources apart, pairs the tree rejects anyway, and ranked
 /// HDM05 below uniform weights (bench/results/coordinate_weights.md). Uniform without accepted
-/// pairs of both kinds.
+/// pairs of both kinds. A model of a part weighs its part's coordinates alone.
 pub fn learn_coordinate_weights(
     model: &Model,
     motions: &[FeaturesView],
@@ -51,10 +51,12 @@ pub fn learn_coordinate_weights(
     for &m in members {
         by_class.entry(labels[m]).or_default().push(m);
     }
+    let inside = model.part.map_or([true; SAMPLE_WIDTH], |p| p.coordinates());
+    let uniform = CoordinateWeights::within(&inside);
     let classes: Vec<&Vec<usize>> = by_class.values().collect();
     let pairable: Vec<&Vec<usize>> = by_class.values().filter(|v| v.len() >= 2).collect();
     if classes.len() < 2 || pairable.is_empty() {
-        return Ok(CoordinateWeights::UNIFORM);
+        return Ok(uniform);
     }
     // Squared differences summed over the accepted pairs of two classes (kind 0) and of one
     // (kind 1), and the samples they summed over.
@@ -89,24 +91,32 @@ pub fn learn_coordinate_weights(
         }
     }
     if samples[0] == 0.0 || samples[1] == 0.0 {
-        return Ok(CoordinateWeights::UNIFORM);
+        return Ok(uniform);
     }
     let ratio: Vec<f64> = (0..SAMPLE_WIDTH)
         .map(|k| {
             let other = sums[0][k] / samples[0] + RATIO_FLOOR;
             let same = sums[1][k] / samples[1] + RATIO_FLOOR;
-            (other / same).powf(WEIGHT_POWER)
+            if inside[k] {
+                (other / same).powf(WEIGHT_POWER)
+            } else {
+                0.0
+            }
         })
         .collect();
     Ok(CoordinateWeights::new(&apportion(&ratio)).expect("apportioned weights are in range"))
 }
 
 /// Integer weights in proportion to `shares` (non-negative, not all zero), each at most
-/// `MAX_COORDINATE_WEIGHT`, summing to `COORDINATE_WEIGHT_TOTAL` exactly: a capped weight's excess
-/// goes to the others in proportion, then the largest remainders take the units rounding left.
+/// `MAX_COORDINATE_WEIGHT`, summing to `COORDINATE_WEIGHT_TOTAL` exactly (or, where too few
+/// shares are positive to reach it, each positive one at the cap): a capped weight's excess goes
+/// to the others in proportion, then the largest remainders take the units rounding left. A zero
+/// share gets zero (a part's coordinates outside it).
 pub fn apportion(shares: &[f64]) -> Vec<i64> {
     let cap = MAX_COORDINATE_WEIGHT as f64;
-    let total = COORDINATE_WEIGHT_TOTAL as f64;
+    let positive = shares.iter().filter(|&&s| s > 0.0).count() as i64;
+    let total_units = (COORDINATE_WEIGHT_TOTAL as i64).min(positive * MAX_COORDINATE_WEIGHT as i64);
+    let total = total_units as f64;
     let mut capped = vec![false; shares.len()];
     let mut exact = vec![0f64; shares.len()];
     // At most one pass per coordinate: each pass caps at least one more, or ends.
@@ -137,7 +147,7 @@ pub fn apportion(shares: &[f64]) -> Vec<i64> {
         }
     }
     let mut out: Vec<i64> = exact.iter().map(|e| e.floor() as i64).collect();
-    let mut short = COORDINATE_WEIGHT_TOTAL as i64 - out.iter().sum::<i64>();
+    let mut short = total_units - out.iter().sum::<i64>();
     let mut order: Vec<usize> = (0..shares.len()).collect();
     order.sort_by(|&a, &b| {
         (exact[b] - exact[b].floor())
@@ -148,7 +158,7 @@ pub fn apportion(shares: &[f64]) -> Vec<i64> {
         if short == 0 {
             break;
         }
-        if out[k] < MAX_COORDINATE_WEIGHT as i64 {
+        if out[k] < MAX_COORDINATE_WEIGHT as i64 && shares[k] > 0.0 {
             out[k] += 1;
             short -= 1;
         }
@@ -174,10 +184,19 @@ mod tests {
                 .collect::<Vec<_>>(),
         ] {
             let w = apportion(&shares);
-            assert_eq!(w.iter().sum::<i64>(), COORDINATE_WEIGHT_TOTAL as i64);
+            // The total, or every positive share at the cap where too few are positive to reach
+            // it (a small part's coordinates); a zero share stays zero.
+            let positive = shares.iter().filter(|&&s| s > 0.0).count() as i64;
+            let total =
+                (COORDINATE_WEIGHT_TOTAL as i64).min(positive * MAX_COORDINATE_WEIGHT as i64);
+            assert_eq!(w.iter().sum::<i64>(), total);
             assert!(
                 w.iter()
                     .all(|&x| (0..=MAX_COORDINATE_WEIGHT as i64).contains(&x)),
+                "{w:?}"
+            );
+            assert!(
+                w.iter().zip(&shares).all(|(&x, &s)| s > 0.0 || x == 0),
                 "{w:?}"
             );
             CoordinateWeights::new(&w).unwrap();

@@ -30,6 +30,8 @@ pub struct MotionFeatures {
     pub code_samples: Vec<u8>,
     /// Trajectory, `TRAJECTORY_SAMPLES x 51`, in steps of `QUANTUM` body scales.
     pub trajectory: Vec<i8>,
+    /// The joints the value compares as a query (`motion_part`); `None` for the whole body.
+    pub part: Option<crate::method::parts::Part>,
 }
 
 impl MotionFeatures {
@@ -66,6 +68,7 @@ impl MotionFeatures {
             body_scale: self.body_scale,
             params: self.params,
             noise_min_frames: self.noise_min_frames,
+            part: self.part,
         }
     }
 
@@ -133,6 +136,7 @@ impl MotionFeatures {
             body_scale: header.body_scale,
             params: header.params,
             noise_min_frames: header.noise_min_frames,
+            part: header.part,
             speed: joint_values(bytes, SPEED_AT),
             noise: joint_values(bytes, NOISE_AT),
             codes,

@@ -16,7 +16,7 @@
 //! | 32 | u16 | code samples per joint (16) |
 //! | 34 | u16 | trajectory samples (16) |
 //! | 36 | f32 | trajectory quantum, body scales per step (1/40) |
-//! | 40 | u32 | reserved, zero |
+//! | 40 | u32 | part: the joints a query compares, a bit per canonical joint (0: the whole body) |
 //! | 44 | f32 x 16 | space transformation speed per joint (transitions per second) |
 //! | 108 | f32 x 16 | noise fraction per joint |
 //! | 172 | u8 x 16 x 16 | cleaned codes resampled to 16 samples over normalised time, joint-major |
@@ -24,13 +24,15 @@
 //! | 1244 | runs | space codes of every frame, run-length coded joint by joint ([`encode_runs`]) |
 //!
 //! What the distances read (header, speed, code samples, trajectory) comes first and has a fixed
-//! size, so a scan never touches the runs. The sample counts and the quantum are written into every
+//! size, so a scan never touches the runs. A value of the whole body stores 0 as its part, as every
+//! value did before parts (docs/method.md, "Parts"), so values stored then read unchanged. The sample counts and the quantum are written into every
 //! value so that a value of another build is refused rather than misread.
 
 use super::params::FeatureParams;
 use crate::error::{ErrorKind, MotionError, Result};
 use crate::limits::MAX_FRAMES;
 use crate::method::coding::skeleton::CODED_JOINT_COUNT;
+use crate::method::parts::Part;
 use crate::method::value::trajectory::{QUANTUM, SAMPLE_WIDTH};
 
 pub const FORMAT_VERSION: u16 = 2;
@@ -41,6 +43,8 @@ pub const CODE_SAMPLES: usize = 16;
 pub const TRAJECTORY_SAMPLES: usize = 16;
 
 pub const HEADER_BYTES: usize = 44;
+/// Where the part is (`Header::part`).
+pub const PART_AT: usize = 40;
 pub const SPEED_AT: usize = HEADER_BYTES;
 pub const NOISE_AT: usize = SPEED_AT + 4 * CODED_JOINT_COUNT;
 pub const CODE_SAMPLES_AT: usize = NOISE_AT + 4 * CODED_JOINT_COUNT;
@@ -55,6 +59,8 @@ pub struct Header {
     pub body_scale: f32,
     pub params: FeatureParams,
     pub noise_min_frames: u32,
+    /// The joints a query compares; `None` for the whole body.
+    pub part: Option<Part>,
 }
 
 fn u16_at(bytes: &[u8], at: usize) -> u16 {
@@ -76,7 +82,7 @@ pub fn invalid(kind: ErrorKind, why: impl std::fmt::Display) -> MotionError {
 
 impl Header {
     /// Reads the header and checks everything about the layout that does not need the runs: the
-    /// version, the counts and quantum of this build, the reserved field, the frame limit, and
+    /// version, the counts and quantum of this build, the part, the frame limit, and
     /// that the fixed-size part is all there.
     pub fn parse(bytes: &[u8], kind: ErrorKind) -> Result<Header> {
         if bytes.len() < 2 {
@@ -125,8 +131,13 @@ impl Header {
                 ),
             ));
         }
-        if u32_at(bytes, 40) != 0 {
-            return Err(invalid(kind, "reserved field is not zero"));
+        let part_bits = u32_at(bytes, PART_AT);
+        let part = Part::from_bits(part_bits);
+        if part_bits != 0 && part.is_none() {
+            return Err(invalid(
+                kind,
+                format!("part {part_bits:#x} names joints beyond the skeleton's"),
+            ));
         }
         let frames = u32_at(bytes, 4);
         if frames as usize > MAX_FRAMES {
@@ -145,6 +156,7 @@ impl Header {
                 noise_epsilon: f32_at(bytes, 24),
             },
             noise_min_frames: u32_at(bytes, 28),
+            part,
         })
     }
 
@@ -166,8 +178,17 @@ impl Header {
         out.extend_from_slice(&(CODE_SAMPLES as u16).to_le_bytes());
         out.extend_from_slice(&(TRAJECTORY_SAMPLES as u16).to_le_bytes());
         out.extend_from_slice(&QUANTUM.to_le_bytes());
-        out.extend_from_slice(&0u32.to_le_bytes());
+        out.extend_from_slice(&self.part.map_or(0, Part::bits).to_le_bytes());
     }
+}
+
+/// A stored value restricted to `part` (`None`: the whole body again): the same bytes but its
+/// part field, after checking the header as `Header::parse` does.
+pub fn with_part(bytes: &[u8], part: Option<Part>) -> Result<Vec<u8>> {
+    Header::parse(bytes, ErrorKind::Corrupted)?;
+    let mut out = bytes.to_vec();
+    out[PART_AT..PART_AT + 4].copy_from_slice(&part.map_or(0, Part::bits).to_le_bytes());
+    Ok(out)
 }
 
 /// The 16 per-joint f32 values stored at `at` (speeds or noise fractions).

@@ -174,6 +174,7 @@ impl<'a> Recording<'a> {
             body_scale: self.scale as f32,
             params: self.params,
             noise_min_frames: min_frames,
+            part: None,
             speed,
             noise,
             codes: Vec::new(),

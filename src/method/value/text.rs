@@ -8,6 +8,9 @@
 //!  "trajectory":{"samples":32,"quantum":0.025,"hex":"04f2..."}}
 //! ```
 //!
+//! A value restricted to a part of the body (`motion_part`) also has `"part"`, the part's joints in
+//! canonical order (`"part":["head","lwrist","rwrist"]`); the whole body has no `"part"`.
+//!
 //! Speed and noise are derived from the runs; input may leave them out, and where it gives them
 //! they must agree with the runs. The trajectory's bytes (i8: samples x 17 rows, the 16 joints and
 //! the root, x left, up, front) are written in hex.
@@ -58,7 +61,7 @@ pub fn to_text(value: &MotionFeatures) -> String {
         .iter()
         .map(|&b| format!("{:02x}", b as u8))
         .collect();
-    let doc = json!({
+    let mut doc = json!({
         "format": FORMAT_VERSION,
         "frames": value.frames,
         "fps": number(value.fps),
@@ -74,6 +77,12 @@ pub fn to_text(value: &MotionFeatures) -> String {
             "hex": hex,
         },
     });
+    if let Some(part) = value.part {
+        doc["part"] = part
+            .joints()
+            .map(|j| Value::from(crate::method::coding::skeleton::JOINT_NAMES[j]))
+            .collect();
+    }
     doc.to_string()
 }
 
@@ -147,7 +156,8 @@ fn parse_runs(text: &str, name: &str) -> Result<Vec<u8>> {
     Ok(codes)
 }
 
-const TOP_KEYS: [&str; 10] = [
+const TOP_KEYS: [&str; 11] = [
+    "part",
     "trajectory",
     "format",
     "frames",
@@ -269,6 +279,16 @@ pub fn from_text(text: &str) -> Result<MotionFeatures> {
         codes,
         code_samples: Vec::new(),
         trajectory,
+        part: obj
+            .get("part")
+            .map(|p| {
+                let names = p
+                    .as_array()
+                    .and_then(|a| a.iter().map(Value::as_str).collect::<Option<Vec<_>>>())
+                    .ok_or_else(|| bad("\"part\" must be an array of joint names"))?;
+                crate::method::parts::Part::of_names(names).map_err(|e| bad(e.message))
+            })
+            .transpose()?,
     };
     if samples != TRAJECTORY_SAMPLES || quantum.to_bits() != QUANTUM.to_bits() {
         return Err(bad(format!(

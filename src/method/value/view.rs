@@ -16,6 +16,8 @@ pub struct FeaturesView<'a> {
     pub frames: u32,
     pub fps: f32,
     pub speed: [f32; CODED_JOINT_COUNT],
+    /// The joints the value compares as a query; `None` for the whole body.
+    pub part: Option<crate::method::parts::Part>,
     code_samples: Cow<'a, [u8]>,
     trajectory: Cow<'a, [i8]>,
 }
@@ -33,6 +35,7 @@ impl<'a> FeaturesView<'a> {
             frames: header.frames,
             fps: header.fps,
             speed: joint_values(bytes, SPEED_AT),
+            part: header.part,
             code_samples: Cow::Borrowed(&bytes[CODE_SAMPLES_AT..TRAJECTORY_AT]),
             trajectory: Cow::Borrowed(trajectory),
         })
@@ -44,6 +47,7 @@ impl<'a> FeaturesView<'a> {
             frames: value.frames,
             fps: value.fps,
             speed: value.speed,
+            part: value.part,
             code_samples: Cow::Owned(value.code_samples),
             trajectory: Cow::Owned(value.trajectory),
         }

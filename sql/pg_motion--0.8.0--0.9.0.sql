@@ -1,0 +1,398 @@
+-- pg_motion 0.8.0 -> 0.9.0: queries restricted to a part of the body (motion_part), and models of a
+-- part trained by motion_retrain(..., part => ...). Stored values, models and indexes stay as
+-- they are: a stored value's part field was reserved and zero, which reads as the whole body.
+\echo Use "ALTER EXTENSION pg_motion UPDATE TO '0.9.0'" to load this file. \quit
+
+ALTER TABLE motion.models ADD COLUMN part text;
+COMMENT ON COLUMN motion.models.part IS 'The part of the body the model compares (a name of motion_part_names(), or joint names joined by +): its tree splits on the part''s joints and its coordinate weights are zero elsewhere. NULL for the whole body.';
+DROP INDEX motion.models_one_active;
+CREATE UNIQUE INDEX models_one_active ON motion.models ((coalesce(part, ''))) WHERE is_active;
+COMMENT ON TABLE motion.models IS 'Learnt LSID3 decision trees over pairs of motions; the active row of the whole body (part NULL) sets the joint order of <~>, the active row of a part that of queries restricted to it (motion_part).';
+COMMENT ON COLUMN motion.models.is_active IS 'Whether <~> uses this model (at most one row for the whole body and one for each part).';
+
+CREATE OR REPLACE FUNCTION motion.models_keep_one_active() RETURNS trigger
+    LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp AS $$
+BEGIN
+    IF NEW.is_active THEN
+        UPDATE motion.models m SET is_active = false
+        WHERE m.is_active AND m.model_id <> NEW.model_id AND m.part IS NOT DISTINCT FROM NEW.part;
+    END IF;
+    IF NEW.model_id = 1 AND EXISTS (SELECT 1 FROM motion.models m WHERE m.model_id = 1) THEN
+        UPDATE motion.models m SET is_active = NEW.is_active WHERE m.model_id = 1;
+        RETURN NULL;
+    END IF;
+    RETURN NEW;
+END
+$$;
+COMMENT ON FUNCTION motion.models_keep_one_active() IS
+    'Trigger function: a model inserted as active deactivates the others of its part; a restored copy of the default model only sets whether it is active.';
+COMMENT ON TRIGGER models_keep_one_active ON motion.models IS
+    'Keeps at most one model of each part active when rows are inserted (also by pg_restore).';
+
+-- Parts of the body: a query restricted to some joints compares those alone, by its part's model.
+CREATE FUNCTION motion_part(features motion_features, part text) RETURNS motion_features
+    IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_part_named_wrapper';
+COMMENT ON FUNCTION motion_part(motion_features, text) IS
+    'The value as a query of a part of the body (motion_part_names()): ORDER BY features <~> motion_part(q, ''arms'') LIMIT 10 compares the arms alone, through the index, by the active model of the part (or, where the part has none, by the trajectory of its joints alone). An unknown name is 22023, its HINT lists the parts.';
+
+CREATE FUNCTION motion_part(features motion_features, joints text[]) RETURNS motion_features
+    IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_part_joints_wrapper';
+COMMENT ON FUNCTION motion_part(motion_features, text[]) IS
+    'The value as a query of these joints (names of motion_joint_names(), any case): compares them alone, as motion_part(features, part) does for a named part.';
+
+CREATE FUNCTION motion_part_names() RETURNS TABLE (part text, joints text[])
+    IMMUTABLE PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_part_names_wrapper';
+COMMENT ON FUNCTION motion_part_names() IS
+    'The named parts of the body motion_part takes, with their joints; the lower body holds the root (where the body travels).';
+
+CREATE OR REPLACE FUNCTION motion_tree_order() RETURNS text[]
+    STABLE PARALLEL SAFE LANGUAGE sql
+    AS $$ SELECT joint_order FROM motion.models WHERE is_active AND part IS NULL $$;
+
+CREATE OR REPLACE PROCEDURE motion_scale_out()
+    LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp AS $$
+DECLARE
+    shared integer;
+    failed text;
+    messages text := current_setting('client_min_messages');
+BEGIN
+    IF NOT EXISTS (SELECT 1 FROM pg_extension e WHERE e.extname = 'citus') THEN
+        RAISE EXCEPTION 'motion_scale_out: Citus is not installed in this database'
+            USING ERRCODE = 'object_not_in_prerequisite_state',
+                  HINT = 'CREATE EXTENSION citus on the coordinator and add the workers first; on one server there is nothing to share.';
+    END IF;
+    IF NOT citus_is_coordinator() THEN
+        RAISE EXCEPTION 'motion_scale_out: this node is not the coordinator of its Citus cluster'
+            USING ERRCODE = 'object_not_in_prerequisite_state',
+                  HINT = 'Connect to the coordinator and run it there.';
+    END IF;
+    SELECT count(*) INTO shared FROM pg_dist_partition p
+    WHERE p.logicalrelid IN ('motion.models'::regclass, 'motion.model_nodes'::regclass)
+      AND p.partmethod = 'n' AND p.repmodel = 't';
+    IF shared = 2 THEN
+        RAISE NOTICE 'motion_scale_out: the model tables are already shared by every node';
+        RETURN;
+    END IF;
+    -- The workers' own copies of the tables are left as Citus' shells of the reference tables:
+    -- they take no writes, and their definition follows the coordinator's.
+    SELECT string_agg(format('%s:%s: %s', r.nodename, r.nodeport, r.result), '; ') INTO failed
+    FROM run_command_on_workers($c$
+        ALTER TABLE motion.model_nodes DROP CONSTRAINT IF EXISTS model_nodes_model_id_fkey;
+        DROP TRIGGER IF EXISTS models_keep_one_active ON motion.models$c$) r
+    WHERE NOT r.success;
+    IF failed IS NOT NULL THEN
+        RAISE EXCEPTION 'motion_scale_out: the model tables of a worker cannot be prepared: %', failed
+            USING ERRCODE = 'object_not_in_prerequisite_state',
+                  HINT = 'Every worker needs CREATE EXTENSION pg_motion at the coordinator''s version.';
+    END IF;
+    ALTER TABLE motion.model_nodes DROP CONSTRAINT IF EXISTS model_nodes_model_id_fkey;
+    DROP TRIGGER IF EXISTS models_keep_one_active ON motion.models;
+    -- Citus' notices about copying the rows and the local data it leaves behind are about its
+    -- own bookkeeping of the tables.
+    PERFORM set_config('client_min_messages', 'warning', true);
+    PERFORM create_reference_table('motion.models');
+    PERFORM create_reference_table('motion.model_nodes');
+    PERFORM set_config('client_min_messages', messages, true);
+    ALTER TABLE motion.model_nodes ADD CONSTRAINT model_nodes_model_id_fkey
+        FOREIGN KEY (model_id) REFERENCES motion.models ON DELETE CASCADE;
+    RAISE NOTICE 'motion_scale_out: every node now ranks with the coordinator''s models (model % active)',
+        (SELECT m.model_id FROM motion.models m WHERE m.is_active AND m.part IS NULL);
+END
+$$;
+
+DROP FUNCTION motion.train_model(motion_features[], text[], integer, integer, integer, integer, double precision, double precision, bigint, integer);
+CREATE FUNCTION motion.train_model(
+    features motion_features[], labels text[], r integer, pairs integer, min_leaf integer,
+    max_depth integer, accept_share double precision, threshold_slack double precision, seed bigint,
+    compare_with integer DEFAULT NULL, part text DEFAULT NULL
+) RETURNS jsonb
+    VOLATILE PARALLEL RESTRICTED LANGUAGE c AS 'MODULE_PATHNAME', 'motion_train_model_part_wrapper';
+COMMENT ON FUNCTION motion.train_model(motion_features[], text[], integer, integer, integer, integer, double precision, double precision, bigint, integer, text) IS
+    'Learns a tree from motions and their labels and returns it as jsonb (nodes, joint order, weights, held-out accuracy), with its check: its precision at 10 on held-out motions, and that of model compare_with on the same queries; motion_retrain stores it. With part (a name of motion_part_names(), or joint names joined by +), the tree and the weights are of that part''s joints alone, and without compare_with it is compared with the part''s untrained ranking.';
+REVOKE EXECUTE ON FUNCTION motion.train_model(motion_features[], text[], integer, integer, integer, integer, double precision, double precision, bigint, integer, text) FROM PUBLIC;
+
+CREATE FUNCTION motion.part_name(part text) RETURNS text
+    IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_part_name_wrapper';
+COMMENT ON FUNCTION motion.part_name(text) IS
+    'The name motion.models.part stores a part under: a name of motion_part_names(), or the joints of a list joined by + in motion_joint_names() order. An unknown part is 22023.';
+
+CREATE OR REPLACE FUNCTION motion.store_model(tree jsonb, source text, params jsonb, activate boolean)
+    RETURNS integer
+    VOLATILE LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp AS $$
+DECLARE
+    new_id integer;
+    tree_joint_order text[] := ARRAY(SELECT jsonb_array_elements_text(tree->'joint_order'));
+    tree_joint_weights float8[] := ARRAY(SELECT jsonb_array_elements_text(tree->'joint_weights')::float8);
+    tree_coordinate_weights smallint[] := CASE WHEN tree ? 'coordinate_weights'
+        THEN ARRAY(SELECT jsonb_array_elements_text(tree->'coordinate_weights')::smallint) END;
+BEGIN
+    -- Plain values: Citus refuses subqueries in an INSERT into a reference table.
+    INSERT INTO motion.models (source, params, motions, classes, pairs, held_out_pairs,
+                                  held_out_accuracy, tree_nodes, tree_leaves, joint_order,
+                                  joint_weights, training_seconds, held_out_queries,
+                                  held_out_precision_at_10, compared_model_id,
+                                  compared_precision_at_10, activation, coordinate_weights, part)
+    VALUES (source, params, (tree->>'motions')::int, (tree->>'classes')::int, (tree->>'pairs')::int,
+            (tree->>'held_out_pairs')::int, (tree->>'held_out_accuracy')::float8,
+            (tree->>'tree_nodes')::int, (tree->>'tree_leaves')::int, tree_joint_order, tree_joint_weights,
+            (tree->>'seconds')::float8, (tree->'check'->>'queries')::int,
+            (tree->'check'->>'precision_at_10')::float8, (tree->'check'->>'compared_model_id')::int,
+            (tree->'check'->>'compared_precision_at_10')::float8, tree->>'activation',
+            tree_coordinate_weights, tree->>'part')
+    RETURNING model_id INTO new_id;
+    -- The nodes by the table's own column names (the names the trainer's rows use).
+    INSERT INTO motion.model_nodes
+    SELECT (jsonb_populate_record(NULL::motion.model_nodes, n || jsonb_build_object('model_id', new_id))).*
+    FROM jsonb_array_elements(tree->'nodes') n;
+    IF activate THEN
+        PERFORM motion.activate_model(new_id);
+    END IF;
+    RETURN new_id;
+END
+$$;
+
+CREATE OR REPLACE FUNCTION motion.activate_model(model_id integer) RETURNS void
+    VOLATILE LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp AS $$
+BEGIN
+    -- One activation at a time: a second retrain waits here, then sees the first one's model.
+    LOCK TABLE motion.models IN SHARE ROW EXCLUSIVE MODE;
+    IF NOT EXISTS (SELECT 1 FROM motion.models m WHERE m.model_id = activate_model.model_id) THEN
+        RAISE EXCEPTION 'pg_motion has no model %', activate_model.model_id USING ERRCODE = '42704';
+    END IF;
+    UPDATE motion.models m SET is_active = false
+    WHERE m.is_active AND m.model_id <> activate_model.model_id
+      AND m.part IS NOT DISTINCT FROM (SELECT n.part FROM motion.models n WHERE n.model_id = activate_model.model_id);
+    UPDATE motion.models m SET is_active = true WHERE m.model_id = activate_model.model_id;
+END
+$$;
+COMMENT ON FUNCTION motion.activate_model(integer) IS
+    'Makes a model the one <~> uses for its part, or for the whole body (statements that started before keep the model they began with).';
+
+DROP PROCEDURE motion_retrain(regclass, name, name, integer, integer, integer, integer, double precision, double precision, bigint, boolean);
+CREATE PROCEDURE motion_retrain(
+    source regclass,
+    features_column name,
+    label_column name,
+    r integer DEFAULT NULL,
+    pairs integer DEFAULT NULL,
+    min_leaf integer DEFAULT NULL,
+    max_depth integer DEFAULT NULL,
+    accept_share double precision DEFAULT NULL,
+    threshold_slack double precision DEFAULT NULL,
+    seed bigint DEFAULT NULL,
+    activate boolean DEFAULT NULL,
+    part text DEFAULT NULL
+) LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp AS $$
+DECLARE
+    started timestamptz := clock_timestamp();
+    active_id integer;
+    new_precision float8;
+    old_precision float8;
+    activating boolean;
+    decision text;
+    feature_type regtype;
+    base_type regtype;
+    total bigint;
+    null_labels bigint;
+    null_features bigint;
+    feats @extschema@.motion_features[];
+    labels text[];
+    tree jsonb;
+    new_id integer;
+    compared text;
+BEGIN
+    IF source IS NULL OR features_column IS NULL OR label_column IS NULL THEN
+        RAISE EXCEPTION 'motion_retrain: source, features_column and label_column must not be NULL'
+            USING ERRCODE = '22004';
+    END IF;
+    SELECT a.atttypid::regtype INTO feature_type FROM pg_attribute a
+    WHERE a.attrelid = source AND a.attname = features_column AND a.attnum > 0 AND NOT a.attisdropped;
+    IF NOT FOUND THEN
+        RAISE EXCEPTION 'motion_retrain: % has no column %', source, quote_ident(features_column)
+            USING ERRCODE = '42703';
+    END IF;
+    -- By identity: this extension's type, or a domain over it.
+    base_type := feature_type;
+    WHILE (SELECT t.typtype FROM pg_type t WHERE t.oid = base_type) = 'd' LOOP
+        SELECT t.typbasetype INTO base_type FROM pg_type t WHERE t.oid = base_type;
+    END LOOP;
+    IF base_type <> '@extschema@.motion_features'::regtype THEN
+        RAISE EXCEPTION 'motion_retrain: column % of % is %, not motion_features',
+            quote_ident(features_column), source, feature_type USING ERRCODE = '42804';
+    END IF;
+    PERFORM 1 FROM pg_attribute a
+    WHERE a.attrelid = source AND a.attname = label_column AND a.attnum > 0 AND NOT a.attisdropped;
+    IF NOT FOUND THEN
+        RAISE EXCEPTION 'motion_retrain: % has no column %', source, quote_ident(label_column)
+            USING ERRCODE = '42703';
+    END IF;
+    -- On a Citus cluster the rows are read over one connection per node: the model tables are
+    -- reference tables tied by a foreign key, and Citus writes them only in a transaction that has
+    -- not read a distributed table over several connections to a node (the rest of the caller's
+    -- transaction keeps the setting).
+    IF EXISTS (SELECT 1 FROM pg_extension e WHERE e.extname = 'citus') THEN
+        PERFORM set_config('citus.multi_shard_modify_mode', 'sequential', true);
+    END IF;
+    EXECUTE format('SELECT count(*), count(*) FILTER (WHERE %1$I IS NULL), count(*) FILTER (WHERE %2$I IS NULL) FROM %3$s',
+                   label_column, features_column, source)
+        INTO total, null_labels, null_features;
+    IF null_labels > 0 THEN
+        RAISE EXCEPTION 'motion_retrain: % of the % rows of % have a NULL %', null_labels, total, source,
+            quote_ident(label_column) USING ERRCODE = '22004',
+            HINT = 'Label every row, or train on a view that leaves the unlabelled ones out.';
+    END IF;
+    IF null_features > 0 THEN
+        RAISE EXCEPTION 'motion_retrain: % of the % rows of % have NULL %', null_features, total, source,
+            quote_ident(features_column) USING ERRCODE = '22004';
+    END IF;
+    -- A fixed order (by label, then by content), so the same rows and seed give the same tree
+    -- whatever the physical order of the table.
+    EXECUTE format('SELECT array_agg(%1$I ORDER BY %2$I::text, md5(@extschema@.motion_features_send(%1$I))),'
+                   ' array_agg(%2$I::text ORDER BY %2$I::text, md5(@extschema@.motion_features_send(%1$I))) FROM %3$s',
+                   features_column, label_column, source)
+        INTO feats, labels;
+    -- The new tree, checked against the active model of its part on the same held-out motions.
+    -- The part by the name models store it under (an unknown one is refused here, 22023).
+    part := motion.part_name(part);
+    active_id := (SELECT m.model_id FROM motion.models m WHERE m.is_active AND m.part IS NOT DISTINCT FROM motion_retrain.part);
+    tree := motion.train_model(coalesce(feats, '{}'), coalesce(labels, '{}'), r, pairs, min_leaf,
+                                  max_depth, accept_share, threshold_slack, seed, active_id, part);
+    new_precision := (tree->'check'->>'precision_at_10')::float8;
+    compared := coalesce('model ' || active_id, 'the untrained ranking of part ' || part);
+    old_precision := (tree->'check'->>'compared_precision_at_10')::float8;
+    IF activate IS NOT NULL THEN
+        activating := activate;
+        decision := CASE WHEN activate THEN 'activated, as asked' ELSE 'not activated, as asked' END;
+    ELSIF old_precision IS NULL OR new_precision IS NULL THEN
+        activating := true;
+        decision := CASE WHEN active_id IS NULL THEN 'activated: no model was active'
+                         ELSE 'activated: the held-out motions could not rank either model' END;
+    ELSIF new_precision >= old_precision THEN
+        activating := true;
+        decision := format('activated: not worse than %s on the held-out motions', compared);
+    ELSE
+        activating := false;
+        decision := format('not activated: worse than %s on the held-out motions, which stays %s', compared,
+                           CASE WHEN active_id IS NULL THEN 'in use' ELSE 'active' END);
+    END IF;
+    tree := tree || jsonb_build_object('activation', decision);
+    -- The parameters as training used them, defaults filled in.
+    new_id := motion.store_model(tree, format('%s (%I, %I)', source, features_column, label_column),
+                                    tree->'params', activating);
+    RAISE NOTICE 'motion_retrain: model % %; held-out precision at 10 % against % for % (% queries), from % motions in % classes: held-out pair accuracy %, % leaves (% nodes), joint order %, % s%',
+        new_id, decision, coalesce(round(new_precision::numeric, 3)::text, 'none'),
+        coalesce(round(old_precision::numeric, 3)::text, 'none'), coalesce(compared, '(none active)'),
+        tree->'check'->>'queries', tree->>'motions', tree->>'classes',
+        round((tree->>'held_out_accuracy')::numeric, 3), tree->>'tree_leaves', tree->>'tree_nodes',
+        array_to_string(ARRAY(SELECT jsonb_array_elements_text(tree->'joint_order')), ' > '),
+        round(extract(epoch FROM clock_timestamp() - started)::numeric, 2),
+        coalesce('; a model of part ' || part || ', for queries restricted to it (motion_part)', '')
+        USING HINT = CASE WHEN activating THEN
+            'Retrain when the library gains performers, rigs, frame rates or classes the model was not trained on; motion_model_fit tells how well the active model fits a labelled table.'
+            ELSE format('SELECT motion.activate_model(%s) uses it anyway; CALL motion_retrain(..., activate => true) activates without the check.', new_id) END;
+END
+$$;
+COMMENT ON PROCEDURE motion_retrain(regclass, name, name, integer, integer, integer, integer, double precision, double precision, bigint, boolean, text) IS
+    'Learns a new LSID3 tree (r = 0 is ID3) from balanced same-class / different-class pairs of the labelled rows (a share of each class held out), ranks the held-out rows with it and with the active model, stores it in motion.models and makes it the one <~> uses where it is not worse (activate => true: always; false: never), in one transaction. Parameters left NULL take their defaults (r 2, pairs 4000, min_leaf 40, max_depth 6, accept_share 0.2, threshold_slack 1.1, seed 1). Reports both models'' held-out precision at 10, the decision, accuracy on held-out pairs, tree size, joint order and time with a NOTICE. With part (a name of motion_part_names(), or joint names joined by +), the tree splits on that part''s joints alone and is compared with, and replaces, the part''s active model: queries restricted to the part (motion_part) then use it.';
+REVOKE EXECUTE ON PROCEDURE motion_retrain(regclass, name, name, integer, integer, integer, integer, double precision, double precision, bigint, boolean, text) FROM PUBLIC;
+
+DROP FUNCTION motion_model_fit(regclass, name, name, integer);
+CREATE FUNCTION motion_model_fit(
+    source regclass,
+    features_column name,
+    label_column name,
+    queries integer DEFAULT 200,
+    part text DEFAULT NULL
+) RETURNS TABLE (
+    model_id integer,
+    labelled_rows bigint,
+    classes bigint,
+    queries_used bigint,
+    precision_at_10 double precision,
+    same_class_accepted double precision,
+    other_class_rejected double precision
+) STABLE PARALLEL RESTRICTED LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp
+AS $function$
+DECLARE
+    query record;
+    nearest_labels text[];
+    nearest_digests text[];
+    kept integer;
+    hits integer;
+    skipped boolean;
+    shares float8 := 0;
+    scored integer := 0;
+    same bigint := 0;
+    same_accepted bigint := 0;
+    other bigint := 0;
+    other_rejected bigint := 0;
+    counts bigint[];
+BEGIN
+    IF queries IS NULL OR queries NOT BETWEEN 1 AND 100000 THEN
+        RAISE EXCEPTION 'motion_model_fit: queries must be from 1 to 100000, not %', coalesce(queries::text, 'NULL')
+            USING ERRCODE = 'invalid_parameter_value';
+    END IF;
+    part := motion.part_name(part);
+    model_id := (SELECT m.model_id FROM motion.models m WHERE m.is_active AND m.part IS NOT DISTINCT FROM motion_model_fit.part);
+    EXECUTE format('SELECT count(*), count(DISTINCT %2$I) FROM %3$s WHERE %1$I IS NOT NULL AND %2$I IS NOT NULL',
+                   features_column, label_column, source)
+        INTO labelled_rows, classes;
+    queries_used := 0;
+    -- The queries: a fixed sample of the labelled rows (by content, so the same rows give the same
+    -- figures), each compared with every other labelled row. One query at a time, each a plain
+    -- scan with the query as a parameter, so that a Citus table answers it on its shards. The
+    -- query's own row is among its nearest and among its pairs: one copy of it is left out of each.
+    FOR query IN EXECUTE format(
+        'SELECT %1$I AS f, %2$I::text AS l, md5(@extschema@.motion_features_send(%1$I)) AS digest FROM %3$s'
+        ' WHERE %1$I IS NOT NULL AND %2$I IS NOT NULL ORDER BY 3, 2 LIMIT $1',
+        features_column, label_column, source) USING queries
+    LOOP
+        -- A part's queries are the rows restricted to it (their digests are the rows').
+        IF part IS NOT NULL THEN
+            query.f := @extschema@.motion_part(query.f, part);
+        END IF;
+        queries_used := queries_used + 1;
+        EXECUTE format($q$
+            SELECT array_agg(x.l ORDER BY x.d), array_agg(x.digest ORDER BY x.d) FROM (
+                SELECT s.%2$I::text AS l, md5(@extschema@.motion_features_send(s.%1$I)) AS digest,
+                       s.%1$I OPERATOR(@extschema@.<~>) $1 AS d
+                FROM %3$s s WHERE s.%1$I IS NOT NULL AND s.%2$I IS NOT NULL
+                ORDER BY s.%1$I OPERATOR(@extschema@.<~>) $1 LIMIT 11) x
+            $q$, features_column, label_column, source)
+            INTO nearest_labels, nearest_digests USING query.f;
+        kept := 0;
+        hits := 0;
+        skipped := false;
+        FOR i IN 1 .. coalesce(array_length(nearest_labels, 1), 0) LOOP
+            IF NOT skipped AND nearest_digests[i] = query.digest THEN
+                skipped := true;
+                CONTINUE;
+            END IF;
+            EXIT WHEN kept = 10;
+            kept := kept + 1;
+            hits := hits + (nearest_labels[i] = query.l)::int;
+        END LOOP;
+        IF kept > 0 THEN
+            shares := shares + hits::float8 / kept;
+            scored := scored + 1;
+        END IF;
+        EXECUTE format($q$
+            SELECT ARRAY[count(*) FILTER (WHERE y.same), count(*) FILTER (WHERE y.same AND y.d < 1),
+                         count(*) FILTER (WHERE NOT y.same), count(*) FILTER (WHERE NOT y.same AND y.d >= 1)]
+            FROM (SELECT s.%2$I::text = $2 AS same, s.%1$I OPERATOR(@extschema@.<~>) $1 AS d
+                  FROM %3$s s WHERE s.%1$I IS NOT NULL AND s.%2$I IS NOT NULL) y
+            $q$, features_column, label_column, source)
+            INTO counts USING query.f, query.l;
+        same := same + counts[1] - 1;
+        same_accepted := same_accepted + counts[2] - ((query.f OPERATOR(@extschema@.<~>) query.f) < 1)::int;
+        other := other + counts[3];
+        other_rejected := other_rejected + counts[4];
+    END LOOP;
+    precision_at_10 := shares / nullif(scored, 0);
+    same_class_accepted := same_accepted::float8 / nullif(same, 0);
+    other_class_rejected := other_rejected::float8 / nullif(other, 0);
+    RETURN NEXT;
+END
+$function$;
+COMMENT ON FUNCTION motion_model_fit(regclass, name, name, integer, text) IS
+    'How well the active model (of part, a name of motion_part_names() or joint names joined by +, if given) fits a table''s labelled rows: for a fixed sample of up to queries rows (default 200), the share of its 10 nearest other rows under <~> that have its label (precision_at_10), and over its pairs with every other labelled row the share of same-label pairs the tree accepts (score below 1) and of other-label pairs it rejects. Costs queries x rows comparisons. Compare the figures before and after CALL motion_retrain(..., activate => false) and motion.activate_model.';
