@@ -5,14 +5,16 @@ scan, exact <~> evaluations and index entries looked at per query, index size an
 a check that the index returns exactly what the sequential scan returns.
 
     eval "$(bash tools/cluster.sh env)"
-    .venv/bin/python bench/index.py [--sizes 10000,100000] [--queries 100]
+    .venv/bin/python bench/index.py [--sizes 10000,100000] [--queries 100] [--parts arms,legs]
 
 Two kinds of query, both in every run:
 - new clips: the library holds none of them nor any variation of them. They are the held-out
   group of the development data, every Bandai-2 clip of style `normal` and every HDM05 clip of
   actor `dg` (other performers and another recording session than the library's), half the
   queries from each source;
-- library rows: real clips of the library itself.
+- library rows: real clips of the library itself;
+- with `--parts`, the new clips again as queries of each part (`motion_part(q, part)`), in the
+  same run.
 
 The library is the other real clips of the `motions` table (tools/run.sh loads them, 30 fps) plus
 documented variations of them (motion_variation: smooth time warp, 1% noise, every other one
@@ -112,7 +114,7 @@ def uniform_copy_of_active_model(c):
     return active, copy
 
 
-def run(n, queries, source, uniform_too=False):
+def run(n, queries, source, uniform_too=False, parts=()):
     rows, fill_seconds = build(n, source)
     out = {"rows": rows, "fill_seconds": round(fill_seconds, 1)}
     # No prepared statements: a cached plan would ignore the planner settings of each mode.
@@ -135,6 +137,12 @@ def run(n, queries, source, uniform_too=False):
                 "SELECT id, features <~> (SELECT features FROM bench_library WHERE id = %s) AS d"
                 " FROM bench_library ORDER BY d LIMIT 10"),
         }
+        named = {r[0] for r in c.execute("SELECT part FROM motion_part_names()")}
+        for part in parts:
+            assert part in named, f"{part} is not one of {sorted(named)}"
+            kinds[f"new_clips_{part}"] = (kinds["new_clips"][0], kinds["new_clips"][1].replace(
+                "<~> (SELECT features FROM", "<~> motion_part((SELECT features FROM").replace(
+                "WHERE id = %s)", f"WHERE id = %s), '{part}')"))
         for qids, sql in kinds.values():
             plan = "\n".join(r[0] for r in c.execute("EXPLAIN " + sql % qids[0]))
             assert "bench_library_features" in plan, plan
@@ -195,10 +203,13 @@ def main():
     ap.add_argument("--out", default="index", help="results go to bench/results/OUT.json and OUT.md")
     ap.add_argument("--uniform-too", action="store_true",
                     help="also time the index under the active tree with uniform coordinate weights")
+    ap.add_argument("--parts", default="", help="also time the new clips as queries of these parts (motion_part_names())")
     args = ap.parse_args()
-    out_flag = ("" if args.out == "index" else f" --out {args.out}") + (" --uniform-too" if args.uniform_too else "")
+    parts = [p for p in args.parts.split(",") if p]
+    out_flag = (("" if args.out == "index" else f" --out {args.out}") + (" --uniform-too" if args.uniform_too else "")
+                + (f" --parts {args.parts}" if parts else ""))
     results = {"command": f"python bench/index.py --sizes {args.sizes} --queries {args.queries}{out_flag}",
-               "k": K, "runs": [run(int(n), args.queries, args.source, args.uniform_too) for n in args.sizes.split(",")]}
+               "k": K, "runs": [run(int(n), args.queries, args.source, args.uniform_too, parts) for n in args.sizes.split(",")]}
     with psycopg.connect(autocommit=True) as c:
         c.execute("DROP TABLE IF EXISTS bench_library")
     res = ROOT / "bench" / "results"
@@ -212,7 +223,7 @@ def main():
              "| rows | queries | fill s | index build s | index MB | table MB | index p50 / p95 ms | seq p50 / p95 ms | parallel seq p50 / p95 ms | exact evaluations index / seq | index entries | evaluations ratio | p50 latency ratio | identical answers |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results["runs"]:
-        for kind in ("new_clips", "library_rows"):
+        for kind in ["new_clips", "library_rows"] + [f"new_clips_{p}" for p in parts]:
             k = r[kind]
             i, s, p = k["index_scan"], k["sequential_scan"], k["parallel_sequential_scan"]
             lines.append(f"| {r['rows']} | {kind.replace('_', ' ')} | {r['fill_seconds']} | {r['index_build_seconds']} | {r['index_mb']} | {r['table_mb']} | "
@@ -228,6 +239,15 @@ def main():
                 i, u = r[kind]["index_scan"], r[kind]["index_scan_uniform_weights"]
                 lines.append(f"| {r['rows']} | {kind.replace('_', ' ')} | {i['p50_ms']} / {i['p95_ms']} | {u['p50_ms']} / {u['p95_ms']} | "
                              f"{i['exact_evaluations_per_query']} / {u['exact_evaluations_per_query']} |")
+    if parts:
+        lines += ["", "New clips as queries of a part (`motion_part(q, part)`) against the whole-body query, same run:", "",
+                  "| rows | part | index p50 / p95 ms | whole body p50 / p95 ms | p50 part / whole body |", "|---|---|---|---|---|"]
+        for r in results["runs"]:
+            w = r["new_clips"]["index_scan"]
+            for p in parts:
+                i = r[f"new_clips_{p}"]["index_scan"]
+                lines.append(f"| {r['rows']} | {p} | {i['p50_ms']} / {i['p95_ms']} | {w['p50_ms']} / {w['p95_ms']} | "
+                             f"{i['p50_ms'] / w['p50_ms']:.2f} |")
     (res / f"{args.out}.md").write_text("\n".join(lines) + "\n")
 
 
