@@ -72,7 +72,8 @@ fn options(
 
 /// `motion.train_model(..., compare_with)`: the new tree, and the check a retrain decides by,
 /// both models' precision at 10 on the same held-out queries (`compare_with` the model to
-/// compare with, the active one in `motion_retrain`; NULL for none).
+/// compare with, the active one in `motion_retrain`; NULL for none). The whole body's; what the
+/// scripts of releases before parts call.
 #[allow(clippy::too_many_arguments)]
 #[pg_extern(sql = false)]
 fn motion_train_model_checked(
@@ -87,19 +88,18 @@ fn motion_train_model_checked(
     seed: Option<i64>,
     compare_with: Option<i32>,
 ) -> JsonB {
-    train_model(
+    motion_train_model_part(
         features,
         labels,
-        options(
-            r,
-            pairs,
-            min_leaf,
-            max_depth,
-            accept_share,
-            threshold_slack,
-            seed,
-        ),
-        Some(compare_with),
+        r,
+        pairs,
+        min_leaf,
+        max_depth,
+        accept_share,
+        threshold_slack,
+        seed,
+        compare_with,
+        None,
     )
 }
 
