@@ -29,3 +29,9 @@ ORDER BY q.label, r.rank;
 SELECT jsonb_pretty(motion_explain(q.features, m.features) - 'nodes') AS explanation
 FROM (SELECT features FROM motions ORDER BY id LIMIT 1) q,
      LATERAL (SELECT features FROM motions ORDER BY features <~> q.features OFFSET 1 LIMIT 1) m;
+
+\echo 'The same arm motion, whatever the legs do: the five clips whose arms move most like the first wave-left-hand clip''s:'
+SELECT m.name, m.label, round((m.features <~> motion_part(q.features, 'arms'))::numeric, 4) AS score
+FROM (SELECT features FROM motions WHERE label = 'wave-left-hand' ORDER BY id LIMIT 1) q,
+     LATERAL (SELECT name, label, features FROM motions
+              ORDER BY features <~> motion_part(q.features, 'arms') OFFSET 1 LIMIT 5) m;
