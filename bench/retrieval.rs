@@ -112,11 +112,14 @@ fn clip(values: Vec<f32>, fps: f32, label: &str, group: &str) -> Clip {
 
 /// `--part NAME`: the part every method is restricted to.
 fn part() -> Option<Part> {
-    let args: Vec<String> = std::env::args().collect();
-    args.iter()
-        .position(|a| a == "--part")
-        .and_then(|i| args.get(i + 1))
-        .map(|p| Part::parse(p).expect("--part takes a part's name or joints joined by +"))
+    static PART: std::sync::OnceLock<Option<Part>> = std::sync::OnceLock::new();
+    *PART.get_or_init(|| {
+        let args: Vec<String> = std::env::args().collect();
+        args.iter()
+            .position(|a| a == "--part")
+            .and_then(|i| args.get(i + 1))
+            .map(|p| Part::parse(p).expect("--part takes a part's name or joints joined by +"))
+    })
 }
 
 /// The trajectory coordinates the baselines compare: the part's, or all.
@@ -124,9 +127,10 @@ fn coordinates() -> [bool; SAMPLE_WIDTH] {
     part().map_or([true; SAMPLE_WIDTH], |p| p.coordinates())
 }
 
-/// Coordinates a frame of `Clip::positions` holds.
+/// Coordinates a frame of `Clip::positions` holds (asked once per DTW pair, so worked out once).
 fn width() -> usize {
-    coordinates().iter().filter(|&&c| c).count()
+    static WIDTH: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    *WIDTH.get_or_init(|| coordinates().iter().filter(|&&c| c).count())
 }
 
 /// `--judge upper|lower`: which half of a stitched clip its label is; by default the part's.

@@ -98,18 +98,18 @@ impl Part {
         (0..JOINT_COUNT).filter(move |&j| self.has(j))
     }
 
+    /// Its joints' names, in canonical order.
+    pub fn joint_names(self) -> impl Iterator<Item = &'static str> {
+        self.joints().map(|j| JOINT_NAMES[j])
+    }
+
     /// Its name: a named part's, or its joints joined by `+` in canonical order.
     pub fn name(self) -> String {
         NAMED
             .iter()
             .find(|(n, _)| Part::named(n).ok() == Some(self))
             .map(|(n, _)| n.to_string())
-            .unwrap_or_else(|| {
-                self.joints()
-                    .map(|j| JOINT_NAMES[j])
-                    .collect::<Vec<_>>()
-                    .join("+")
-            })
+            .unwrap_or_else(|| self.joint_names().collect::<Vec<_>>().join("+"))
     }
 
     /// The part a model stored under this name (what `name` gives, or a named part's name in any
@@ -168,7 +168,7 @@ mod tests {
     fn named_parts_hold_their_joints_and_name_back() {
         let arms = Part::named("Arms").unwrap();
         assert_eq!(
-            arms.joints().map(|j| JOINT_NAMES[j]).collect::<Vec<_>>(),
+            arms.joint_names().collect::<Vec<_>>(),
             [
                 "lshoulder",
                 "rshoulder",

@@ -49,10 +49,12 @@ struct CachedQuery {
 }
 
 /// The prepared form of `query` for this call site, under the coordinate weights of the model the
-/// statement ranks the query's part with (zero outside a part's joints, which the bound allows). GiST calls distance (or consistent) for every entry it looks at with the
-/// same query, so the query is parsed and widened once and kept in the function's `fn_extra`,
-/// keyed by its bytes (as pg_trgm's GiST distance keys its query) and the weights, and freed with
-/// the function's memory context. Comparing 1.5 kB of bytes costs a small fraction of one bound.
+/// statement ranks the query's part with (zero outside a part's joints, which the bound allows).
+/// GiST calls distance (or consistent) for every entry it looks at with the same query, so the
+/// query is widened once and kept in the function's `fn_extra`, keyed by its bytes (as pg_trgm's
+/// GiST distance keys its query) and the weights, and freed with the function's memory context.
+/// Reading its header (for its part) and comparing 1.5 kB of bytes cost a small fraction of one
+/// bound.
 ///
 /// # Safety
 /// `fcinfo` must be the call's `FunctionCallInfo`; its `flinfo` (when set) lives as long as its

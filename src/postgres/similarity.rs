@@ -150,7 +150,7 @@ fn motion_part_names(
 ) -> TableIterator<'static, (name!(part, &'static str), name!(joints, Vec<&'static str>))> {
     TableIterator::new(NAMED.iter().map(|(name, _)| {
         let part = Part::named(name).expect("a named part");
-        (*name, part.joints().map(|j| JOINT_NAMES[j]).collect())
+        (*name, part.joint_names().collect())
     }))
 }
 

@@ -25,8 +25,9 @@
 //!
 //! What the distances read (header, speed, code samples, trajectory) comes first and has a fixed
 //! size, so a scan never touches the runs. A value of the whole body stores 0 as its part, as every
-//! value did before parts (docs/method.md, "Parts"), so values stored then read unchanged. The sample counts and the quantum are written into every
-//! value so that a value of another build is refused rather than misread.
+//! value did before parts (docs/method.md, "Parts"), so values stored then read unchanged. The
+//! sample counts and the quantum are written into every value so that a value of another build is
+//! refused rather than misread.
 
 use super::params::FeatureParams;
 use crate::error::{ErrorKind, MotionError, Result};

@@ -78,10 +78,7 @@ pub fn to_text(value: &MotionFeatures) -> String {
         },
     });
     if let Some(part) = value.part {
-        doc["part"] = part
-            .joints()
-            .map(|j| Value::from(crate::method::coding::skeleton::JOINT_NAMES[j]))
-            .collect();
+        doc["part"] = part.joint_names().map(Value::from).collect();
     }
     doc.to_string()
 }
