@@ -49,7 +49,7 @@ def prepare(dbname, source_table=None):
 
 def run(dbname, seconds=60.0, ingesters=2, queriers=2, retrainers=1, source_table=None):
     with psycopg.connect(dbname=dbname, autocommit=True) as c:
-        was_active = c.execute("SELECT model_id FROM motion.models WHERE is_active").fetchone()
+        was_active = c.execute("SELECT model_id FROM motion.models WHERE is_active AND part IS NULL").fetchone()
     sources = prepare(dbname, source_table)
     deadline = time.monotonic() + seconds
     counts = {"ingest": 0, "query": 0, "retrain": 0}
@@ -96,7 +96,7 @@ def run(dbname, seconds=60.0, ingesters=2, queriers=2, retrainers=1, source_tabl
     with psycopg.connect(dbname=dbname, autocommit=True) as c:
         names = [r[0] for r in c.execute(f"SELECT name FROM {LIBRARY} WHERE name LIKE 'ingest %'")]
         missing_features = c.execute(f"SELECT count(*) FROM {LIBRARY} WHERE features IS NULL").fetchone()[0]
-        active = c.execute("SELECT count(*) FROM motion.models WHERE is_active").fetchone()[0]
+        active = c.execute("SELECT count(*) FROM motion.models WHERE is_active AND part IS NULL").fetchone()[0]
         mismatches = 0
         query = (f"SELECT id, features <~> q.f FROM {LIBRARY}, (SELECT features f FROM {LIBRARY} WHERE name = %s) q"
                  " ORDER BY 2, 1 LIMIT 10")

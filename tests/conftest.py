@@ -47,9 +47,11 @@ def load_generated(conn, folder, table, per_class, seed):
 
 
 def restore_default_model(conn):
-    """Forgets the models a test trained and makes the default one active again."""
+    """Forgets the models a test trained and makes the default ones active again: model 1 and the
+    parts' whose held-out check was not worse than their untrained ranking (as a fresh install does)."""
     conn.execute("DELETE FROM motion.models WHERE model_id > 1")
-    conn.execute("SELECT motion.activate_model(1)")
+    conn.execute("SELECT motion.activate_model(m.model_id) FROM motion.models m WHERE m.model_id = 1"
+                 " OR (m.model_id < 1 AND m.held_out_precision_at_10 >= m.compared_precision_at_10)")
 
 
 def store_rejecting_model(conn, table, min_leaf):

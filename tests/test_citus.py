@@ -173,10 +173,10 @@ def test_a_retrain_from_a_distributed_table_reaches_every_node(one, cc, library)
     try:
         for c in (one, cc):
             c.execute("CALL motion_retrain('cl_lib', 'features', 'label', pairs => 600, seed => 3, activate => true)")
-        active = one.execute("SELECT model_id FROM motion.models WHERE is_active").fetchone()[0]
-        assert each_node(cc, "SELECT model_id FROM motion.models WHERE is_active") == [str(active)] * len(PORTS)
+        active = one.execute("SELECT model_id FROM motion.models WHERE is_active AND part IS NULL").fetchone()[0]
+        assert each_node(cc, "SELECT model_id FROM motion.models WHERE is_active AND part IS NULL") == [str(active)] * len(PORTS)
         assert each_node(cc, "SELECT count(*) FROM motion.model_nodes WHERE model_id = (SELECT model_id"
-                             " FROM motion.models WHERE is_active)") == [
+                             " FROM motion.models WHERE is_active AND part IS NULL)") == [
             str(one.execute("SELECT count(*) FROM motion.model_nodes WHERE model_id = %s", (active,)).fetchone()[0])
         ] * len(PORTS)
         # The same rows and seed give the same tree, hence the same answers.
@@ -187,7 +187,7 @@ def test_a_retrain_from_a_distributed_table_reaches_every_node(one, cc, library)
         assert cc.execute(fit).fetchone() == one.execute(fit).fetchone()
         # Activating the default model again reaches every node too, and a statement sees it.
         cc.execute("SELECT motion.activate_model(1)")
-        assert each_node(cc, "SELECT model_id FROM motion.models WHERE is_active") == ["1"] * len(PORTS)
+        assert each_node(cc, "SELECT model_id FROM motion.models WHERE is_active AND part IS NULL") == ["1"] * len(PORTS)
     finally:
         restore_default_model(one)
         cc.execute("DELETE FROM motion.models WHERE model_id > 1")

@@ -138,11 +138,24 @@ def test_a_part_has_a_tree_of_its_own(conn, halves):
     conn.add_notice_handler(lambda d: notices.append(d.message_primary))
     whole = conn.execute("SELECT model_id FROM motion.models WHERE is_active AND part IS NULL").fetchone()[0]
     q = "(SELECT features FROM halves_new WHERE id = 1)"
-    # Before a tree of its own, a part ranks by its joints' trajectory alone, every pair accepted.
+    # Every named part comes with a default model of its own, numbered below 1 in the list's order.
+    # Each is in use where its held-out check was not worse than the part's untrained ranking.
+    defaults = conn.execute("SELECT m.model_id, m.part, m.is_active, m.tree_leaves > 1,"
+                            " m.held_out_precision_at_10 >= m.compared_precision_at_10 FROM motion.models m"
+                            " WHERE m.model_id < 1 ORDER BY m.model_id DESC").fetchall()
+    names = [p for (p,) in conn.execute("SELECT part FROM motion_part_names()")]
+    assert [(i, p) for i, p, *_ in defaults] == [(-k, p) for k, p in enumerate(names, start=1)]
+    assert all(active == better and tree for _, _, active, tree, better in defaults), defaults
+    assert sum(active for _, _, active, *_ in defaults) >= len(names) - 2, defaults
+    shipped = dict((p, i) for i, p, *_ in defaults)["arms"]
     explained = conn.execute(f"SELECT motion_explain(motion_part({q}, 'arms'), features) FROM halves LIMIT 1").fetchone()[0]
-    assert explained["model_id"] is None and explained["part"] == "arms" and explained["nodes"] == []
+    assert explained["model_id"] == shipped and explained["part"] == "arms" and explained["nodes"] != []
     fit_before = conn.execute("SELECT * FROM motion_model_fit('halves', 'features', 'upper', part => 'arms')").fetchone()
-    assert fit_before[0] is None
+    assert fit_before[0] == shipped
+    # A list of joints no model was trained for ranks by their trajectory alone, every pair accepted.
+    explained = conn.execute(f"SELECT motion_explain(motion_part({q}, ARRAY['lwrist', 'rwrist']), features)"
+                             " FROM halves LIMIT 1").fetchone()[0]
+    assert explained["model_id"] is None and explained["part"] == "lwrist+rwrist" and explained["nodes"] == []
     conn.execute("CALL motion_retrain('halves', 'features', 'upper', pairs => 600, min_leaf => 5,"
                  " activate => true, part => 'Arms')")
     message = [n for n in notices if "motion_retrain" in n][-1]
@@ -170,11 +183,13 @@ def test_a_part_has_a_tree_of_its_own(conn, halves):
     # A second retrain of the part replaces the part's model alone; a bad part is refused.
     conn.execute("CALL motion_retrain('halves', 'features', 'upper', pairs => 600, min_leaf => 5, seed => 2,"
                  " activate => true, part => 'arms')")
-    active = conn.execute("SELECT part, count(*) FROM motion.models WHERE is_active GROUP BY part ORDER BY part").fetchall()
-    assert active == [("arms", 1), (None, 1)]
+    active = conn.execute("SELECT part, model_id FROM motion.models WHERE is_active ORDER BY part").fetchall()
+    assert active == sorted([(p, i) for i, p, on, *_ in defaults if on and p != "arms"] + [("arms", model + 1), (None, whole)],
+                            key=lambda r: (r[0] is None, r[0] or "")), active
     assert sqlstate_of(conn, "CALL motion_retrain('halves', 'features', 'upper', part => 'tail')")[0] == "22023"
     restore_default_model(conn)
-    assert conn.execute("SELECT count(*) FROM motion.models WHERE is_active").fetchone()[0] == 1
+    assert conn.execute("SELECT array_agg(model_id ORDER BY model_id DESC) FROM motion.models WHERE is_active").fetchone()[0] \
+        == [1] + [i for i, _, on, *_ in defaults if on]
 
 
 def test_a_part_value_is_a_query_and_never_a_row_of_an_index(conn, halves):

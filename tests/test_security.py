@@ -177,7 +177,7 @@ def test_training_is_for_the_roles_the_owner_trusts(conn, database, clips):
             conn.execute(grant)
         with psycopg.connect(dbname=database, user="pgm_reader", autocommit=True) as trainer:
             trainer.execute("CALL motion_retrain('sec', 'features', 'label', pairs => 200, min_leaf => 3, activate => true)")
-            assert trainer.execute("SELECT model_id > 1 FROM motion.models WHERE is_active").fetchone()[0]
+            assert trainer.execute("SELECT model_id > 1 FROM motion.models WHERE is_active AND part IS NULL").fetchone()[0]
     finally:
         restore_default_model(conn)
         conn.execute("DROP OWNED BY pgm_reader")
@@ -411,7 +411,7 @@ def test_a_database_without_an_active_model_restores_without_one(conn, database,
             admin.execute(f'CREATE DATABASE "{restored}"')
         subprocess.run([PG_BIN / "pg_restore", "--exit-on-error", f"--dbname={restored}", dump], check=True)
         with psycopg.connect(dbname=restored, autocommit=True) as c:
-            assert c.execute("SELECT count(*) FROM motion.models WHERE is_active").fetchone()[0] == 0
+            assert c.execute("SELECT count(*) FROM motion.models WHERE is_active AND part IS NULL").fetchone()[0] == 0
             assert c.execute("SELECT count(*) FROM motion.models WHERE model_id = 1").fetchone()[0] == 1
             state, _ = sqlstate_of(c, "SELECT a.features <~> a.features FROM sec a")
             assert state == "55000"

@@ -26,7 +26,7 @@ def motions(database, tmp_path_factory):
 
 
 def test_a_default_model_is_installed_and_active(conn):
-    row = conn.execute("SELECT model_id, tree_leaves, source FROM motion.models WHERE is_active").fetchone()
+    row = conn.execute("SELECT model_id, tree_leaves, source FROM motion.models WHERE is_active AND part IS NULL").fetchone()
     assert row[0] == 1 and row[1] >= 2 and "default model" in row[2]
     order = conn.execute("SELECT motion_tree_order()").fetchone()[0]
     assert sorted(order) == sorted(["lhip", "rhip", "lknee", "rknee", "lankle", "rankle", "ltoe", "rtoe", "chest",
@@ -110,7 +110,7 @@ def test_retrain_stores_activates_and_reports_a_new_model(conn, motions):
     before = conn.execute("SELECT max(model_id) FROM motion.models").fetchone()[0]
     notices = retrain(conn, "pairs => 600", "min_leaf => 5", "activate => true")
     new = conn.execute("SELECT model_id, params, pairs, tree_nodes, tree_leaves, held_out_accuracy, motions, classes"
-                       " FROM motion.models WHERE is_active").fetchone()
+                       " FROM motion.models WHERE is_active AND part IS NULL").fetchone()
     assert new[0] > before
     assert new[1]["pairs"] == 600 and new[1]["min_leaf"] == 5 and new[1]["r"] == 2
     assert new[6] == 36 and new[7] == 6
@@ -128,7 +128,7 @@ def test_retrain_stores_activates_and_reports_a_new_model(conn, motions):
 
 def test_a_model_weighs_the_trajectory_coordinates_it_learnt_and_the_index_bound_follows(conn, motions, database):
     retrain(conn, "pairs => 600", "min_leaf => 5", "activate => true")
-    model, weights = conn.execute("SELECT model_id, coordinate_weights FROM motion.models WHERE is_active").fetchone()
+    model, weights = conn.execute("SELECT model_id, coordinate_weights FROM motion.models WHERE is_active AND part IS NULL").fetchone()
     # 51 weights (x, y, z of 17 points), summing to 51 times the uniform 8, not all alike.
     assert len(weights) == 51 and sum(weights) == 51 * 8 and len(set(weights)) > 1
     query = ("SELECT s.id FROM sim s ORDER BY s.features <~> (SELECT q.features FROM sim q WHERE q.id = %s), s.id"
@@ -243,7 +243,7 @@ def test_a_retrain_that_ranks_the_held_out_rows_worse_is_not_activated(conn, mot
     model, active, _, new_p, compared, old_p, activation = latest_model(conn)
     assert not active and compared == deep and old_p == deep_p and new_p < old_p
     assert activation == f"not activated: worse than model {deep} on the held-out motions, which stays active"
-    assert conn.execute("SELECT model_id FROM motion.models WHERE is_active").fetchone()[0] == deep
+    assert conn.execute("SELECT model_id FROM motion.models WHERE is_active AND part IS NULL").fetchone()[0] == deep
     message = [n for n in notices if "motion_retrain" in n][-1]
     assert f"model {model} not activated" in message and f"{new_p:.3f} against {old_p:.3f} for model {deep}" in message
     assert f"SELECT motion.activate_model({model})" in hints[-1], "the hint says how to use it anyway"
@@ -269,7 +269,7 @@ def test_inserting_an_active_model_deactivates_the_others(conn, motions):
     conn.execute("INSERT INTO motion.model_nodes SELECT %s, node_id, joint, threshold, similar_child,"
                  " dissimilar_child, same_class_share, pairs, same_class_pairs, calls_similar, gain"
                  " FROM motion.model_nodes WHERE model_id = %s", (copy, latest))
-    assert conn.execute("SELECT array_agg(model_id) FROM motion.models WHERE is_active").fetchone()[0] == [copy]
+    assert conn.execute("SELECT array_agg(model_id) FROM motion.models WHERE is_active AND part IS NULL").fetchone()[0] == [copy]
 
 
 def test_retrain_refuses_bad_input(conn, motions):
@@ -294,7 +294,7 @@ def test_retrain_refuses_bad_input(conn, motions):
 
 
 def test_without_an_active_model_the_operator_says_so(conn, motions):
-    active = conn.execute("SELECT model_id FROM motion.models WHERE is_active").fetchone()[0]
+    active = conn.execute("SELECT model_id FROM motion.models WHERE is_active AND part IS NULL").fetchone()[0]
     conn.execute("UPDATE motion.models SET is_active = false")
     try:
         state, message = sqlstate_of(conn, "SELECT a.features <~> a.features FROM sim a")

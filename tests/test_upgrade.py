@@ -20,7 +20,7 @@ from conftest import ROOT, by_index_and_by_scan, generate_motions
 
 # The previous release, by the commit it was built from (its data-carrying update runs in the slow
 # tier); every earlier one's install script is frozen in sql/releases/.
-PREVIOUS = ("0.8.0", "950a3b6")
+PREVIOUS = ("0.9.0", "292d41b")
 FROZEN = sorted((ROOT / "sql" / "releases").glob("pg_motion--*.sql"))
 # Builds of earlier releases, kept across clones and runs.
 CACHE = pathlib.Path(os.environ.get("PGM_RELEASE_CACHE",
@@ -171,10 +171,12 @@ def test_a_database_of_the_previous_release_updates_in_place_and_keeps_its_data(
             c.execute("CREATE INDEX up_features ON up USING gist (features)")
             c.execute("COMMENT ON INDEX up_features IS 'kept by upgrades'")
             c.execute("CALL motion_retrain('up', 'features', 'label', pairs => 300, min_leaf => 3, seed => 4, activate => true)")
+            c.execute("CALL motion_retrain('up', 'features', 'label', pairs => 300, min_leaf => 3, seed => 5, activate => true,"
+                      " part => 'arms')")
             before = {
                 "values": c.execute("SELECT id, motion_features_send(features), features::text FROM up ORDER BY id").fetchall(),
                 "answers": c.execute(ANSWERS).fetchall(),
-                "active": c.execute("SELECT model_id, created_at FROM motion.models WHERE is_active").fetchall(),
+                "active": c.execute("SELECT model_id, created_at FROM motion.models WHERE is_active ORDER BY model_id").fetchall(),
                 "nodes": c.execute("SELECT * FROM motion.model_nodes ORDER BY model_id, node_id").fetchall(),
             }
     finally:
@@ -188,8 +190,17 @@ def test_a_database_of_the_previous_release_updates_in_place_and_keeps_its_data(
             assert now == default != version
             assert c.execute("SELECT id, motion_features_send(features), features::text FROM up ORDER BY id").fetchall() \
                 == before["values"]
-            assert c.execute("SELECT model_id, created_at FROM motion.models WHERE is_active").fetchall() == before["active"]
-            assert c.execute("SELECT * FROM motion.model_nodes ORDER BY model_id, node_id").fetchall() == before["nodes"]
+            # The models it trained stay active (the whole body's and the arms'); the other named parts
+            # gain the default models a fresh install has.
+            assert c.execute("SELECT model_id, created_at FROM motion.models WHERE is_active AND model_id > 1"
+                             " ORDER BY model_id").fetchall() == before["active"]
+            assert c.execute("SELECT * FROM motion.model_nodes WHERE model_id >= 1 ORDER BY model_id, node_id").fetchall() \
+                == before["nodes"]
+            names = [p for (p,) in c.execute("SELECT part FROM motion_part_names()")]
+            shipped = c.execute("SELECT model_id, part, is_active, held_out_precision_at_10 >= compared_precision_at_10"
+                                " FROM motion.models WHERE model_id < 1 ORDER BY model_id DESC").fetchall()
+            assert [(i, p) for i, p, _, _ in shipped] == [(-k, p) for k, p in enumerate(names, start=1)]
+            assert [on for _, _, on, _ in shipped] == [better and p != "arms" for _, p, _, better in shipped]
             assert by_index_and_by_scan(c, ANSWERS) == (before["answers"], before["answers"])
             # The index is still there, under its name and comment, and holds this release's keys.
             assert c.execute("SELECT obj_description('up_features'::regclass, 'pg_class'),"

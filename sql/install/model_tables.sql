@@ -31,7 +31,7 @@ CREATE TABLE motion.models (
 COMMENT ON SEQUENCE motion.models_model_id_seq IS 'Numbers the models.';
 CREATE UNIQUE INDEX models_one_active ON motion.models ((coalesce(part, ''))) WHERE is_active;
 COMMENT ON TABLE motion.models IS 'Learnt LSID3 decision trees over pairs of motions; the active row of the whole body (part NULL) sets the joint order of <~>, the active row of a part that of queries restricted to it (motion_part).';
-COMMENT ON COLUMN motion.models.model_id IS 'Model number (1 is the default model installed with the extension).';
+COMMENT ON COLUMN motion.models.model_id IS 'Model number: 1 is the default model of the whole body and -1, -2, ... those of the named parts (in motion_part_names() order), installed with the extension; trained models count up from 2.';
 COMMENT ON COLUMN motion.models.created_at IS 'When the model was trained.';
 COMMENT ON COLUMN motion.models.source IS 'What it was trained on: table and columns.';
 COMMENT ON COLUMN motion.models.params IS 'Training parameters: r, pairs, min_leaf, max_depth, accept_share, threshold_slack, seed.';
@@ -85,7 +85,8 @@ COMMENT ON COLUMN motion.model_nodes.gain IS 'For a split: its information gain 
 
 -- Inserting an active model deactivates the one before it of its part, so "at most one active" holds however
 -- a row arrives: through motion.store_model, or through COPY when pg_restore loads a dump. The
--- default model comes with CREATE EXTENSION: a dump's copy of it only says whether it was active.
+-- default models (1 for the whole body, -1, -2, ... for the named parts) come with CREATE
+-- EXTENSION: a dump's copy of one only says whether it was active.
 CREATE FUNCTION motion.models_keep_one_active() RETURNS trigger
     LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp AS $$
 BEGIN
@@ -93,22 +94,22 @@ BEGIN
         UPDATE motion.models m SET is_active = false
         WHERE m.is_active AND m.model_id <> NEW.model_id AND m.part IS NOT DISTINCT FROM NEW.part;
     END IF;
-    IF NEW.model_id = 1 AND EXISTS (SELECT 1 FROM motion.models m WHERE m.model_id = 1) THEN
-        UPDATE motion.models m SET is_active = NEW.is_active WHERE m.model_id = 1;
+    IF NEW.model_id <= 1 AND EXISTS (SELECT 1 FROM motion.models m WHERE m.model_id = NEW.model_id) THEN
+        UPDATE motion.models m SET is_active = NEW.is_active WHERE m.model_id = NEW.model_id;
         RETURN NULL;
     END IF;
     RETURN NEW;
 END
 $$;
 COMMENT ON FUNCTION motion.models_keep_one_active() IS
-    'Trigger function: a model inserted as active deactivates the others of its part; a restored copy of the default model only sets whether it is active.';
+    'Trigger function: a model inserted as active deactivates the others of its part; a restored copy of a default model (numbered 1 or below) only sets whether it is active.';
 CREATE TRIGGER models_keep_one_active BEFORE INSERT ON motion.models
     FOR EACH ROW EXECUTE FUNCTION motion.models_keep_one_active();
 COMMENT ON TRIGGER models_keep_one_active ON motion.models IS
     'Keeps at most one model of each part active when rows are inserted (also by pg_restore).';
 
--- pg_dump keeps the models trained in a database, whether the default one is active (its nodes
--- come with CREATE EXTENSION) and the counter that numbers them; pg_restore puts them back.
+-- pg_dump keeps the models trained in a database, whether each default one is active (their
+-- nodes come with CREATE EXTENSION) and the counter that numbers them; pg_restore puts them back.
 SELECT pg_catalog.pg_extension_config_dump('motion.models', '');
 SELECT pg_catalog.pg_extension_config_dump('motion.model_nodes', 'WHERE model_id > 1');
 SELECT pg_catalog.pg_extension_config_dump('motion.models_model_id_seq', '');

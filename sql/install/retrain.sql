@@ -18,34 +18,45 @@ CREATE FUNCTION motion.part_name(part text) RETURNS text
 COMMENT ON FUNCTION motion.part_name(text) IS
     'The name motion.models.part stores a part under: a name of motion_part_names(), or the joints of a list joined by + in motion_joint_names() order. An unknown part is 22023.';
 
-CREATE FUNCTION motion.store_model(tree jsonb, source text, params jsonb, activate boolean)
+CREATE FUNCTION motion.insert_model(model_id integer, tree jsonb, source text, params jsonb)
     RETURNS integer
     VOLATILE LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp AS $$
 DECLARE
-    new_id integer;
     tree_joint_order text[] := ARRAY(SELECT jsonb_array_elements_text(tree->'joint_order'));
     tree_joint_weights float8[] := ARRAY(SELECT jsonb_array_elements_text(tree->'joint_weights')::float8);
     tree_coordinate_weights smallint[] := CASE WHEN tree ? 'coordinate_weights'
         THEN ARRAY(SELECT jsonb_array_elements_text(tree->'coordinate_weights')::smallint) END;
 BEGIN
     -- Plain values: Citus refuses subqueries in an INSERT into a reference table.
-    INSERT INTO motion.models (source, params, motions, classes, pairs, held_out_pairs,
+    INSERT INTO motion.models (model_id, source, params, motions, classes, pairs, held_out_pairs,
                                   held_out_accuracy, tree_nodes, tree_leaves, joint_order,
                                   joint_weights, training_seconds, held_out_queries,
                                   held_out_precision_at_10, compared_model_id,
                                   compared_precision_at_10, activation, coordinate_weights, part)
-    VALUES (source, params, (tree->>'motions')::int, (tree->>'classes')::int, (tree->>'pairs')::int,
-            (tree->>'held_out_pairs')::int, (tree->>'held_out_accuracy')::float8,
+    VALUES (insert_model.model_id, source, params, (tree->>'motions')::int, (tree->>'classes')::int,
+            (tree->>'pairs')::int, (tree->>'held_out_pairs')::int, (tree->>'held_out_accuracy')::float8,
             (tree->>'tree_nodes')::int, (tree->>'tree_leaves')::int, tree_joint_order, tree_joint_weights,
             (tree->>'seconds')::float8, (tree->'check'->>'queries')::int,
             (tree->'check'->>'precision_at_10')::float8, (tree->'check'->>'compared_model_id')::int,
             (tree->'check'->>'compared_precision_at_10')::float8, tree->>'activation',
-            tree_coordinate_weights, tree->>'part')
-    RETURNING model_id INTO new_id;
+            tree_coordinate_weights, tree->>'part');
     -- The nodes by the table's own column names (the names the trainer's rows use).
     INSERT INTO motion.model_nodes
-    SELECT (jsonb_populate_record(NULL::motion.model_nodes, n || jsonb_build_object('model_id', new_id))).*
+    SELECT (jsonb_populate_record(NULL::motion.model_nodes, n || jsonb_build_object('model_id', insert_model.model_id))).*
     FROM jsonb_array_elements(tree->'nodes') n;
+    RETURN insert_model.model_id;
+END
+$$;
+COMMENT ON FUNCTION motion.insert_model(integer, jsonb, text, jsonb) IS
+    'Writes a tree returned by motion.train_model into the model tables under the given number, inactive.';
+
+CREATE FUNCTION motion.store_model(tree jsonb, source text, params jsonb, activate boolean)
+    RETURNS integer
+    VOLATILE LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp AS $$
+DECLARE
+    new_id integer := pg_catalog.nextval('motion.models_model_id_seq'::pg_catalog.regclass);
+BEGIN
+    PERFORM motion.insert_model(new_id, tree, source, params);
     IF activate THEN
         PERFORM motion.activate_model(new_id);
     END IF;
@@ -53,7 +64,7 @@ BEGIN
 END
 $$;
 COMMENT ON FUNCTION motion.store_model(jsonb, text, jsonb, boolean) IS
-    'Writes a tree returned by motion.train_model into the model tables; activates it if asked.';
+    'Writes a tree returned by motion.train_model into the model tables under the next model number; activates it if asked.';
 
 CREATE FUNCTION motion.activate_model(model_id integer) RETURNS void
     VOLATILE LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp AS $$
@@ -298,9 +309,43 @@ $function$;
 COMMENT ON FUNCTION motion_model_fit(regclass, name, name, integer, text) IS
     'How well the active model (of part, a name of motion_part_names() or joint names joined by +, if given) fits a table''s labelled rows: for a fixed sample of up to queries rows (default 200), the share of its 10 nearest other rows under <~> that have its label (precision_at_10), and over its pairs with every other labelled row the share of same-label pairs the tree accepts (score below 1) and of other-label pairs it rejects. Costs queries x rows comparisons. Compare the figures before and after CALL motion_retrain(..., activate => false) and motion.activate_model.';
 
+-- The default models of the named parts, numbered -1, -2, ... in motion_part_names() order: like
+-- model 1 they come with the extension (CREATE EXTENSION and ALTER EXTENSION UPDATE), so a dump
+-- leaves their nodes out (numbers below 2) and keeps only whether each is active.
+CREATE FUNCTION motion.default_part_models() RETURNS text
+    IMMUTABLE PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_default_part_models_wrapper';
+COMMENT ON FUNCTION motion.default_part_models() IS
+    'The default models of the named parts as the extension ships them (a JSON list written by tools/train_default_model.py).';
+
+CREATE FUNCTION motion.install_default_part_models() RETURNS integer
+    VOLATILE LANGUAGE plpgsql SET search_path = pg_catalog, pg_temp AS $$
+DECLARE
+    m jsonb;
+    installed integer := 0;
+BEGIN
+    FOR m IN SELECT x.value FROM pg_catalog.jsonb_array_elements(motion.default_part_models()::jsonb) x LOOP
+        CONTINUE WHEN EXISTS (SELECT 1 FROM motion.models o WHERE o.model_id = (m->>'model_id')::int);
+        PERFORM motion.insert_model((m->>'model_id')::int, m->'tree', m->>'source', m->'params');
+        -- Active where it ranked the held-out motions no worse than the part's untrained ranking
+        -- (the check a retrain makes), unless the database already uses a model for the part.
+        UPDATE motion.models o SET is_active = true
+        WHERE o.model_id = (m->>'model_id')::int
+          AND o.held_out_precision_at_10 >= o.compared_precision_at_10
+          AND NOT EXISTS (SELECT 1 FROM motion.models a WHERE a.is_active AND a.part = m->>'part');
+        installed := installed + 1;
+    END LOOP;
+    RETURN installed;
+END
+$$;
+COMMENT ON FUNCTION motion.install_default_part_models() IS
+    'Adds the default models of the named parts that the database lacks, each active where its held-out check is not worse than the part''s untrained ranking and no other model of its part is; returns how many it added.';
+
 -- Training and writing models is for the roles that own the model tables: the extension's owner
 -- grants it to others (README, "Security").
 REVOKE EXECUTE ON FUNCTION motion.train_model(motion_features[], text[], integer, integer, integer, integer, double precision, double precision, bigint, integer, text) FROM PUBLIC;
 REVOKE EXECUTE ON FUNCTION motion.store_model(jsonb, text, jsonb, boolean) FROM PUBLIC;
+REVOKE EXECUTE ON FUNCTION motion.install_default_part_models() FROM PUBLIC;
+-- motion.insert_model stays executable: motion.store_model calls it with its caller's rights,
+-- and writing the model tables needs their INSERT privilege, which the owner grants.
 REVOKE EXECUTE ON FUNCTION motion.activate_model(integer) FROM PUBLIC;
 REVOKE EXECUTE ON PROCEDURE motion_retrain(regclass, name, name, integer, integer, integer, integer, double precision, double precision, bigint, boolean, text) FROM PUBLIC;

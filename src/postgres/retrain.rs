@@ -103,6 +103,13 @@ fn motion_train_model_checked(
     )
 }
 
+/// `motion.default_part_models()`: the default models of the named parts, which
+/// `motion.install_default_part_models()` reads as jsonb.
+#[pg_extern(sql = false)]
+fn motion_default_part_models() -> &'static str {
+    crate::method::tree::defaults::DEFAULT_PART_MODELS
+}
+
 /// `motion.train_model(..., compare_with, part)`: as above, for the part of the body `part` names
 /// (NULL: the whole body). Without a model to compare with, a part's new tree is compared with
 /// the untrained model its queries use until it has one.

@@ -2,6 +2,7 @@
 //! attributes are "joint j is similar: d_j <= theta", grown by ID3 or by LSID3 (Esmeir and
 //! Markovitch, ICML 2004), the anytime lookahead variant.
 
+pub mod defaults;
 pub mod grow;
 pub mod model;
 pub mod pairs;
