@@ -135,6 +135,7 @@ def main():
 PART_METHODS = [("Cascade", "`<~>`, the part's model retrained on the fold's training clips"),
                 ("DefaultModel", "`<~>`, the part's default-like model (every development clip but the queries)"),
                 ("Untrained", "`<~>`, the part untrained (its joints' trajectory alone)"),
+                ("Tracked", "`<~>`, the query as three tracked points (its head and wrists alone)"),
                 ("VelocityDtw", "DTW on the same joints' positions and velocities"),
                 ("PositionDtw", "DTW on the same joints' positions"),
                 ("AllJoint", "weighted all-joint, the same joints"),
@@ -154,8 +155,8 @@ def parts_report():
              f"lacks); {HALVES}.", "", "## mAP (mean over folds)", ""]
     cost = ["", "## Cost per pair, one thread, same run", "",
             "Microseconds per comparison over the largest timed gallery (its N), the fastest of the run's rounds.", "",
-            "| run | fold | N | `<~>` retrained | `<~>` untrained | DTW positions | DTW positions + velocities | DTW positions / `<~>` |",
-            "|---|---|---|---|---|---|---|---|"]
+            "| run | fold | N | `<~>` retrained | `<~>` untrained | `<~>` tracked | DTW positions | DTW positions + velocities | DTW positions / `<~>` |",
+            "|---|---|---|---|---|---|---|---|---|"]
     for run in runs:
         r = json.loads((run / "retrieval.json").read_text())
         part = r.get("part") or "whole body"
@@ -177,7 +178,7 @@ def parts_report():
             n = max(by_n, key=int)
             t = by_n[n]
             us = lambda key: f"{t[key] / int(n) * 1e6:.1f}" if key in t else "-"  # noqa: E731
-            cost.append(f"| {run.name} | {name} | {n} | {us('Cascade')} | {us('Untrained')} | {us('PositionDtw')} | "
+            cost.append(f"| {run.name} | {name} | {n} | {us('Cascade')} | {us('Untrained')} | {us('Tracked')} | {us('PositionDtw')} | "
                         f"{us('VelocityDtw')} | {t['PositionDtw'] / t['Cascade']:.1f} |")
     (RESULTS / "parts.md").write_text("\n".join(lines + cost) + "\n")
     print(f"wrote {RESULTS / 'parts.md'}")

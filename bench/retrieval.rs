@@ -31,6 +31,9 @@
 //! of another class; a gallery clip is relevant when the half `--judge upper|lower` names (by
 //! default the half of the part: lower for a part of the legs alone, else upper) is of the query's
 //! class. Models learn from the other actors' whole clips.
+//! `--tracked` adds the queries as three tracked points (`method::tracked`): each query clip's
+//! head and wrists alone, every other joint NaN, against the same whole-body galleries (with
+//! `--part head_hands`, beside the part query that sees the whole body's frame).
 //! Writes `retrieval.json` (every number) into the output folder.
 
 use std::collections::BTreeMap;
@@ -44,9 +47,10 @@ use baselines::{
     embedding, keep, l2, position_dtw, positions_and_velocities, positions_for_dtw, velocity_dtw,
 };
 use pg_motion::import::{amc, bvh, resample::resample};
-use pg_motion::method::coding::skeleton::VALUES_PER_FRAME;
+use pg_motion::method::coding::skeleton::{JOINT_COUNT, VALUES_PER_FRAME};
 use pg_motion::method::distance::cascade::{all_joint_distance, walk};
 use pg_motion::method::parts::Part;
+use pg_motion::method::tracked::TRACKED;
 use pg_motion::method::tree::{train, Model, TrainOptions, TrainParams};
 use pg_motion::method::value::features::MotionFeatures;
 use pg_motion::method::value::trajectory::SAMPLE_WIDTH;
@@ -59,6 +63,8 @@ struct Clip {
     /// The joint positions at 30 fps (`VALUES_PER_FRAME` a frame), for stitching clips.
     values: Vec<f32>,
     view: FeaturesView<'static>,
+    /// With `--tracked`: the clip's head and wrists alone, as a query of three tracked points.
+    tracked: Option<FeaturesView<'static>>,
     positions: Vec<f32>,
     /// Positions with velocities, for `velocity_dtw`.
     motion: Vec<f32>,
@@ -95,6 +101,15 @@ fn clip(values: Vec<f32>, fps: f32, label: &str, group: &str) -> Clip {
         (values, fps)
     };
     let f = MotionFeatures::compute(&values, fps, Default::default()).unwrap();
+    let tracked = tracked_wanted().then(|| {
+        let mut points = values.clone();
+        for frame in points.chunks_exact_mut(VALUES_PER_FRAME) {
+            for j in (0..JOINT_COUNT).filter(|j| !TRACKED.contains(j)) {
+                frame[j * 3..j * 3 + 3].fill(f32::NAN);
+            }
+        }
+        FeaturesView::owned(MotionFeatures::compute(&points, fps, Default::default()).unwrap())
+    });
     // The baselines see the part's coordinates alone (all 51 for the whole body).
     let inside = coordinates();
     let positions = positions_for_dtw(&values);
@@ -103,6 +118,7 @@ fn clip(values: Vec<f32>, fps: f32, label: &str, group: &str) -> Clip {
         label: label.to_string(),
         group: group.to_string(),
         view: FeaturesView::owned(f),
+        tracked,
         motion: keep(&motion, &[inside, inside].concat()),
         positions: keep(&positions, &inside),
         embedding: keep(&embedding(&values), &inside),
@@ -154,7 +170,7 @@ fn judge_lower() -> bool {
 /// turned about the vertical through the root so that its hips would face as `lower`'s do: it
 /// moves relative to the legs as it moved relative to its own.
 fn stitched(upper: &Clip, lower: &Clip) -> Clip {
-    use pg_motion::method::coding::skeleton::{JOINT_COUNT, LHIP, RHIP};
+    use pg_motion::method::coding::skeleton::{LHIP, RHIP};
     let top = Part::named("upper_body").unwrap();
     let frames = (upper.values.len().min(lower.values.len())) / VALUES_PER_FRAME;
     let mut values = lower.values[..frames * VALUES_PER_FRAME].to_vec();
@@ -277,6 +293,8 @@ enum Method {
     /// The part's ranking before any training (`--part`): every pair accepted, ranked by the
     /// trajectory of its joints, uniformly weighted.
     Untrained,
+    /// The query as three tracked points (`--tracked`), by their trajectory in their own frame.
+    Tracked,
 }
 
 const ALL_METHODS: [Method; 5] = [
@@ -312,6 +330,9 @@ fn methods() -> Vec<Method> {
     if part().is_some() {
         out.insert(1, Method::Untrained);
     }
+    if tracked_wanted() {
+        out.insert(1, Method::Tracked);
+    }
     if std::env::args().any(|a| a == "--uniform") {
         out.insert(1, Method::Uniform);
         if default_model_wanted() {
@@ -319,6 +340,10 @@ fn methods() -> Vec<Method> {
         }
     }
     out
+}
+
+fn tracked_wanted() -> bool {
+    std::env::args().any(|a| a == "--tracked")
 }
 
 fn default_model_wanted() -> bool {
@@ -341,6 +366,8 @@ struct Fold<'a> {
     default_uniform: Option<Model>,
     /// With `--part`: the part's untrained model.
     untrained: Option<Model>,
+    /// With `--tracked`: the model tracked queries compare by (every pair accepted).
+    tracked: Option<Model>,
 }
 
 fn score(method: Method, fold: &Fold, q: &Clip, g: &Clip) -> f64 {
@@ -358,6 +385,11 @@ fn score(method: Method, fold: &Fold, q: &Clip, g: &Clip) -> f64 {
         Method::Untrained => {
             let model = fold.untrained.as_ref().expect("--part");
             pg_motion::method::distance::cascade::score(model, &q.view, &g.view).unwrap()
+        }
+        Method::Tracked => {
+            let model = fold.tracked.as_ref().expect("--tracked");
+            let query = q.tracked.as_ref().expect("--tracked");
+            pg_motion::method::distance::cascade::score(model, query, &g.view).unwrap()
         }
         Method::Embedding => l2(&q.embedding, &g.embedding),
         Method::DefaultUniform => {
@@ -814,6 +846,7 @@ fn main() {
                 weights,
                 uniform: uniform_weights(&trained.model),
                 untrained: part().map(Model::untrained_part),
+                tracked: tracked_wanted().then(|| Model::untrained_part(Part::TRACKED)),
             };
             let name = spec.name;
             let r = run_fold(&name, &fold, threads, train_seconds, &trained);

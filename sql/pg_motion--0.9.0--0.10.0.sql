@@ -1,8 +1,12 @@
 -- pg_motion 0.9.0 -> 0.10.0: a default model for each named part of the body, numbered -1, -2, ...
 -- (motion_part_names() order), installed active for every part that has no active model yet; a
 -- model a database trained for a part stays the one its queries use. Stored values, models and
--- indexes stay as they are.
+-- indexes stay as they are. Queries from three tracked points need no new object: motion_features
+-- makes them from joint arrays with NaN for every joint but the head and wrists.
 \echo Use "ALTER EXTENSION pg_motion UPDATE TO '0.10.0'" to load this file. \quit
+
+COMMENT ON FUNCTION motion_features(real[], real, real, real, real) IS
+    'Features of a clip from world joint positions, real[frames][17][3] or real[frames][51] in motion_joint_names() order, Y up (NULL joints or fps give NULL); with NaN for every joint but the head and wrists (the floor at height 0), a query of three tracked points. lambda_scale (default 1) multiplies every far-rule threshold, noise_epsilon (default 0.03) is the noise-run share (0 turns noise removal off), speed_threshold_scale (default 1) multiplies every speed threshold; NULL takes the default.';
 
 COMMENT ON COLUMN motion.models.model_id IS 'Model number: 1 is the default model of the whole body and -1, -2, ... those of the named parts (in motion_part_names() order), installed with the extension; trained models count up from 2.';
 

@@ -199,3 +199,63 @@ def test_a_part_value_is_a_query_and_never_a_row_of_an_index(conn, halves):
         assert state == "22023" and "arms" in message
     finally:
         conn.execute("DROP TABLE part_rows")
+
+
+def tracked_points(joints):
+    """A clip's head and wrists alone, every other joint NaN: what a headset and two controllers
+    give (motion_joint_names() order, so the head is 10 and the wrists 15 and 16)."""
+    points = np.array(joints, dtype=np.float32)
+    others = [j for j in range(17) if j not in (10, 15, 16)]
+    points[:, others, :] = np.nan
+    return points.tolist()
+
+
+def test_a_query_from_three_tracked_points_finds_whole_body_clips_that_move_like_it(conn, halves):
+    queries = conn.execute("SELECT id, label, joints, fps FROM halves_new ORDER BY id").fetchall()
+    q = "motion_features(%s::real[], %s)"
+    text = conn.execute(f"SELECT {q}::text", (tracked_points(queries[0][2]), queries[0][3])).fetchone()[0]
+    assert '"part":["head","lwrist","rwrist"],"tracked":true' in text
+    assert conn.execute("SELECT %s::motion_features::text = %s", (text, text)).fetchone()[0]
+    # Ranked against the whole-body clips by the three points' trajectory, every pair accepted.
+    explained = conn.execute(f"SELECT motion_explain(features, {q}) FROM halves_src LIMIT 1",
+                             (tracked_points(queries[0][2]), queries[0][3])).fetchone()[0]
+    assert explained["model_id"] is None and explained["part"] == "tracked head_hands" and explained["similar"]
+    hits = total = 0
+    for qid, label, joints, fps in queries:
+        rows = conn.execute(f"SELECT label FROM halves_src ORDER BY features <~> {q} LIMIT 3",
+                            (tracked_points(joints), fps)).fetchall()
+        hits += sum(r[0] == label for r in rows)
+        total += len(rows)
+        # Through the index as by a scan (the index bounds a tracked query at its leaves).
+        sql = f"SELECT id, features <~> {q} AS d FROM halves ORDER BY d LIMIT 10"
+        by_index, by_scan = by_index_and_by_scan(conn, sql, (tracked_points(joints), fps))
+        assert [r[1] for r in by_index] == [r[1] for r in by_scan], qid
+    print("tracked share of the same class in the top 3:", hits / total)
+    assert hits / total >= 0.6, hits / total
+
+
+def test_a_query_from_three_tracked_points_is_refused_where_it_cannot_compare(conn, halves):
+    joints, fps = conn.execute("SELECT joints, fps FROM halves_new ORDER BY id LIMIT 1").fetchone()
+    q = "motion_features(%s::real[], %s)"
+    points = tracked_points(joints)
+    for sql, args in [(f"SELECT motion_part({q}, 'head_hands')", (points, fps)),
+                      (f"SELECT motion_distance_all(features, {q}) FROM halves LIMIT 1", (points, fps)),
+                      (f"SELECT motion_joint_distance(features, {q}, 'head') FROM halves LIMIT 1", (points, fps)),
+                      (f"SELECT motion_part(features, 'head_hands') <~> {q} FROM halves LIMIT 1", (points, fps))]:
+        assert sqlstate_of(conn, sql, args)[0] == "22023", sql
+    # A wrist lost in one frame is a NaN in a whole body, whose error says what a tracked query holds.
+    lost = [[list(joint) for joint in frame] for frame in points]
+    lost[0][15][0] = float("nan")
+    with pytest.raises(psycopg.Error) as bad:
+        conn.execute(f"SELECT {q}", (lost, fps))
+    assert bad.value.sqlstate == "22000" and "lwrist" in bad.value.diag.message_hint
+    # A head under the floor cannot scale the query.
+    below = [[list(joint) for joint in frame] for frame in points]
+    for frame in below:
+        frame[10][1] = -abs(frame[10][1])
+    assert sqlstate_of(conn, f"SELECT {q}", (below, fps))[0] == "22023"
+    conn.execute(f"CREATE TEMP TABLE tracked_rows AS SELECT {q} AS features", (points, fps))
+    try:
+        assert sqlstate_of(conn, "CREATE INDEX ON tracked_rows USING gist (features)")[0] == "22023"
+    finally:
+        conn.execute("DROP TABLE tracked_rows")

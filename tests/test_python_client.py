@@ -105,7 +105,14 @@ def test_motion_features_come_back_as_objects_that_agree_with_the_server(client,
         part = client.execute("SELECT motion_part(motion_features(%s, 30.0), 'lower_body')", (frames,),
                               binary=binary_form).fetchone()[0]
         assert part.part == ("root", "lhip", "rhip", "lknee", "rknee", "lankle", "rankle", "ltoe", "rtoe")
-        assert np.array_equal(part.trajectory, binary.trajectory)
+        assert np.array_equal(part.trajectory, binary.trajectory) and not part.tracked
+    # A query of three tracked points (the head and wrists alone, NaN elsewhere) says so.
+    points = np.array(frames, dtype=np.float32)
+    points[:, [j for j in range(17) if j not in (10, 15, 16)], :] = np.nan
+    for binary_form in (True, False):
+        tracked = client.execute("SELECT motion_features(%s::real[], 30.0)", (points.tolist(),),
+                                 binary=binary_form).fetchone()[0]
+        assert tracked.tracked and tracked.part == ("head", "lwrist", "rwrist"), tracked.part
     # Arrays of values and NULLs load too.
     many = client.execute("SELECT ARRAY[motion_features(%s, 30.0), NULL]", (frames,), binary=True).fetchone()[0]
     assert many[0].codes["lwrist"].tolist() == binary.codes["lwrist"].tolist() and many[1] is None

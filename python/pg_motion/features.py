@@ -35,7 +35,8 @@ class MotionFeatures:
     body-normalised trajectory, samples x 17 rows (the 16 joints, then the root) x (left, up,
     front), in steps of `quantum` body scales. `code_samples` (16 per joint) comes with the
     binary form only. `part` is None for the whole body, and for a query of a part of the body
-    (`motion_part`) its joints in motion_joint_names() order."""
+    (`motion_part`) its joints in motion_joint_names() order; `tracked` is True for a query of
+    three tracked points (the head and wrists alone, their trajectory in a frame of their own)."""
 
     frames: int
     fps: float
@@ -52,6 +53,7 @@ class MotionFeatures:
     trajectory: np.ndarray
     code_samples: Optional[Dict[str, np.ndarray]] = None
     part: Optional[Tuple[str, ...]] = None
+    tracked: bool = False
 
     def runs(self, joint: str) -> List[Tuple[int, int]]:
         """The joint's codes as runs: (space, frames) in order."""
@@ -75,8 +77,11 @@ class MotionFeatures:
             raise ValueError("a motion_features value of another layout")
         if len(joints) != CODED_JOINTS:
             raise ValueError(f"{len(joints)} joint names for {CODED_JOINTS} coded joints")
-        # The part: a bit per joint of motion_joint_names(), the root first (0: the whole body).
+        # The part: a bit per joint of motion_joint_names(), the root first (0: the whole body);
+        # the top bit marks a query of three tracked points.
         every = ("root",) + tuple(joints)
+        tracked = bool(part_bits >> 31)
+        part_bits &= ~(1 << 31)
         if part_bits >> len(every):
             raise ValueError(f"a part of joints beyond the skeleton's ({part_bits:#x})")
         part = tuple(j for i, j in enumerate(every) if part_bits >> i & 1) or None
@@ -94,7 +99,7 @@ class MotionFeatures:
                    {j: float(v) for j, v in zip(joints, speed)}, {j: float(v) for j, v in zip(joints, noise)},
                    codes, trajectory.reshape(TRAJECTORY_SAMPLES, SAMPLE_WIDTH // 3, 3).copy(),
                    {j: samples[i * CODE_SAMPLES:(i + 1) * CODE_SAMPLES].copy() for i, j in enumerate(joints)},
-                   part)
+                   part, tracked)
 
     @classmethod
     def from_text(cls, text: str, joints: Tuple[str, ...]) -> "MotionFeatures":
@@ -114,7 +119,7 @@ class MotionFeatures:
                    {j: float(v["joints"][j]["speed"]) for j in joints},
                    {j: float(v["joints"][j]["noise"]) for j in joints},
                    codes, trajectory.reshape(t["samples"], SAMPLE_WIDTH // 3, 3).copy(),
-                   part=tuple(v["part"]) if "part" in v else None)
+                   part=tuple(v["part"]) if "part" in v else None, tracked=bool(v.get("tracked", False)))
 
 
 def _decode_runs(data: bytes, at: int, frames: int):

@@ -12,7 +12,7 @@ CREATE FUNCTION motion_features(
     IMMUTABLE PARALLEL SAFE LANGUAGE c
     AS 'MODULE_PATHNAME', 'motion_features_from_joints_wrapper';
 COMMENT ON FUNCTION motion_features(real[], real, real, real, real) IS
-    'Features of a clip from world joint positions, real[frames][17][3] or real[frames][51] in motion_joint_names() order, Y up (NULL joints or fps give NULL). lambda_scale (default 1) multiplies every far-rule threshold, noise_epsilon (default 0.03) is the noise-run share (0 turns noise removal off), speed_threshold_scale (default 1) multiplies every speed threshold; NULL takes the default.';
+    'Features of a clip from world joint positions, real[frames][17][3] or real[frames][51] in motion_joint_names() order, Y up (NULL joints or fps give NULL); with NaN for every joint but the head and wrists (the floor at height 0), a query of three tracked points. lambda_scale (default 1) multiplies every far-rule threshold, noise_epsilon (default 0.03) is the noise-run share (0 turns noise removal off), speed_threshold_scale (default 1) multiplies every speed threshold; NULL takes the default.';
 
 -- The same for double precision, numeric and integer arguments, which is what client libraries
 -- send (a Python float is double precision): converted to real, the precision features use, as

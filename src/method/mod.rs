@@ -10,6 +10,7 @@
 //! - `fit`: how well a model ranks labelled motions (a retrain's check, `motion_model_fit`'s measure);
 //! - `index`: the GiST keys, the bound they give, the page split;
 //! - `parts`: the parts of the body a query may be restricted to;
+//! - `tracked`: queries from three tracked points (the head and wrists alone);
 //! - `segments`: long takes cut into windows.
 
 pub mod coding;
@@ -18,6 +19,7 @@ pub mod fit;
 pub mod index;
 pub mod parts;
 pub mod segments;
+pub mod tracked;
 pub mod tree;
 pub mod value;
 

@@ -35,7 +35,20 @@ pub const NAMED: [(&str, &[&[usize]]); 9] = [
     ("head_hands", &[&[HEAD, LWRIST, RWRIST]]),
 ];
 
+/// The bit a value's part field sets beside the head's and wrists' for a query measured from
+/// those three points alone (`method::tracked`): its trajectory is in a frame of its own.
+const TRACKED_BIT: u32 = 1 << 31;
+
 impl Part {
+    /// The query of three tracked points (`method::tracked`): the head and both wrists, measured
+    /// without the rest of the body. Its comparisons are its own (no model of a part applies).
+    pub const TRACKED: Part = Part(1 << HEAD | 1 << LWRIST | 1 << RWRIST | TRACKED_BIT);
+
+    /// Whether this is [`Part::TRACKED`].
+    pub fn is_tracked(self) -> bool {
+        self.0 & TRACKED_BIT != 0
+    }
+
     /// The part of these joint indices (each below `JOINT_COUNT`).
     fn of(joints: impl IntoIterator<Item = usize>) -> Part {
         Part(joints.into_iter().fold(0, |bits, j| bits | 1 << j))
@@ -79,9 +92,9 @@ impl Part {
     }
 
     /// The part a value's stored field holds (`None` for 0, the whole body); `None` too for bits
-    /// beyond the joints, which `from_bits` never gives.
+    /// beyond the joints, which `from_bits` never gives, but for [`Part::TRACKED`]'s.
     pub fn from_bits(bits: u32) -> Option<Part> {
-        (bits != 0 && bits >> JOINT_COUNT == 0).then_some(Part(bits))
+        ((bits != 0 && bits >> JOINT_COUNT == 0) || bits == Part::TRACKED.0).then_some(Part(bits))
     }
 
     /// What a value stores for this part.
@@ -93,7 +106,7 @@ impl Part {
         self.0 & (1 << joint) != 0
     }
 
-    /// Its joints, in canonical order.
+    /// Its joints, in canonical order (for [`Part::TRACKED`], the head and wrists).
     pub fn joints(self) -> impl Iterator<Item = usize> {
         (0..JOINT_COUNT).filter(move |&j| self.has(j))
     }
@@ -103,8 +116,12 @@ impl Part {
         self.joints().map(|j| JOINT_NAMES[j])
     }
 
-    /// Its name: a named part's, or its joints joined by `+` in canonical order.
+    /// Its name: a named part's, or its joints joined by `+` in canonical order; `tracked
+    /// head_hands` for [`Part::TRACKED`], which no model is stored under (`parse` refuses it).
     pub fn name(self) -> String {
+        if self.is_tracked() {
+            return "tracked head_hands".into();
+        }
         NAMED
             .iter()
             .find(|(n, _)| Part::named(n).ok() == Some(self))
@@ -209,5 +226,14 @@ mod tests {
         assert!(Part::of_names(std::iter::empty()).is_err());
         assert_eq!(Part::from_bits(0), None);
         assert_eq!(Part::from_bits(1 << JOINT_COUNT), None);
+        // The tracked query has the head's and wrists' joints and rows, and a bit of its own.
+        let tracked = Part::from_bits(Part::TRACKED.bits()).unwrap();
+        let head_hands = Part::named("head_hands").unwrap();
+        assert!(tracked.is_tracked() && !head_hands.is_tracked() && tracked != head_hands);
+        assert!(tracked.joints().eq(head_hands.joints()));
+        assert_eq!(tracked.coordinates(), head_hands.coordinates());
+        assert_eq!(tracked.coded_bits(), head_hands.coded_bits());
+        assert!(Part::parse(&tracked.name()).is_err());
+        assert_eq!(Part::from_bits(Part::TRACKED.bits() | 1), None);
     }
 }

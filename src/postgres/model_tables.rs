@@ -182,6 +182,14 @@ fn model_key_where(
 /// The key of the active model of `part` (`None`: the whole body), under the current snapshot;
 /// a part without one has its untrained model's key.
 fn active_model_key(part: Option<Part>) -> ModelKey {
+    // A tracked query has no codes for a tree to split on: it always ranks by its trajectory.
+    if let Some(part) = part.filter(|p| p.is_tracked()) {
+        return ModelKey {
+            id: part.bits() as i32,
+            trained: 0,
+            table: 0,
+        };
+    }
     let name = part.map(Part::name);
     let key = model_key_where(
         &model_tables(),

@@ -42,6 +42,24 @@ pub fn view(bytes: &[u8]) -> FeaturesView<'_> {
     FeaturesView::parse(bytes).or_raise()
 }
 
+/// The views of two values that `what` compares joint by joint, which a query from three tracked
+/// points cannot be (it has no codes).
+fn joint_views<'a>(a: &'a [u8], b: &'a [u8], what: &str) -> (FeaturesView<'a>, FeaturesView<'a>) {
+    let (a, b) = (view(a), view(b));
+    if [&a, &b]
+        .iter()
+        .any(|v| v.part.is_some_and(Part::is_tracked))
+    {
+        raise(
+            MotionError::invalid(format!(
+                "{what}: a query from three tracked points has no per-joint features"
+            ))
+            .with_hint("It compares by its head's and wrists' trajectory alone: use <~>."),
+        );
+    }
+    (a, b)
+}
+
 /// The model the running statement compares `a` and `b` with: their part's.
 pub fn pair_model(
     fcinfo: pg_sys::FunctionCallInfo,
@@ -62,18 +80,20 @@ fn motion_similarity(a: &[u8], b: &[u8], fcinfo: pg_sys::FunctionCallInfo) -> f6
 #[pg_extern(sql = false)]
 fn motion_joint_distance(a: &[u8], b: &[u8], joint: &str) -> f64 {
     let slot = coded_joint(joint).or_raise();
-    joint_distance(&view(a), &view(b), slot)
+    let (a, b) = joint_views(a, b, "motion_joint_distance");
+    joint_distance(&a, &b, slot)
 }
 
 #[pg_extern(sql = false)]
 fn motion_joint_lower_bound(a: &[u8], b: &[u8], joint: &str) -> f64 {
     let slot = coded_joint(joint).or_raise();
-    joint_lower_bound(&view(a), &view(b), slot)
+    let (a, b) = joint_views(a, b, "motion_joint_lower_bound");
+    joint_lower_bound(&a, &b, slot)
 }
 
 #[pg_extern(sql = false)]
 fn motion_distance_all(a: &[u8], b: &[u8], fcinfo: pg_sys::FunctionCallInfo) -> f64 {
-    let (a, b) = (view(a), view(b));
+    let (a, b) = joint_views(a, b, "motion_distance_all");
     let model = pair_model(fcinfo, &a, &b);
     all_joint_distance(&model.weights, &a, &b)
 }

@@ -99,12 +99,8 @@ fn walk_with(
     let leaf = &model.nodes[at];
     let mean = if count > 0 { sum / count as f64 } else { 0.0 };
     Ok(if leaf.accepted {
-        let t = trajectory_distance_weighted(
-            a.trajectory(),
-            b.trajectory(),
-            QUANTUM,
-            &model.coordinates,
-        );
+        let (ta, tb) = crate::method::tracked::pair_trajectories(a, b);
+        let t = trajectory_distance_weighted(&ta, &tb, QUANTUM, &model.coordinates);
         (at, Some(t), accepted_score(t + PATH_WEIGHT * mean))
     } else {
         (at, None, rejected_score(leaf.share(), mean))

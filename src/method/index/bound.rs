@@ -17,6 +17,9 @@ use crate::method::value::view::FeaturesView;
 pub struct PreparedQuery {
     samples: Vec<WideSample>,
     weights: CoordinateWeights,
+    /// A query of three tracked points (`method::tracked`), whose frame each row gives anew:
+    /// bounded exactly at a leaf, and not at all above one.
+    tracked: bool,
 }
 
 impl PreparedQuery {
@@ -24,6 +27,9 @@ impl PreparedQuery {
         PreparedQuery {
             samples: widen(query.trajectory()),
             weights: *weights,
+            tracked: query
+                .part
+                .is_some_and(crate::method::parts::Part::is_tracked),
         }
     }
 
@@ -37,7 +43,16 @@ impl PreparedQuery {
         };
         let body = as_i8(&key[HEADER..]);
         if h.kind == LEAF {
+            if self.tracked {
+                let row = crate::method::tracked::tracked_trajectory(body);
+                return trajectory_distance_widened(&self.samples, &row, QUANTUM, &self.weights);
+            }
             return trajectory_distance_widened(&self.samples, body, QUANTUM, &self.weights);
+        }
+        // A box of rows bounds their coordinates in their own frames, and each row's tracked
+        // frame turns and shifts them by its own head and wrists: nothing is bounded.
+        if self.tracked {
+            return 0.0;
         }
         // Sample j reads row j / stride.
         let stride = if h.kind == PAIRS { STRIDE } else { 1 };

@@ -186,7 +186,13 @@ impl Header {
 /// A stored value restricted to `part` (`None`: the whole body again): the same bytes but its
 /// part field, after checking the header as `Header::parse` does.
 pub fn with_part(bytes: &[u8], part: Option<Part>) -> Result<Vec<u8>> {
-    Header::parse(bytes, ErrorKind::Corrupted)?;
+    let header = Header::parse(bytes, ErrorKind::Corrupted)?;
+    if header.part.is_some_and(Part::is_tracked) {
+        return Err(MotionError::invalid(
+            "a query from three tracked points compares its head and wrists as they are: it cannot be restricted to a part",
+        )
+        .with_hint("Compare it with whole-body values as it is: ORDER BY features <~> q."));
+    }
     let mut out = bytes.to_vec();
     out[PART_AT..PART_AT + 4].copy_from_slice(&part.map_or(0, Part::bits).to_le_bytes());
     Ok(out)

@@ -31,14 +31,20 @@ pub fn check_finite(values: &[f32]) -> Result<()> {
                 frame + 1,
                 values[i]
             ),
-        ));
+        )
+        .with_hint(crate::method::tracked::not_finite_hint()));
     }
     Ok(())
 }
 
 impl MotionFeatures {
-    /// Features of a clip given as flat world positions, `frames x 17 x 3`, Y up.
+    /// Features of a clip given as flat world positions, `frames x 17 x 3`, Y up; or of a query
+    /// from three tracked points, where only the head and wrists hold positions and every other
+    /// joint is NaN (`method::tracked`).
     pub fn compute(values: &[f32], fps: f32, params: FeatureParams) -> Result<Self> {
+        if crate::method::tracked::is_tracked(values) {
+            return crate::method::tracked::features(values, fps, params);
+        }
         let recording = Recording::new(values, fps, params, Recorded::Clip)?;
         Ok(recording.span(0, recording.frames()))
     }

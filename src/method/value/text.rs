@@ -9,7 +9,8 @@
 //! ```
 //!
 //! A value restricted to a part of the body (`motion_part`) also has `"part"`, the part's joints in
-//! canonical order (`"part":["head","lwrist","rwrist"]`); the whole body has no `"part"`.
+//! canonical order (`"part":["head","lwrist","rwrist"]`); the whole body has no `"part"`. A query
+//! from three tracked points (`method::tracked`) has its three joints there and `"tracked":true`.
 //!
 //! Speed and noise are derived from the runs; input may leave them out, and where it gives them
 //! they must agree with the runs. The trajectory's bytes (i8: samples x 17 rows, the 16 joints and
@@ -79,6 +80,9 @@ pub fn to_text(value: &MotionFeatures) -> String {
     });
     if let Some(part) = value.part {
         doc["part"] = part.joint_names().map(Value::from).collect();
+        if part.is_tracked() {
+            doc["tracked"] = Value::Bool(true);
+        }
     }
     doc.to_string()
 }
@@ -153,8 +157,9 @@ fn parse_runs(text: &str, name: &str) -> Result<Vec<u8>> {
     Ok(codes)
 }
 
-const TOP_KEYS: [&str; 11] = [
+const TOP_KEYS: [&str; 12] = [
     "part",
+    "tracked",
     "trajectory",
     "format",
     "frames",
@@ -287,6 +292,19 @@ pub fn from_text(text: &str) -> Result<MotionFeatures> {
             })
             .transpose()?,
     };
+    match obj.get("tracked") {
+        None | Some(Value::Bool(false)) => {}
+        Some(Value::Bool(true)) => {
+            let tracked = crate::method::parts::Part::TRACKED;
+            if value.part.map(|p| p.joints().eq(tracked.joints())) != Some(true) {
+                return Err(bad(
+                    "a tracked value's \"part\" is its three points, [\"head\",\"lwrist\",\"rwrist\"]",
+                ));
+            }
+            value.part = Some(tracked);
+        }
+        Some(_) => return Err(bad("\"tracked\" must be true or false")),
+    }
     if samples != TRAJECTORY_SAMPLES || quantum.to_bits() != QUANTUM.to_bits() {
         return Err(bad(format!(
             "a trajectory of {} samples in steps of {quantum}; this build keeps {TRAJECTORY_SAMPLES} in steps of {QUANTUM}",

@@ -173,7 +173,7 @@ pub fn compact_trajectory(
 /// `(v / QUANTUM).round().clamp(-127.0, 127.0) as i8`, without a call to `roundf` (a third of a
 /// long take's segmenting time went there): an f32 plus 0.5 is exact in f64, so truncating it is
 /// rounding.
-fn quantise(v: f32) -> i8 {
+pub(crate) fn quantise(v: f32) -> i8 {
     let q = v / QUANTUM;
     let magnitude = ((q.abs() as f64 + 0.5) as i64).min(127) as i8;
     if q < 0.0 {
