@@ -24,9 +24,10 @@ use crate::method::value::trajectory::{quantise, resample_rows, QUANTUM, ROOT_RO
 pub const TRACKED: [usize; 3] = [HEAD, LWRIST, RWRIST];
 
 /// The head's height over the floor (its 90th percentile over the clip) in body scales (mean leg
-/// lengths), which scales a tracked query as the legs scale a whole body: 1.69 on Bandai-2 and
-/// 1.87 on HDM05 (medians over every development clip); 1.75 sits between them.
-pub const HEAD_HEIGHT_PER_SCALE: f64 = 1.75;
+/// lengths), which scales a tracked query as the legs scale a whole body: 1.74 on Bandai-2 and
+/// 1.90 on HDM05 (medians over the development clips); 1.82, between them, ranks both sets'
+/// tracked queries as well as any value from 1.65 to 1.9 (bench/results/tracked_scale.md).
+pub const HEAD_HEIGHT_PER_SCALE: f64 = 1.82;
 
 /// Samples of the three points: head, lwrist, rwrist x (x, up, z), in body scales.
 type Sample = [f64; 9];

@@ -1,0 +1,139 @@
+#!/usr/bin/env python3
+"""Where the index's slow queries go: every new-clip query through the GiST index at one library
+size, one at a time, with what each one cost.
+
+    eval "$(bash tools/cluster.sh env)"
+    .venv/bin/python bench/index_tail.py [--rows 1000000] [--queries 200] [--out index_tail_1m]
+
+The library is bench/index.py's (the real clips but the held-out group, and variations of them);
+the queries are clips of the held-out group (Bandai-2 style `normal`, HDM05 actor `dg`): neither
+they nor variations of them are in the library. For each query, on one backend, warm: its
+latency through the index, the index entries whose bound was computed and the exact `<~>`
+evaluations (motion_similarity_counters()), the shared buffers the scan touched (EXPLAIN
+(ANALYZE, BUFFERS)), the tenth answer's score (the radius the scan must prove), and the query's
+class and source. Writes bench/results/OUT.json and OUT.md: the percentiles, the slowest queries,
+the work by class and by the tenth score, and how latency follows the entries bounded.
+"""
+
+import argparse
+import json
+import pathlib
+import statistics
+import sys
+import time
+
+import psycopg
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "bench"))
+import index  # noqa: E402  (the library and the held-out group are index.py's)
+
+
+def queries_of(c, source, n):
+    """Up to `n` held-out clips, half from each source, in a fixed order."""
+    half = n - n // 2
+    return c.execute(
+        f"(SELECT id, label, 'Bandai-2' FROM {source} WHERE {index.HELD_OUT} AND meta ? 'style' ORDER BY md5(id::text) LIMIT %s)"
+        f" UNION ALL (SELECT id, label, 'HDM05' FROM {source} WHERE {index.HELD_OUT} AND meta ? 'actor'"
+        " ORDER BY md5(id::text) LIMIT %s)", (half, n // 2)).fetchall()
+
+
+def one(c, sql, qid):
+    """Latency, counters and buffers of one query through the index."""
+    before = index.counters(c)
+    start = time.perf_counter()
+    rows = c.execute(sql, (qid,)).fetchall()
+    seconds = time.perf_counter() - start
+    after = index.counters(c)
+    plan = c.execute("EXPLAIN (ANALYZE, BUFFERS, FORMAT JSON) " + sql, (qid,)).fetchone()[0][0]["Plan"]
+
+    def buffers(node):
+        return node.get("Shared Hit Blocks", 0) + node.get("Shared Read Blocks", 0)
+
+    scan = plan if plan.get("Index Name") else next(p for p in plan.get("Plans", []) if p.get("Index Name"))
+    return {"ms": seconds * 1e3, "evaluations": after[0] - before[0], "entries": after[1] - before[1],
+            "index_buffers": buffers(scan), "tenth_score": rows[-1][1] if rows else None}
+
+
+def summary(values):
+    return {"p50": index.percentile(values, 50), "p95": index.percentile(values, 95), "max": max(values)}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--rows", type=int, default=1000000)
+    ap.add_argument("--queries", type=int, default=200)
+    ap.add_argument("--source", default="motions")
+    ap.add_argument("--out", default="index_tail_1m")
+    ap.add_argument("--keep", action="store_true", help="reuse bench_library and its index if they hold --rows rows")
+    args = ap.parse_args()
+    with psycopg.connect(autocommit=True, prepare_threshold=None) as c:
+        have = c.execute("SELECT to_regclass('bench_library') IS NOT NULL AND to_regclass('bench_library_features') IS NOT NULL"
+                         ).fetchone()[0]
+        if not (args.keep and have and c.execute("SELECT count(*) FROM bench_library").fetchone()[0] == args.rows):
+            rows, fill = index.build(args.rows, args.source)
+            start = time.monotonic()
+            c.execute("CREATE INDEX bench_library_features ON bench_library USING gist (features)")
+            build = time.monotonic() - start
+        else:
+            rows, fill, build = args.rows, None, None
+        sql = (f"SELECT id, features <~> (SELECT features FROM {args.source} WHERE id = %s) AS d"
+               " FROM bench_library ORDER BY d LIMIT 10")
+        c.execute("SET max_parallel_workers_per_gather = 0")
+        qs = queries_of(c, args.source, args.queries)
+        one(c, sql, qs[0][0])  # warm
+        per = []
+        for qid, label, source in qs:
+            r = one(c, sql, qid)
+            r.update({"query": qid, "label": label, "source": source})
+            per.append(r)
+        index_mb = c.execute("SELECT pg_relation_size('bench_library_features')").fetchone()[0] / 2**20
+    ms = [p["ms"] for p in per]
+    out = {"command": f"python bench/index_tail.py --rows {args.rows} --queries {args.queries} --out {args.out}",
+           "rows": rows, "fill_seconds": fill, "index_build_seconds": build, "index_mb": round(index_mb, 1),
+           "queries": len(per), "latency_ms": summary(ms), "entries": summary([p["entries"] for p in per]),
+           "per_query": per}
+    (ROOT / "bench" / "results" / f"{args.out}.json").write_text(json.dumps(out, indent=1) + "\n")
+
+    p50 = out["latency_ms"]["p50"]
+    slow = [p for p in per if p["ms"] > 3 * p50]
+    lines = [f"# Where the index's slow queries go ({rows:,} rows)", "",
+             f"Command: `{out['command']}` (library and held-out group as `bench/index.py`'s; one backend, warm,"
+             " `ORDER BY features <~> q LIMIT 10` through the GiST index, every query a new clip).", "",
+             f"Index {index_mb:,.0f} MB" + (f", built in {build:.1f} s" if build else "") + f". {len(per)} queries:"
+             f" p50 {p50:.2f} ms, p95 {out['latency_ms']['p95']:.2f} ms, max {out['latency_ms']['max']:.1f} ms"
+             f" (p95 / p50 {out['latency_ms']['p95'] / p50:.1f}); index entries bounded p50"
+             f" {out['entries']['p50']:,.0f}, p95 {out['entries']['p95']:,.0f}.", "",
+             f"## How latency follows the work ({len(slow)} queries over 3 x p50)", "",
+             f"Pearson correlation over the queries: latency and entries bounded"
+             f" {statistics.correlation(ms, [p['entries'] for p in per]):.3f}, latency and index buffers"
+             f" {statistics.correlation(ms, [p['index_buffers'] for p in per]):.3f}, latency and the tenth answer's score"
+             f" {statistics.correlation(ms, [p['tenth_score'] for p in per]):.3f}; microseconds per entry bounded"
+             f" (median over the queries) {statistics.median(p['ms'] * 1e3 / max(p['entries'], 1) for p in per):.2f}.", "",
+             "| the tenth answer's score | queries | p50 ms | p95 ms | entries p50 |", "|---|---|---|---|---|"]
+    edges = [0, 0.2, 0.3, 0.4, 0.5, 1.0, 3.0]
+    for lo, hi in zip(edges, edges[1:]):
+        group = [p for p in per if lo <= p["tenth_score"] < hi]
+        if group:
+            g = [p["ms"] for p in group]
+            lines.append(f"| {lo} to {hi} | {len(group)} | {index.percentile(g, 50):.2f} | {index.percentile(g, 95):.2f} |"
+                         f" {index.percentile([p['entries'] for p in group], 50):,.0f} |")
+    lines += ["", "## By source and class", "", "| source | class | queries | p50 ms | max ms | entries p50 | tenth score p50 |",
+              "|---|---|---|---|---|---|---|"]
+    for key in sorted({(p["source"], p["label"]) for p in per}):
+        group = [p for p in per if (p["source"], p["label"]) == key]
+        g = [p["ms"] for p in group]
+        lines.append(f"| {key[0]} | {key[1]} | {len(group)} | {index.percentile(g, 50):.2f} | {max(g):.1f} |"
+                     f" {index.percentile([p['entries'] for p in group], 50):,.0f} |"
+                     f" {index.percentile([p['tenth_score'] for p in group], 50):.3f} |")
+    lines += ["", "## The slowest ten", "", "| query | source | class | ms | entries | exact evaluations | index buffers | tenth score |",
+              "|---|---|---|---|---|---|---|---|"]
+    for p in sorted(per, key=lambda p: -p["ms"])[:10]:
+        lines.append(f"| {p['query']} | {p['source']} | {p['label']} | {p['ms']:.1f} | {p['entries']:,} | {p['evaluations']} |"
+                     f" {p['index_buffers']:,} | {p['tenth_score']:.3f} |")
+    (ROOT / "bench" / "results" / f"{args.out}.md").write_text("\n".join(lines) + "\n")
+    print(f"wrote bench/results/{args.out}.md")
+
+
+if __name__ == "__main__":
+    main()
