@@ -50,7 +50,12 @@ def one(c, sql, qid):
     def buffers(node):
         return node.get("Shared Hit Blocks", 0) + node.get("Shared Read Blocks", 0)
 
-    scan = plan if plan.get("Index Name") else next(p for p in plan.get("Plans", []) if p.get("Index Name"))
+    def find(node):
+        if node.get("Index Name") == "bench_library_features":
+            return node
+        return next((f for f in map(find, node.get("Plans", [])) if f), None)
+
+    scan = find(plan)
     return {"ms": seconds * 1e3, "evaluations": after[0] - before[0], "entries": after[1] - before[1],
             "index_buffers": buffers(scan), "tenth_score": rows[-1][1] if rows else None}
 
