@@ -14,7 +14,8 @@ Two kinds of query, both in every run:
   queries from each source;
 - library rows: real clips of the library itself;
 - with `--parts`, the new clips again as queries of each part (`motion_part(q, part)`), in the
-  same run.
+  same run; `--parts tracked` also as queries of three tracked points (their head and wrists
+  alone).
 
 The library is the other real clips of the `motions` table (tools/run.sh loads them, 30 fps) plus
 documented variations of them (motion_variation: smooth time warp, 1% noise, every other one
@@ -114,6 +115,21 @@ def uniform_copy_of_active_model(c):
     return active, copy
 
 
+# `--parts tracked`: the new clips as queries of three tracked points (their head and wrists alone).
+TRACKED = "tracked"
+
+
+def tracked_queries(c, source, qids):
+    """bench_tracked: the clips `qids` of `source` as queries of three tracked points, their head
+    and wrists alone (every other joint NaN), computed once before any timing."""
+    c.execute("DROP TABLE IF EXISTS bench_tracked")
+    c.execute("CREATE TABLE bench_tracked (id bigint PRIMARY KEY, features motion_features)")
+    for qid in qids:
+        joints, fps = c.execute(f"SELECT joints, fps FROM {source} WHERE id = %s", (qid,)).fetchone()
+        points = [[xyz if j in (10, 15, 16) else [float("nan")] * 3 for j, xyz in enumerate(frame)] for frame in joints]
+        c.execute("INSERT INTO bench_tracked VALUES (%s, motion_features(%s::real[], %s))", (qid, points, fps))
+
+
 def run(n, queries, source, uniform_too=False, parts=()):
     rows, fill_seconds = build(n, source)
     out = {"rows": rows, "fill_seconds": round(fill_seconds, 1)}
@@ -139,6 +155,11 @@ def run(n, queries, source, uniform_too=False, parts=()):
         }
         named = {r[0] for r in c.execute("SELECT part FROM motion_part_names()")}
         for part in parts:
+            if part == TRACKED:
+                tracked_queries(c, source, kinds["new_clips"][0])
+                kinds[f"new_clips_{part}"] = (kinds["new_clips"][0], kinds["new_clips"][1].replace(
+                    f"FROM {source} WHERE id", "FROM bench_tracked WHERE id"))
+                continue
             assert part in named, f"{part} is not one of {sorted(named)}"
             kinds[f"new_clips_{part}"] = (kinds["new_clips"][0], kinds["new_clips"][1].replace(
                 "<~> (SELECT features FROM", "<~> motion_part((SELECT features FROM").replace(
@@ -203,7 +224,8 @@ def main():
     ap.add_argument("--out", default="index", help="results go to bench/results/OUT.json and OUT.md")
     ap.add_argument("--uniform-too", action="store_true",
                     help="also time the index under the active tree with uniform coordinate weights")
-    ap.add_argument("--parts", default="", help="also time the new clips as queries of these parts (motion_part_names())")
+    ap.add_argument("--parts", default="", help="also time the new clips as queries of these parts (motion_part_names(),"
+                    " or `tracked`: their head and wrists alone, as three tracked points)")
     args = ap.parse_args()
     parts = [p for p in args.parts.split(",") if p]
     out_flag = (("" if args.out == "index" else f" --out {args.out}") + (" --uniform-too" if args.uniform_too else "")
@@ -211,7 +233,7 @@ def main():
     results = {"command": f"python bench/index.py --sizes {args.sizes} --queries {args.queries}{out_flag}",
                "k": K, "runs": [run(int(n), args.queries, args.source, args.uniform_too, parts) for n in args.sizes.split(",")]}
     with psycopg.connect(autocommit=True) as c:
-        c.execute("DROP TABLE IF EXISTS bench_library")
+        c.execute("DROP TABLE IF EXISTS bench_library, bench_tracked")
     res = ROOT / "bench" / "results"
     (res / f"{args.out}.json").write_text(json.dumps(results, indent=2) + "\n")
     lines = ["# The GiST index against sequential scans", "",
