@@ -6,7 +6,7 @@
 //! lwrist - rwrist on the ground plane, in body scales. A whole-body row gives the same frame from
 //! its stored trajectory (its head and wrists relative to the root, and the root's path), so a
 //! tracked query compares with any stored value, through the same index (whose bound for it is
-//! the exact distance at a leaf and nothing above).
+//! the exact distance at a leaf and the DTW of the points' heights above one, `index::bound`).
 
 use crate::error::{MotionError, Result};
 use crate::limits::{check_fps, check_frame_count, Recorded};

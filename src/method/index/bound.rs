@@ -7,7 +7,7 @@ use crate::method::distance::trajectory::{
     WideSample, LANES,
 };
 use crate::method::value::format::TRAJECTORY_SAMPLES;
-use crate::method::value::trajectory::{QUANTUM, SAMPLE_WIDTH};
+use crate::method::value::trajectory::{QUANTUM, ROOT_ROW, SAMPLE_WIDTH};
 use crate::method::value::view::FeaturesView;
 
 /// A query made ready for bounding many keys under one model: its trajectory widened once (an
@@ -18,7 +18,7 @@ pub struct PreparedQuery {
     samples: Vec<WideSample>,
     weights: CoordinateWeights,
     /// A query of three tracked points (`method::tracked`), whose frame each row gives anew:
-    /// bounded exactly at a leaf, and not at all above one.
+    /// bounded exactly at a leaf, and by its points' heights above one.
     tracked: bool,
 }
 
@@ -49,11 +49,6 @@ impl PreparedQuery {
             }
             return trajectory_distance_widened(&self.samples, body, QUANTUM, &self.weights);
         }
-        // A box of rows bounds their coordinates in their own frames, and each row's tracked
-        // frame turns and shifts them by its own head and wrists: nothing is bounded.
-        if self.tracked {
-            return 0.0;
-        }
         // Sample j reads row j / stride.
         let stride = if h.kind == PAIRS { STRIDE } else { 1 };
         let mut min = [[0i16; LANES]; TRAJECTORY_SAMPLES];
@@ -70,7 +65,48 @@ impl PreparedQuery {
                 max[j] = hi;
             }
         }
+        if self.tracked {
+            return self.tracked_box_bound(&min[..n], &max[..n]);
+        }
         box_distance_widened(&self.samples, &min[..n], &max[..n], QUANTUM, &self.weights)
+    }
+
+    /// A lower bound of a tracked query's distance to any row of a box (`min`, `max` per sample,
+    /// in quanta): the same DTW over the heights alone. Each row's tracked frame turns its
+    /// points about the vertical and shifts them by its own head's mean position, which a box
+    /// cannot follow across and along the ground; but a point's height in that frame is its
+    /// height in the row's (relative to the root, plus the root's) less the head's mean height,
+    /// which the box bounds by interval sums. The other coordinates are left unbounded (their
+    /// gaps are zero), so the bound is the height terms of the distance, never more.
+    fn tracked_box_bound(&self, min: &[WideSample], max: &[WideSample]) -> f64 {
+        use crate::method::coding::skeleton::{coded_slot, HEAD};
+        use crate::method::tracked::TRACKED;
+        let up = |row: usize| row * 3 + 1;
+        let (root, head) = (up(ROOT_ROW), up(coded_slot(HEAD)));
+        let n = min.len() as f64;
+        let height = |b: &[WideSample], lane: usize| -> Vec<f64> {
+            b.iter().map(|s| s[lane] as f64 + s[root] as f64).collect()
+        };
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / n;
+        let (head_low, head_high) = (mean(&height(min, head)), mean(&height(max, head)));
+        // Wider than any quantised coordinate (+-127) on either side: no gap, whatever the query.
+        const OPEN: i16 = 512;
+        let mut low = vec![[0i16; LANES]; min.len()];
+        let mut high = vec![[0i16; LANES]; min.len()];
+        for (l, h) in low.iter_mut().zip(high.iter_mut()) {
+            l[..SAMPLE_WIDTH].fill(-OPEN);
+            h[..SAMPLE_WIDTH].fill(OPEN);
+        }
+        for joint in TRACKED {
+            let lane = up(coded_slot(joint));
+            let (lo, hi) = (height(min, lane), height(max, lane));
+            for s in 0..min.len() {
+                // The row's tracked height is this rounded and clamped as its quantisation does.
+                low[s][lane] = (lo[s] - head_high).floor().clamp(-127.0, 127.0) as i16;
+                high[s][lane] = (hi[s] - head_low).ceil().clamp(-127.0, 127.0) as i16;
+            }
+        }
+        box_distance_widened(&self.samples, &low, &high, QUANTUM, &self.weights)
     }
 
     /// A lower bound of `query <~> v` for every value `v` below the key, under any model with

@@ -118,6 +118,46 @@ fn the_bound_never_exceeds_the_trajectory_distance_under_any_weights() {
 }
 
 #[test]
+fn a_tracked_query_is_bounded_by_every_box_it_is_below() {
+    use crate::method::parts::Part;
+    use crate::method::tracked::{features, tracked_trajectory, TRACKED};
+    let values: Vec<_> = (0..12).map(|s| view(s, 40 + 5 * s as usize)).collect();
+    let keys: Vec<IndexKey> = values.iter().map(IndexKey::of).collect();
+    let all = keys
+        .iter()
+        .skip(1)
+        .fold(keys[0].clone(), |acc, k| acc.union(k));
+    let weights = CoordinateWeights::within(&Part::TRACKED.coordinates());
+    let mut positive = 0;
+    for seed in 0..12u64 {
+        // The query: a walk's head and wrists alone, every other joint NaN.
+        let mut points = walk_clip(35 + 7 * seed as usize, 30.0, 100 + seed);
+        for frame in points.chunks_exact_mut(crate::method::coding::skeleton::VALUES_PER_FRAME) {
+            for j in (0..17).filter(|j| !TRACKED.contains(j)) {
+                frame[j * 3..j * 3 + 3].fill(f32::NAN);
+            }
+        }
+        let q = FeaturesView::owned(features(&points, 30.0, Default::default()).unwrap());
+        let prepared = PreparedQuery::new(&q, &weights);
+        for (v, k) in values.iter().zip(&keys) {
+            let t = trajectory_distance_weighted(
+                q.trajectory(),
+                &tracked_trajectory(v.trajectory()),
+                QUANTUM,
+                &weights,
+            );
+            let own = prepared.trajectory_lower_bound(&k.encode());
+            assert!(own <= t + 1e-9, "{own} > {t}");
+            assert!(prepared.trajectory_lower_bound(&all.encode()) <= t + 1e-9);
+            assert_eq!(prepared.trajectory_lower_bound(&leaf_key(v)), t);
+            positive += (own > 0.0) as usize;
+        }
+    }
+    // The heights alone still bound most single-value boxes above zero.
+    assert!(positive > 12 * 12 / 2, "{positive}");
+}
+
+#[test]
 fn the_split_is_the_one_the_decoded_keys_give() {
     // The split as it was written first, over decoded keys and their allocated unions.
     fn reference(keys: &[IndexKey]) -> (Vec<usize>, Vec<usize>) {
