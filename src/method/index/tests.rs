@@ -45,14 +45,20 @@ fn weight_sets() -> Vec<CoordinateWeights> {
     out
 }
 
-#[test]
-fn the_bound_never_exceeds_the_trajectory_distance_under_any_weights() {
+/// Twelve walks of different lengths and seeds, their keys, and the box of them all.
+fn walks_and_keys() -> (Vec<FeaturesView<'static>>, Vec<IndexKey>, IndexKey) {
     let values: Vec<_> = (0..12).map(|s| view(s, 40 + 5 * s as usize)).collect();
     let keys: Vec<IndexKey> = values.iter().map(IndexKey::of).collect();
     let all = keys
         .iter()
         .skip(1)
         .fold(keys[0].clone(), |acc, k| acc.union(k));
+    (values, keys, all)
+}
+
+#[test]
+fn the_bound_never_exceeds_the_trajectory_distance_under_any_weights() {
+    let (values, keys, all) = walks_and_keys();
     for weights in weight_sets() {
         for q in &values {
             let prepared = PreparedQuery::new(q, &weights);
@@ -121,12 +127,7 @@ fn the_bound_never_exceeds_the_trajectory_distance_under_any_weights() {
 fn a_tracked_query_is_bounded_by_every_box_it_is_below() {
     use crate::method::parts::Part;
     use crate::method::tracked::{features, tracked_trajectory, TRACKED};
-    let values: Vec<_> = (0..12).map(|s| view(s, 40 + 5 * s as usize)).collect();
-    let keys: Vec<IndexKey> = values.iter().map(IndexKey::of).collect();
-    let all = keys
-        .iter()
-        .skip(1)
-        .fold(keys[0].clone(), |acc, k| acc.union(k));
+    let (values, keys, all) = walks_and_keys();
     let weights = CoordinateWeights::within(&Part::TRACKED.coordinates());
     let mut positive = 0;
     for seed in 0..12u64 {
