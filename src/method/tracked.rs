@@ -32,6 +32,10 @@ pub const HEAD_HEIGHT_PER_SCALE: f64 = 1.82;
 /// Samples of the three points: head, lwrist, rwrist x (x, up, z), in body scales.
 type Sample = [f64; 9];
 
+/// A stored trajectory's bytes, `TRAJECTORY_SAMPLES x 51`: what a comparison builds for a row
+/// on the stack, once per pair.
+pub type Trajectory = [i8; TRAJECTORY_SAMPLES * SAMPLE_WIDTH];
+
 /// Whether `values` (`frames x 17 x 3`) are a tracked query: the head and both wrists finite in
 /// every frame and every other joint NaN in every frame.
 pub fn is_tracked(values: &[f32]) -> bool {
@@ -84,10 +88,9 @@ pub fn features(values: &[f32], fps: f32, params: FeatureParams) -> Result<Motio
             );
         }
     }
-    let samples: Vec<Sample> = resample_rows(&rows, 9, TRAJECTORY_SAMPLES)
-        .chunks_exact(9)
-        .map(|s| std::array::from_fn(|k| s[k] as f64))
-        .collect();
+    let resampled = resample_rows(&rows, 9, TRAJECTORY_SAMPLES);
+    let samples: [Sample; TRAJECTORY_SAMPLES] =
+        std::array::from_fn(|i| std::array::from_fn(|k| resampled[i * 9 + k] as f64));
     let mut value = MotionFeatures {
         frames: frames as u32,
         fps,
@@ -98,7 +101,7 @@ pub fn features(values: &[f32], fps: f32, params: FeatureParams) -> Result<Motio
         noise: [0.0; CODED_JOINT_COUNT],
         codes: vec![0; CODED_JOINT_COUNT * frames],
         code_samples: Vec::new(),
-        trajectory: in_own_frame(&samples),
+        trajectory: in_own_frame(&samples).to_vec(),
         part: Some(Part::TRACKED),
     };
     (value.speed, value.noise, value.code_samples) = value.derived();
@@ -107,18 +110,16 @@ pub fn features(values: &[f32], fps: f32, params: FeatureParams) -> Result<Motio
 
 /// A stored trajectory (`TRAJECTORY_SAMPLES x 51`) as a tracked query's: the head and wrists of a
 /// whole-body value in their own frame; a tracked value's own is already that (this gives it back).
-pub fn tracked_trajectory(stored: &[i8]) -> Vec<i8> {
-    let samples: Vec<Sample> = stored
-        .chunks_exact(SAMPLE_WIDTH)
-        .map(|s| {
-            let root = &s[ROOT_ROW * 3..ROOT_ROW * 3 + 3];
-            std::array::from_fn(|k| {
-                let (joint, axis) = (TRACKED[k / 3], k % 3);
-                // Relative to the root, plus the root's path: where the joint is in the clip's frame.
-                (s[coded_slot(joint) * 3 + axis] as f64 + root[axis] as f64) * QUANTUM as f64
-            })
+pub fn tracked_trajectory(stored: &[i8]) -> Trajectory {
+    let samples: [Sample; TRAJECTORY_SAMPLES] = std::array::from_fn(|i| {
+        let s = &stored[i * SAMPLE_WIDTH..(i + 1) * SAMPLE_WIDTH];
+        let root = &s[ROOT_ROW * 3..ROOT_ROW * 3 + 3];
+        std::array::from_fn(|k| {
+            let (joint, axis) = (TRACKED[k / 3], k % 3);
+            // Relative to the root, plus the root's path: where the joint is in the clip's frame.
+            (s[coded_slot(joint) * 3 + axis] as f64 + root[axis] as f64) * QUANTUM as f64
         })
-        .collect();
+    });
     in_own_frame(&samples)
 }
 
@@ -126,8 +127,8 @@ pub fn tracked_trajectory(stored: &[i8]) -> Vec<i8> {
 /// zero outside the head's and wrists' rows): relative to the head's mean position, left along
 /// the mean of lwrist - rwrist on the ground plane (a frame any turn or shift of the samples on
 /// the ground gives again), front = left x up as the body frame's.
-fn in_own_frame(samples: &[Sample]) -> Vec<i8> {
-    let n = samples.len().max(1) as f64;
+fn in_own_frame(samples: &[Sample; TRAJECTORY_SAMPLES]) -> Trajectory {
+    let n = samples.len() as f64;
     let mut head = [0.0f64; 3];
     let mut across = [0.0f64; 2];
     for s in samples {
@@ -145,7 +146,7 @@ fn in_own_frame(samples: &[Sample]) -> Vec<i8> {
         [1.0, 0.0]
     };
     let front = [-left[1], left[0]];
-    let mut out = vec![0i8; samples.len() * SAMPLE_WIDTH];
+    let mut out = [0i8; TRAJECTORY_SAMPLES * SAMPLE_WIDTH];
     for (sample, row) in samples.iter().zip(out.chunks_exact_mut(SAMPLE_WIDTH)) {
         for (k, joint) in TRACKED.iter().enumerate() {
             let v = [
@@ -171,25 +172,18 @@ pub fn not_finite_hint() -> String {
     )
 }
 
-/// The trajectories two values compare by: their own, but where one of them is a tracked query
-/// and the other is not, the other's head and wrists in their own frame.
-pub fn pair_trajectories<'a>(
-    a: &'a crate::method::value::view::FeaturesView,
-    b: &'a crate::method::value::view::FeaturesView,
-) -> (std::borrow::Cow<'a, [i8]>, std::borrow::Cow<'a, [i8]>) {
-    use std::borrow::Cow;
+/// Where one of two values is a tracked query and the other is not: the other's head and wrists
+/// in their own frame, and whether that other is `a`. `None` where both compare as they are.
+pub fn tracked_row(
+    a: &crate::method::value::view::FeaturesView,
+    b: &crate::method::value::view::FeaturesView,
+) -> Option<(Trajectory, bool)> {
     let tracked =
         |v: &crate::method::value::view::FeaturesView| v.part.is_some_and(Part::is_tracked);
     match (tracked(a), tracked(b)) {
-        (true, false) => (
-            Cow::Borrowed(a.trajectory()),
-            Cow::Owned(tracked_trajectory(b.trajectory())),
-        ),
-        (false, true) => (
-            Cow::Owned(tracked_trajectory(a.trajectory())),
-            Cow::Borrowed(b.trajectory()),
-        ),
-        _ => (Cow::Borrowed(a.trajectory()), Cow::Borrowed(b.trajectory())),
+        (false, true) => Some((tracked_trajectory(a.trajectory()), true)),
+        (true, false) => Some((tracked_trajectory(b.trajectory()), false)),
+        _ => None,
     }
 }
 

@@ -99,8 +99,12 @@ fn walk_with(
     let leaf = &model.nodes[at];
     let mean = if count > 0 { sum / count as f64 } else { 0.0 };
     Ok(if leaf.accepted {
-        let (ta, tb) = crate::method::tracked::pair_trajectories(a, b);
-        let t = trajectory_distance_weighted(&ta, &tb, QUANTUM, &model.coordinates);
+        let w = &model.coordinates;
+        let t = match crate::method::tracked::tracked_row(a, b) {
+            Some((row, true)) => trajectory_distance_weighted(&row, b.trajectory(), QUANTUM, w),
+            Some((row, false)) => trajectory_distance_weighted(a.trajectory(), &row, QUANTUM, w),
+            None => trajectory_distance_weighted(a.trajectory(), b.trajectory(), QUANTUM, w),
+        };
         (at, Some(t), accepted_score(t + PATH_WEIGHT * mean))
     } else {
         (at, None, rejected_score(leaf.share(), mean))

@@ -66,7 +66,7 @@ impl PreparedQuery {
             }
         }
         if self.tracked {
-            return self.tracked_box_bound(&min[..n], &max[..n]);
+            return self.tracked_box_bound(&mut min[..n], &mut max[..n]);
         }
         box_distance_widened(&self.samples, &min[..n], &max[..n], QUANTUM, &self.weights)
     }
@@ -78,35 +78,34 @@ impl PreparedQuery {
     /// height in the row's (relative to the root, plus the root's) less the head's mean height,
     /// which the box bounds by interval sums. The other coordinates are left unbounded (their
     /// gaps are zero), so the bound is the height terms of the distance, never more.
-    fn tracked_box_bound(&self, min: &[WideSample], max: &[WideSample]) -> f64 {
+    fn tracked_box_bound(&self, min: &mut [WideSample], max: &mut [WideSample]) -> f64 {
         use crate::method::coding::skeleton::{coded_slot, HEAD};
         use crate::method::tracked::TRACKED;
         let up = |row: usize| row * 3 + 1;
         let (root, head) = (up(ROOT_ROW), up(coded_slot(HEAD)));
+        let height = |s: &WideSample, lane: usize| s[lane] as f64 + s[root] as f64;
         let n = min.len() as f64;
-        let height = |b: &[WideSample], lane: usize| -> Vec<f64> {
-            b.iter().map(|s| s[lane] as f64 + s[root] as f64).collect()
-        };
-        let mean = |v: &[f64]| v.iter().sum::<f64>() / n;
-        let (head_low, head_high) = (mean(&height(min, head)), mean(&height(max, head)));
+        let head_low = min.iter().map(|s| height(s, head)).sum::<f64>() / n;
+        let head_high = max.iter().map(|s| height(s, head)).sum::<f64>() / n;
         // Wider than any quantised coordinate (+-127) on either side: no gap, whatever the query.
         const OPEN: i16 = 512;
-        let mut low = vec![[0i16; LANES]; min.len()];
-        let mut high = vec![[0i16; LANES]; min.len()];
-        for (l, h) in low.iter_mut().zip(high.iter_mut()) {
-            l[..SAMPLE_WIDTH].fill(-OPEN);
-            h[..SAMPLE_WIDTH].fill(OPEN);
-        }
-        for joint in TRACKED {
-            let lane = up(coded_slot(joint));
-            let (lo, hi) = (height(min, lane), height(max, lane));
-            for s in 0..min.len() {
+        // The box's samples become the heights' intervals in place (the padding lanes stay 0).
+        for (low, high) in min.iter_mut().zip(max.iter_mut()) {
+            let (box_low, box_high) = (*low, *high);
+            low[..SAMPLE_WIDTH].fill(-OPEN);
+            high[..SAMPLE_WIDTH].fill(OPEN);
+            for joint in TRACKED {
+                let lane = up(coded_slot(joint));
                 // The row's tracked height is this rounded and clamped as its quantisation does.
-                low[s][lane] = (lo[s] - head_high).floor().clamp(-127.0, 127.0) as i16;
-                high[s][lane] = (hi[s] - head_low).ceil().clamp(-127.0, 127.0) as i16;
+                low[lane] = (height(&box_low, lane) - head_high)
+                    .floor()
+                    .clamp(-127.0, 127.0) as i16;
+                high[lane] = (height(&box_high, lane) - head_low)
+                    .ceil()
+                    .clamp(-127.0, 127.0) as i16;
             }
         }
-        box_distance_widened(&self.samples, &low, &high, QUANTUM, &self.weights)
+        box_distance_widened(&self.samples, min, max, QUANTUM, &self.weights)
     }
 
     /// A lower bound of `query <~> v` for every value `v` below the key, under any model with
