@@ -10,7 +10,7 @@ use crate::limits::{
 };
 use crate::method::coding::skeleton::VALUES_PER_FRAME;
 use crate::method::value::params::FeatureParams;
-use crate::method::value::recording::Recording;
+use crate::method::value::recording::{Recording, SpanRuns};
 
 /// The window ladder of `motion_segments(...)`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -191,6 +191,7 @@ pub fn check_windows(frames: usize, fps: f32, ladder: &WindowParams) -> Result<(
 pub struct Segments<'a> {
     recording: Recording<'a>,
     windows: std::vec::IntoIter<Window>,
+    runs: SpanRuns,
 }
 
 impl<'a> Segments<'a> {
@@ -215,6 +216,7 @@ impl<'a> Segments<'a> {
         Ok(Segments {
             recording,
             windows: windows.into_iter(),
+            runs: SpanRuns::default(),
         })
     }
 }
@@ -227,7 +229,8 @@ impl Iterator for Segments<'_> {
         crate::interrupt::check();
         Some((
             window,
-            self.recording.span_encoded(window.start, window.end),
+            self.recording
+                .span_encoded_with(window.start, window.end, &mut self.runs),
         ))
     }
 

@@ -25,6 +25,12 @@ impl<'a> Positions<'a> {
         self.values.len() / VALUES_PER_FRAME
     }
 
+    /// Frame `t`'s 51 values, joint by joint.
+    #[inline]
+    pub fn frame(&self, t: usize) -> &'a [f32] {
+        &self.values[t * VALUES_PER_FRAME..(t + 1) * VALUES_PER_FRAME]
+    }
+
     #[inline]
     pub fn at(&self, frame: usize, joint: usize) -> Vec3 {
         debug_assert!(joint < JOINT_COUNT);

@@ -63,12 +63,35 @@ impl RunIndex {
 
     /// The same as `runs(&codes[start..end], min_frames)`.
     pub fn span(&self, start: usize, end: usize, min_frames: u32) -> Vec<Run> {
-        let (start, end) = (start as u32, end as u32);
-        let first = self
-            .starts
-            .partition_point(|&s| s <= start)
-            .saturating_sub(1);
         let mut out = Vec::new();
+        let mut first = usize::MAX;
+        self.span_into(start, end, min_frames, &mut first, &mut out);
+        out
+    }
+
+    /// `span(start, end, min_frames)` appended to `out`. `first` is where the last span's first
+    /// run was (`usize::MAX` for none), and becomes this span's: a take's windows of one length come in
+    /// order of their start, a few runs apart, so the run is found by a few steps from there
+    /// rather than by a search over the whole take.
+    pub fn span_into(
+        &self,
+        start: usize,
+        end: usize,
+        min_frames: u32,
+        first: &mut usize,
+        out: &mut Vec<Run>,
+    ) {
+        let (start, end) = (start as u32, end as u32);
+        if *first >= self.starts.len() || self.starts[*first] > start {
+            *first = self
+                .starts
+                .partition_point(|&s| s <= start)
+                .saturating_sub(1);
+        }
+        while *first + 1 < self.starts.len() && self.starts[*first + 1] <= start {
+            *first += 1;
+        }
+        let first = *first;
         for (r, &s) in self.runs[first..].iter().zip(&self.starts[first..]) {
             if s >= end {
                 break;
@@ -80,7 +103,6 @@ impl RunIndex {
                 is_noise: frames < min_frames,
             });
         }
-        out
     }
 }
 
@@ -180,7 +202,9 @@ pub fn sample_runs<'a>(all: &'a [Run], picks: &'a [usize]) -> impl Iterator<Item
 }
 
 /// Speed and noise fraction of one joint from its runs (noise flagged) over `frames` frames; its
-/// codes at frames `picks` (`sample_frames`) go to `samples`.
+/// codes at frames `picks` (`sample_frames`) go to `samples`. The same as `transformation_speed`
+/// and `sample_runs` of `cleaned_runs(all)` with `noise_fraction_of_runs(all)`, in one pass that
+/// allocates nothing: a long take's every window asks it of every joint.
 pub fn joint_properties(
     all: &[Run],
     frames: usize,
@@ -188,12 +212,54 @@ pub fn joint_properties(
     picks: &[usize],
     samples: &mut Vec<u8>,
 ) -> (f32, f32) {
-    let cleaned = cleaned_runs(all);
-    samples.extend(sample_runs(&cleaned, picks));
-    (
-        transformation_speed(&cleaned, frames, fps as f64) as f32,
-        noise_fraction_of_runs(all, frames) as f32,
-    )
+    // The cleaned space of each run, as `cleaned_runs` gives it.
+    let fill_all = if all.iter().all(|r| r.is_noise) {
+        let mut best: Option<Run> = None;
+        for r in all {
+            if best.is_none_or(|b| r.frames > b.frames) {
+                best = Some(*r);
+            }
+        }
+        best.map(|r| r.space)
+    } else {
+        None
+    };
+    let mut current = fill_all
+        .or(all.iter().find(|r| !r.is_noise).map(|r| r.space))
+        .unwrap_or(0);
+    let (mut transitions, mut noisy) = (0u32, 0u32);
+    let mut pick = 0;
+    let mut run_end = 0usize;
+    for (k, r) in all.iter().enumerate() {
+        let previous = current;
+        if fill_all.is_none() && !r.is_noise {
+            current = r.space;
+        }
+        if k > 0 && current != previous {
+            transitions += 1;
+        }
+        if r.is_noise {
+            noisy += r.frames;
+        }
+        run_end += r.frames as usize;
+        // A pick falls in the run that holds its frame (past the last run: the last run).
+        let last = k + 1 == all.len();
+        while pick < picks.len() && (picks[pick] < run_end || last) {
+            samples.push(current);
+            pick += 1;
+        }
+    }
+    let speed = if frames < 2 {
+        0.0
+    } else {
+        transitions as f64 / (frames as f64 / fps as f64)
+    };
+    let noise = if frames == 0 {
+        0.0
+    } else {
+        noisy as f64 / frames as f64
+    };
+    (speed as f32, noise as f32)
 }
 
 #[cfg(test)]
@@ -279,6 +345,16 @@ mod tests {
                 );
             }
         }
+        // Spans in the order a take's windows come, length by length, each from where the last
+        // one's first run was.
+        let mut first = usize::MAX;
+        for length in [7, 300, 40] {
+            for start in (0..2000 - length).step_by(length / 3 + 1) {
+                let mut out = Vec::new();
+                index.span_into(start, start + length, 3, &mut first, &mut out);
+                assert_eq!(out, runs(&codes[start..start + length], 3), "{start}");
+            }
+        }
     }
 
     #[test]
@@ -289,5 +365,37 @@ mod tests {
         assert_eq!(picked, vec![1, 2, 4, 4]);
         let picked: Vec<u8> = sample_runs(&runs(&codes, 0), &sample_frames(10, 10)).collect();
         assert_eq!(picked, codes.to_vec());
+    }
+
+    #[test]
+    fn joint_properties_are_those_of_the_cleaned_runs() {
+        let mut rng = crate::rng::Rng::new(11);
+        for case in 0..400 {
+            let frames = 2 + rng.below(300);
+            // Long runs of a few spaces with short ones between, as real codes go; every tenth
+            // case all noise.
+            let codes: Vec<u8> = (0..frames)
+                .scan(0u8, |space, _| {
+                    if rng.below(if case % 10 == 0 { 2 } else { 12 }) == 0 {
+                        *space = rng.below(6) as u8;
+                    }
+                    Some(*space)
+                })
+                .collect();
+            let min = if case % 10 == 0 {
+                frames as u32
+            } else {
+                rng.below(6) as u32
+            };
+            let all = runs(&codes, min);
+            let picks = sample_frames(frames, 1 + rng.below(20));
+            let mut samples = Vec::new();
+            let (speed, noise) = joint_properties(&all, frames, 30.0, &picks, &mut samples);
+            let cleaned = cleaned_runs(&all);
+            let expected: Vec<u8> = sample_runs(&cleaned, &picks).collect();
+            assert_eq!(samples, expected, "case {case}");
+            assert_eq!(speed, transformation_speed(&cleaned, frames, 30.0) as f32);
+            assert_eq!(noise, noise_fraction_of_runs(&all, frames) as f32);
+        }
     }
 }

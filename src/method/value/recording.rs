@@ -138,7 +138,7 @@ impl<'a> Recording<'a> {
 
     /// The features of frames `start..end` (`start < end <= frames()`, at least `MIN_FRAMES`).
     pub fn span(&self, start: usize, end: usize) -> MotionFeatures {
-        let (mut value, _) = self.span_parts(start, end);
+        let mut value = self.span_parts(start, end, &mut SpanRuns::default());
         let n = self.frames();
         value.codes.reserve_exact(CODED_JOINT_COUNT * (end - start));
         for slot in 0..CODED_JOINT_COUNT {
@@ -151,12 +151,18 @@ impl<'a> Recording<'a> {
 
     /// `span(start, end).encode()`, written from the span's runs without copying its codes.
     pub fn span_encoded(&self, start: usize, end: usize) -> Vec<u8> {
-        let (value, runs) = self.span_parts(start, end);
-        value.encode_with(|slot, out| write_runs(&runs[slot], out))
+        self.span_encoded_with(start, end, &mut SpanRuns::default())
     }
 
-    /// The span's value without its codes, and each joint's runs (noise flagged).
-    fn span_parts(&self, start: usize, end: usize) -> (MotionFeatures, Vec<Vec<Run>>) {
+    /// `span_encoded`, gathering the span's runs in `runs` (kept from one span to the next, so
+    /// that cutting a take allocates no runs per window).
+    pub fn span_encoded_with(&self, start: usize, end: usize, runs: &mut SpanRuns) -> Vec<u8> {
+        let value = self.span_parts(start, end, runs);
+        value.encode_with(|slot, out| write_runs(runs.joint(slot), out))
+    }
+
+    /// The span's value without its codes; each joint's runs (noise flagged) go to `runs`.
+    fn span_parts(&self, start: usize, end: usize, runs: &mut SpanRuns) -> MotionFeatures {
         debug_assert!(start + MIN_FRAMES <= end && end <= self.frames());
         let len = end - start;
         let positions =
@@ -167,14 +173,21 @@ impl<'a> Recording<'a> {
         let mut speed = [0.0; CODED_JOINT_COUNT];
         let mut noise = [0.0; CODED_JOINT_COUNT];
         let mut code_samples = Vec::with_capacity(CODED_JOINT_COUNT * CODE_SAMPLES);
-        let mut runs = Vec::with_capacity(CODED_JOINT_COUNT);
+        runs.runs.clear();
         for slot in 0..CODED_JOINT_COUNT {
-            let all = self.runs[slot].span(start, end, min_frames);
+            let from = runs.runs.len();
+            self.runs[slot].span_into(
+                start,
+                end,
+                min_frames,
+                &mut runs.first[slot],
+                &mut runs.runs,
+            );
+            runs.ends[slot] = runs.runs.len();
             (speed[slot], noise[slot]) =
-                joint_properties(&all, len, self.fps, &picks, &mut code_samples);
-            runs.push(all);
+                joint_properties(&runs.runs[from..], len, self.fps, &picks, &mut code_samples);
         }
-        let value = MotionFeatures {
+        MotionFeatures {
             frames: len as u32,
             fps: self.fps,
             body_scale: self.scale as f32,
@@ -191,7 +204,32 @@ impl<'a> Recording<'a> {
                 self.scale,
                 TRAJECTORY_SAMPLES,
             ),
-        };
-        (value, runs)
+        }
+    }
+}
+
+/// Every joint's runs over a span, one after another.
+pub struct SpanRuns {
+    runs: Vec<Run>,
+    /// Where each joint's runs end in `runs`.
+    ends: [usize; CODED_JOINT_COUNT],
+    /// Each joint's first run of the last span (`RunIndex::span_into`).
+    first: [usize; CODED_JOINT_COUNT],
+}
+
+impl Default for SpanRuns {
+    fn default() -> Self {
+        SpanRuns {
+            runs: Vec::new(),
+            ends: [0; CODED_JOINT_COUNT],
+            first: [usize::MAX; CODED_JOINT_COUNT],
+        }
+    }
+}
+
+impl SpanRuns {
+    fn joint(&self, slot: usize) -> &[Run] {
+        let from = if slot == 0 { 0 } else { self.ends[slot - 1] };
+        &self.runs[from..self.ends[slot]]
     }
 }

@@ -8,8 +8,8 @@
 //! and the way the root travels stay visible, while where the actor stands, which way the actor
 //! faces and how tall the actor is still do not matter.
 
-use crate::method::coding::body_frame::{dot, norm, sub, BodyFrame, Positions};
-use crate::method::coding::skeleton::{CODED_JOINT_COUNT, JOINT_COUNT, ROOT};
+use crate::method::coding::body_frame::{norm, sub, BodyFrame, Positions};
+use crate::method::coding::skeleton::{CODED_JOINT_COUNT, ROOT};
 
 /// Coordinates a trajectory sample holds: 16 joints and the root x (left, up, front).
 pub const SAMPLE_WIDTH: usize = (CODED_JOINT_COUNT + 1) * 3;
@@ -73,25 +73,61 @@ impl FrameSums {
 }
 
 /// One frame's body-normalised row: the 16 coded joints relative to the root, then the root
-/// relative to the clip's origin, in the clip's frame, in body scales.
+/// relative to the clip's origin, in the clip's frame, in body scales. The clip's left and front
+/// axes are horizontal (their Y is 0), so their products with Y are left out: adding a zero
+/// changes no sum, so every number is what the three-term dot product gives, and this row is what
+/// most of a long take's segmenting time is spent on.
+#[inline]
 fn normalised_row(
     positions: &Positions,
     t: usize,
     clip: &BodyFrame,
     scale: f64,
 ) -> [f32; SAMPLE_WIDTH] {
+    debug_assert!(clip.left[1] == 0.0 && clip.front[1] == 0.0);
     let per_scale = 1.0 / scale;
+    let ([l0, _, l2], [f0, _, f2]) = (clip.left, clip.front);
+    let frame = positions.frame(t);
+    let root = [
+        frame[ROOT * 3] as f64,
+        frame[ROOT * 3 + 1] as f64,
+        frame[ROOT * 3 + 2] as f64,
+    ];
     let mut row = [0.0f32; SAMPLE_WIDTH];
-    let mut put = |at: usize, v: [f64; 3]| {
-        row[at] = (dot(v, clip.left) * per_scale) as f32;
-        row[at + 1] = (v[1] * per_scale) as f32;
-        row[at + 2] = (dot(v, clip.front) * per_scale) as f32;
+    let put = |out: &mut [f32], v: [f64; 3]| {
+        out[0] = ((v[0] * l0 + v[2] * l2) * per_scale) as f32;
+        out[1] = (v[1] * per_scale) as f32;
+        out[2] = ((v[0] * f0 + v[2] * f2) * per_scale) as f32;
     };
-    let root = positions.at(t, ROOT);
-    for joint in 1..JOINT_COUNT {
-        put((joint - 1) * 3, sub(positions.at(t, joint), root));
+    // Coordinate by coordinate over the joints (the root is joint 0, the coded joints follow), so
+    // that the arithmetic runs two joints at once.
+    const { assert!(ROOT == 0) };
+    let (mut x, mut y, mut z) = (
+        [0.0f64; CODED_JOINT_COUNT],
+        [0.0f64; CODED_JOINT_COUNT],
+        [0.0f64; CODED_JOINT_COUNT],
+    );
+    for (k, p) in frame[3..].chunks_exact(3).enumerate() {
+        x[k] = p[0] as f64 - root[0];
+        y[k] = p[1] as f64 - root[1];
+        z[k] = p[2] as f64 - root[2];
     }
-    put(ROOT_ROW * 3, sub(root, clip.origin));
+    let (mut left, mut up, mut front) = (
+        [0.0f32; CODED_JOINT_COUNT],
+        [0.0f32; CODED_JOINT_COUNT],
+        [0.0f32; CODED_JOINT_COUNT],
+    );
+    for k in 0..CODED_JOINT_COUNT {
+        left[k] = ((x[k] * l0 + z[k] * l2) * per_scale) as f32;
+        up[k] = (y[k] * per_scale) as f32;
+        front[k] = ((x[k] * f0 + z[k] * f2) * per_scale) as f32;
+    }
+    for (k, out) in row[..ROOT_ROW * 3].chunks_exact_mut(3).enumerate() {
+        out[0] = left[k];
+        out[1] = up[k];
+        out[2] = front[k];
+    }
+    put(&mut row[ROOT_ROW * 3..], sub(root, clip.origin));
     row
 }
 
@@ -160,27 +196,40 @@ pub fn compact_trajectory(
                 rows[0] = (i, normalised_row(positions, i, &clip, scale));
             }
         }
-        if j != i && rows[1].0 != j {
-            rows[1] = (j, normalised_row(positions, j, &clip, scale));
+        let mut sample = [0i8; SAMPLE_WIDTH];
+        if frac == 0.0 {
+            // On a row: `a + (b - a) * 0` is `a` to the bit (or a zero of the other sign, which
+            // quantises alike), so the next row is not needed.
+            for (q, &a) in sample.iter_mut().zip(&rows[0].1) {
+                *q = quantise(a);
+            }
+        } else {
+            if rows[1].0 != j {
+                rows[1] = (j, normalised_row(positions, j, &clip, scale));
+            }
+            for ((q, &a), &b) in sample.iter_mut().zip(&rows[0].1).zip(&rows[1].1) {
+                *q = quantise(a + (b - a) * frac);
+            }
         }
-        let (a, b) = (&rows[0].1, if j == i { &rows[0].1 } else { &rows[1].1 });
-        out.extend(a.iter().zip(b).map(|(&a, &b)| quantise(a + (b - a) * frac)));
+        out.extend_from_slice(&sample);
     }
     out
 }
 
 /// `v` in quanta, rounded half away from zero and clamped to a byte: the same as
-/// `(v / QUANTUM).round().clamp(-127.0, 127.0) as i8`, without a call to `roundf` (a third of a
-/// long take's segmenting time went there): an f32 plus 0.5 is exact in f64, so truncating it is
-/// rounding.
+/// `(v / QUANTUM).round().clamp(-127.0, 127.0) as i8`, without a call to `roundf` and without
+/// branches, so that a row of them compiles to vector instructions (quantising was most of a long
+/// take's segmenting time). `q - trunc(q)` is exact for `0 <= q < 128`, so comparing it with one
+/// half rounds exactly. NaN, which no trajectory holds (positions are checked finite), gives 127.
+#[inline]
 pub(crate) fn quantise(v: f32) -> i8 {
-    let q = v / QUANTUM;
-    let magnitude = ((q.abs() as f64 + 0.5) as i64).min(127) as i8;
-    if q < 0.0 {
-        -magnitude
-    } else {
-        magnitude
-    }
+    let q = (v / QUANTUM).abs();
+    let q = if q <= 127.0 { q } else { 127.0 };
+    // SAFETY: `q` is in 0..=127 (NaN fails the comparison and became 127), so the truncation is
+    // defined and fits.
+    let whole = unsafe { q.to_int_unchecked::<i32>() };
+    let magnitude = whole + ((q - whole as f32) >= 0.5) as i32;
+    (if v < 0.0 { -magnitude } else { magnitude }) as i8
 }
 
 #[cfg(test)]
@@ -250,9 +299,14 @@ mod tests {
                 f32::from_bits(v.to_bits() + 1),
                 f32::from_bits(v.to_bits().wrapping_sub(1)),
             ]);
-            values.push((k as f32 + 0.5) * QUANTUM);
+            let half = (k as f32 + 0.5) * QUANTUM;
+            values.extend([
+                half,
+                f32::from_bits(half.to_bits() + 1),
+                f32::from_bits(half.to_bits().wrapping_sub(1)),
+            ]);
         }
-        for v in values {
+        for v in values.into_iter().filter(|v| !v.is_nan()) {
             let expected = (v / QUANTUM).round().clamp(-127.0, 127.0) as i8;
             assert_eq!(quantise(v), expected, "{v}");
         }
