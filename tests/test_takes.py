@@ -310,3 +310,56 @@ def test_the_hits_of_a_large_k_never_overlap(takes, clips):
     for t, s, e in windows:
         if (t, s, e) not in kept:
             assert any(ht == t and hs < e and s < he for ht, hs, he, _ in hits), (t, s, e)
+
+
+def runs_of_hits(hits, gap_ratio):
+    """The runs motion_search_runs promises, from motion_search's hits: each take's hits in order
+    of start, a new run where either hit is one the tree rejects (a score from 1) or the gap after
+    the previous hit is more than gap_ratio times the shorter of the two."""
+    runs = []
+    for take in sorted({h[0] for h in hits}):
+        for t, s, e, score in sorted(h for h in hits if h[0] == take):
+            last = runs[-1] if runs and runs[-1][0] == take else None
+            if last and last[6] < 1 and score < 1 and s - last[2] <= gap_ratio * min(last[4], e - s):
+                runs[-1] = [take, last[1], e, last[3] + 1, e - s, min(last[5], score), score]
+            else:
+                runs.append([take, s, e, 1, e - s, score, score])
+    runs.sort(key=lambda r: (r[5], r[0], r[1]))
+    return [(t, s, e, n, score) for t, s, e, n, _, score, _ in runs]
+
+
+def test_repetitions_back_to_back_are_one_run(takes, clips):
+    conn = takes
+    by_label = {}
+    for c in clips:
+        by_label.setdefault(c["label"], []).append(c)
+    labels = sorted(by_label)
+    repeated = by_label[labels[0]]
+    query = repeated[0]
+    # Between the runs, the action least like the query's (by its clips' mean score).
+    far = conn.execute("SELECT c.label FROM take_clips c, take_clips q WHERE q.id = %s AND c.label <> q.label"
+                       " GROUP BY c.label ORDER BY avg(c.features <~> q.features) DESC LIMIT 1",
+                       (query["id"],)).fetchone()[0]
+    other = by_label[far]
+    # Four repetitions back to back (a tenth of a second between them), another action, three more.
+    group = repeated[1:5] + other[:2] + repeated[5:6] + other[2:3]
+    seams = [3, 3, 3, 10, 10, 10, 10]
+    joints, spans = join_clips([c["joints"] for c in group], names(conn), seams)
+    conn.execute("INSERT INTO t_takes VALUES (1, 30, %b)", (joints,))
+    sql = f"(SELECT features FROM take_clips WHERE id = {query['id']})"
+    for gap_ratio in (0.0, 0.5, 2.0):
+        hits = conn.execute(f"SELECT * FROM motion_search('t_segments', {sql}, 40)").fetchall()
+        runs = conn.execute(f"SELECT * FROM motion_search_runs('t_segments', {sql}, 40, hits => 40,"
+                            f" gap_ratio => {gap_ratio})").fetchall()
+        assert runs == runs_of_hits(hits, gap_ratio), gap_ratio
+    runs = conn.execute(f"SELECT * FROM motion_search_runs('t_segments', {sql}, 3)").fetchall()
+    first, last = spans[0], spans[3]
+    third = (first[1] - first[0]) / 3
+    # One run holds the four repetitions whole (generated actions are alike enough for the default
+    # tree to accept its neighbours' too, so it may hold more).
+    assert any(s <= first[0] + third and e >= last[1] - third and n >= 4 for _, s, e, n, _ in runs), runs
+    assert [r[4] for r in runs] == sorted(r[4] for r in runs)
+    assert conn.execute("SELECT count(*) FROM motion_search_runs('t_segments', NULL)").fetchone()[0] == 0
+    for bad in ["k => 0", "k => NULL", "k => 20000", "k => 5, hits => 4", "hits => 20000",
+                "gap_ratio => -1", "gap_ratio => 'NaN'", "gap_ratio => NULL", "length_ratio => 0.5"]:
+        assert sqlstate_of(conn, f"SELECT * FROM motion_search_runs('t_segments', {sql}, {bad})")[0] == "22023", bad

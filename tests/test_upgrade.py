@@ -20,7 +20,7 @@ from conftest import ROOT, by_index_and_by_scan, generate_motions
 
 # The previous release, by the commit it was built from (its data-carrying update runs in the slow
 # tier); every earlier one's install script is frozen in sql/releases/.
-PREVIOUS = ("0.9.0", "292d41b")
+PREVIOUS = ("0.10.0", "63a7389")
 FROZEN = sorted((ROOT / "sql" / "releases").glob("pg_motion--*.sql"))
 # Builds of earlier releases, kept across clones and runs.
 CACHE = pathlib.Path(os.environ.get("PGM_RELEASE_CACHE",
@@ -176,8 +176,9 @@ def test_a_database_of_the_previous_release_updates_in_place_and_keeps_its_data(
             before = {
                 "values": c.execute("SELECT id, motion_features_send(features), features::text FROM up ORDER BY id").fetchall(),
                 "answers": c.execute(ANSWERS).fetchall(),
-                "active": c.execute("SELECT model_id, created_at FROM motion.models WHERE is_active ORDER BY model_id").fetchall(),
-                "nodes": c.execute("SELECT * FROM motion.model_nodes ORDER BY model_id, node_id").fetchall(),
+                "active": c.execute("SELECT model_id, created_at FROM motion.models WHERE is_active AND model_id > 1"
+                                    " ORDER BY model_id").fetchall(),
+                "nodes": c.execute("SELECT * FROM motion.model_nodes WHERE model_id >= 1 ORDER BY model_id, node_id").fetchall(),
             }
     finally:
         replace_file(current_library, libdir / "pg_motion.so")
@@ -191,7 +192,7 @@ def test_a_database_of_the_previous_release_updates_in_place_and_keeps_its_data(
             assert c.execute("SELECT id, motion_features_send(features), features::text FROM up ORDER BY id").fetchall() \
                 == before["values"]
             # The models it trained stay active (the whole body's and the arms'); the other named parts
-            # gain the default models a fresh install has.
+            # have the default models a fresh install has.
             assert c.execute("SELECT model_id, created_at FROM motion.models WHERE is_active AND model_id > 1"
                              " ORDER BY model_id").fetchall() == before["active"]
             assert c.execute("SELECT * FROM motion.model_nodes WHERE model_id >= 1 ORDER BY model_id, node_id").fetchall() \

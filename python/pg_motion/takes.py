@@ -25,8 +25,12 @@ def join_clips(clips, names, transition=TRANSITION):
     """One take from clips (numpy arrays, frames x 17 x 3, `names` the joint names of
     motion_joint_names()): each clip turned about the vertical and moved on the floor so that it
     starts where and facing as the previous one ends, with `transition` frames of eased
-    interpolation between them. Returns the take's joints (float32) and where each clip lies in
-    it, (start, end) frame ranges."""
+    interpolation between them (one number for every seam, or a list of one a seam: repetitions
+    recorded back to back take a short one). Returns the take's joints (float32) and where each
+    clip lies in it, (start, end) frame ranges."""
+    seams = [transition] * max(0, len(clips) - 1) if isinstance(transition, int) else list(transition)
+    if len(seams) != max(0, len(clips) - 1):
+        raise ValueError(f"{len(clips)} clips have {max(0, len(clips) - 1)} seams, not {len(seams)}")
     root, lhip, rhip = names.index("root"), names.index("lhip"), names.index("rhip")
     parts, spans, at = [], [], 0
     for k, clip in enumerate(clips):
@@ -38,10 +42,12 @@ def join_clips(clips, names, transition=TRANSITION):
             pivot = clip[0, root] * np.array([1, 0, 1])
             clip = turned(clip, yaw(left_next) - yaw(left_prev), pivot)
             clip = clip + (last[root] - clip[0, root]) * np.array([1, 0, 1])
+            transition = seams[k - 1]
             ease = (np.arange(1, transition + 1) / (transition + 1))[:, None, None]
             ease = ease * ease * (3 - 2 * ease)
             bridge = (1 - ease) * last[None] + ease * clip[0][None]
-            parts.append(bridge)
+            if transition:
+                parts.append(bridge)
             at += transition
         parts.append(clip)
         spans.append((at, at + len(clip)))
