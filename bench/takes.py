@@ -58,6 +58,8 @@ SEED = 5
 # Frames between two repetitions of a run (0.1 s at 30 fps): back to back, yet no joint jumps.
 RUN_TRANSITION = 3
 RUN_LENGTHS = (3, 10)
+# Runs asked of motion_search_runs a query: the ten a user looks at (a class has 2 to 8 runs).
+RUNS_K = 10
 
 
 def connect():
@@ -81,7 +83,7 @@ def runs_of(rows, rng):
     """The clips cut into runs of repetitions: each group's (performer's or style's) clips of one
     class in recorded order, in runs of RUN_LENGTHS clips (a group with fewer is one run)."""
     by_group = {}
-    for r in sorted(rows, key=lambda r: r["id"]):
+    for r in sorted(rows, key=lambda r: r["file"]):
         by_group.setdefault((r["group"], r["label"]), []).append(r)
     runs = []
     for clips in by_group.values():
@@ -208,11 +210,11 @@ def run_fold(c, name, take_rows, query_rows, names, rng, k, arrangement, model):
         if arrangement == "runs":
             found = c.execute("SELECT take_id, start_frame, end_frame, repetitions FROM motion_search_runs("
                               "'bench_take_segments', (SELECT features FROM motions WHERE id = %s), %s::integer, takes => %s::bigint[])",
-                              (q["id"], k, take_ids)).fetchall()
+                              (q["id"], RUNS_K, take_ids)).fetchall()
             run_ap, _, _ = average_precision([(t, s, e) for t, s, e, _ in found],
                                              {t: [(s, e, lab) for s, e, lab, _ in v] for t, v in runs.items()}, q["label"])
             run_aps.append(run_ap)
-            for t, s, e, n in found[:10]:
+            for t, s, e, n in found:
                 best = max(((iou((s, e), (rs, re)), m) for rs, re, lab, m in runs.get(t, []) if lab == q["label"]),
                            default=(0.0, 0))
                 if best[0] >= IOU:
@@ -235,9 +237,11 @@ def run_fold(c, name, take_rows, query_rows, names, rng, k, arrangement, model):
 
 
 def rows_of(c, where, params=()):
-    return [dict(zip(("id", "label", "group", "joints"), r)) for r in c.execute(
-        "SELECT id, label, coalesce(meta->>'actor', meta->>'style'), joints FROM motions"
-        f" WHERE {where} ORDER BY id", params, binary=True)]
+    """The clips, in the order of their files (the bulk loader's ids follow no fixed order), so a
+    run of the benchmark joins the same takes as the last."""
+    return [dict(zip(("id", "label", "group", "file", "joints"), r)) for r in c.execute(
+        "SELECT id, label, coalesce(meta->>'actor', meta->>'style'), meta->>'file', joints FROM motions"
+        f" WHERE {where} ORDER BY meta->>'folder', meta->>'file'", params, binary=True)]
 
 
 def main():
@@ -315,9 +319,9 @@ def main():
     for f in folds:
         lines.append(f"- {f['fold']}: " + ", ".join(f"{lab} {v:.2f}" for lab, v in f["per_class"].items()))
     if args.arrangement == "runs":
-        lines += ["", "Whole runs (`motion_search_runs`, k as above; a run found when its span overlaps a run of the"
-                  " query's class with IoU at least 0.5; of the top 10 runs found, the share whose repetitions"
-                  " equal the clips of that run, and the mean difference):", "",
+        lines += ["", f"Whole runs (`motion_search_runs`, k = {RUNS_K}; a run found when its span overlaps a run of the"
+                  " query's class with IoU at least 0.5, AP against every such run; of the runs found, the share"
+                  " whose repetitions equal the clips of that run, and the mean difference):", "",
                   "| fold | runs mAP (IoU 0.5) | repetitions exact | repetitions off by (mean) |", "|---|---|---|---|"]
         for f in folds:
             lines.append(f"| {f['fold']} | {f['runs_mAP']:.3f} | {f['runs_repetitions_exact']:.2f} |"

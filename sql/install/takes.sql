@@ -81,9 +81,8 @@ BEGIN
                lag(s.end_frame) OVER w AS previous_end,
                lag(s.end_frame - s.start_frame) OVER w AS previous_length,
                lag(s.score) OVER w AS previous_score
-        -- Three hits a run and gaps up to the shorter hit's length: on HDM05 takes of repetitions
-        -- (queries of actor bk, the development data), 73% of the runs found counted their
-        -- repetitions exactly, against 40% at ten hits a run and half a hit.
+        -- Three hits a run and gaps up to the shorter hit's length: the most runs counted exactly
+        -- on HDM05 takes of repetitions (bench/results/takes_runs_tuning.md).
         FROM @extschema@.motion_search(segments, query, coalesce(hits, least(3 * k, 10000)),
                                        takes, length_ratio) s
         WINDOW w AS (PARTITION BY s.take_id ORDER BY s.start_frame)

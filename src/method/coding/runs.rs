@@ -106,10 +106,10 @@ impl RunIndex {
     }
 }
 
-/// The runs with noise merged into their neighbours: a noise run takes the space of the kept run
-/// before it (the one after it at the start). Where every run is noise, the longest run's space
-/// (the first of equals) fills the clip. Run lengths stay; no run is noise any more.
-pub fn cleaned_runs(all: &[Run]) -> Vec<Run> {
+/// Where cleaning runs starts: the space that fills them all when every run is noise (the longest
+/// run's, the first of equals), and the space the runs before the first kept one take (that
+/// run's, or the fill).
+fn cleaning_start(all: &[Run]) -> (Option<u8>, u8) {
     let fill_all = if all.iter().all(|r| r.is_noise) {
         let mut best: Option<Run> = None;
         for r in all {
@@ -122,7 +122,14 @@ pub fn cleaned_runs(all: &[Run]) -> Vec<Run> {
         None
     };
     let first_kept = all.iter().find(|r| !r.is_noise).map(|r| r.space);
-    let mut current = fill_all.or(first_kept).unwrap_or(0);
+    (fill_all, fill_all.or(first_kept).unwrap_or(0))
+}
+
+/// The runs with noise merged into their neighbours: a noise run takes the space of the kept run
+/// before it (the one after it at the start). Where every run is noise, the longest run's space
+/// (the first of equals) fills the clip. Run lengths stay; no run is noise any more.
+pub fn cleaned_runs(all: &[Run]) -> Vec<Run> {
+    let (fill_all, mut current) = cleaning_start(all);
     all.iter()
         .map(|r| {
             if fill_all.is_none() && !r.is_noise {
@@ -213,20 +220,7 @@ pub fn joint_properties(
     samples: &mut Vec<u8>,
 ) -> (f32, f32) {
     // The cleaned space of each run, as `cleaned_runs` gives it.
-    let fill_all = if all.iter().all(|r| r.is_noise) {
-        let mut best: Option<Run> = None;
-        for r in all {
-            if best.is_none_or(|b| r.frames > b.frames) {
-                best = Some(*r);
-            }
-        }
-        best.map(|r| r.space)
-    } else {
-        None
-    };
-    let mut current = fill_all
-        .or(all.iter().find(|r| !r.is_noise).map(|r| r.space))
-        .unwrap_or(0);
+    let (fill_all, mut current) = cleaning_start(all);
     let (mut transitions, mut noisy) = (0u32, 0u32);
     let mut pick = 0;
     let mut run_end = 0usize;
