@@ -70,9 +70,9 @@ impl RunIndex {
     }
 
     /// `span(start, end, min_frames)` appended to `out`. `first` is where the last span's first
-    /// run was (`usize::MAX` for none), and becomes this span's: a take's windows of one length come in
-    /// order of their start, a few runs apart, so the run is found by a few steps from there
-    /// rather than by a search over the whole take.
+    /// run was (`usize::MAX` for none), and becomes this span's: a take's windows of one length
+    /// come in order of their start, a few runs apart, so the run is found by a few steps from
+    /// there rather than by a search over the whole take.
     pub fn span_into(
         &self,
         start: usize,
@@ -157,13 +157,18 @@ pub fn cleaned_codes(codes: &[u8], min_frames: u32) -> Vec<u8> {
 /// The space transformation speed (the paper's V_space): transitions between spaces per second of
 /// the cleaned sequence (`cleaned_runs`, `frames` frames in all).
 pub fn transformation_speed(cleaned: &[Run], frames: usize, fps: f64) -> f64 {
-    if frames < 2 {
-        return 0.0;
-    }
     let transitions = cleaned
         .windows(2)
         .filter(|w| w[0].space != w[1].space)
         .count();
+    per_second(transitions as u32, frames, fps)
+}
+
+/// Transitions per second over `frames` frames at `fps` (none for fewer than two frames).
+fn per_second(transitions: u32, frames: usize, fps: f64) -> f64 {
+    if frames < 2 {
+        return 0.0;
+    }
     transitions as f64 / (frames as f64 / fps)
 }
 
@@ -174,10 +179,17 @@ pub fn noise_fraction(codes: &[u8], min_frames: u32) -> f64 {
 
 /// `noise_fraction` of the sequence whose runs are `all` (`frames` frames in all).
 pub fn noise_fraction_of_runs(all: &[Run], frames: usize) -> f64 {
+    share(
+        all.iter().filter(|r| r.is_noise).map(|r| r.frames).sum(),
+        frames,
+    )
+}
+
+/// `noisy` frames as a share of `frames` (none of none).
+fn share(noisy: u32, frames: usize) -> f64 {
     if frames == 0 {
         return 0.0;
     }
-    let noisy: u32 = all.iter().filter(|r| r.is_noise).map(|r| r.frames).sum();
     noisy as f64 / frames as f64
 }
 
@@ -243,17 +255,10 @@ pub fn joint_properties(
             pick += 1;
         }
     }
-    let speed = if frames < 2 {
-        0.0
-    } else {
-        transitions as f64 / (frames as f64 / fps as f64)
-    };
-    let noise = if frames == 0 {
-        0.0
-    } else {
-        noisy as f64 / frames as f64
-    };
-    (speed as f32, noise as f32)
+    (
+        per_second(transitions, frames, fps as f64) as f32,
+        share(noisy, frames) as f32,
+    )
 }
 
 #[cfg(test)]
