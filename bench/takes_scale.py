@@ -110,12 +110,13 @@ def build(c, args, rng):
 
 def run_queries(c, args):
     """Times motion_search for clips of the held-out group and counts its exact evaluations."""
-    held = c.execute(f"SELECT id, meta->>'folder' FROM motions WHERE {HELD_OUT} ORDER BY id").fetchall()
+    held = c.execute(f"SELECT id, meta->>'folder' FROM motions WHERE {HELD_OUT}"
+                     " ORDER BY meta->>'folder', meta->>'file'").fetchall()
     by_source = {}
     for i, source in held:
         by_source.setdefault(source, []).append(i)
     queries = [q for v in by_source.values() for q in random.Random(3).sample(v, min(len(v), args.queries // 2))]
-    latencies, evaluations, hits = [], [], []
+    latencies, evaluations, hits, tenth = [], [], [], []
     c.execute("SELECT motion_search('bench_scale_segments', (SELECT features FROM motions WHERE id = %s))", (queries[0],))
     for q in queries:
         before = c.execute("SELECT evaluations FROM motion_similarity_counters()").fetchone()[0]
@@ -125,7 +126,8 @@ def run_queries(c, args):
         latencies.append(time.perf_counter() - started)
         evaluations.append(c.execute("SELECT evaluations FROM motion_similarity_counters()").fetchone()[0] - before)
         hits.append(len(found))
-    return queries, latencies, evaluations, hits
+        tenth.append(found[-1][3] if found else None)
+    return queries, latencies, evaluations, hits, tenth
 
 
 def main():
@@ -150,7 +152,8 @@ def main():
         else:
             (takes, frames, segments, rate_one, rate_two, insert_seconds, index_seconds, table_bytes,
              index_bytes) = build(c, args, rng)
-        queries, latencies, evaluations, hits = run_queries(c, args)
+        queries, latencies, evaluations, hits, tenth = run_queries(c, args)
+        labels = dict(c.execute("SELECT id, label FROM motions WHERE id = ANY(%s)", (queries,)).fetchall())
     result = {
         "takes": takes, "frames": frames, "hours": frames / FPS / 3600, "segments": segments,
         "segmenting_frames_per_second_one_backend": rate_one, "segmenting_frames_per_second_two_backends": rate_two,
@@ -158,7 +161,10 @@ def main():
         "index_build_seconds": index_seconds, "table_bytes": table_bytes, "index_bytes": index_bytes,
         "queries": len(queries), "p50_ms": 1000 * statistics.median(latencies), "p95_ms": 1000 * percentile(latencies, 95),
         "evaluations_mean": statistics.mean(evaluations), "hits_mean": statistics.mean(hits),
+        "per_query": [{"query": q, "label": labels[q], "ms": 1000 * t, "evaluations": e, "tenth_score": s}
+                      for q, t, e, s in zip(queries, latencies, evaluations, tenth)],
     }
+    slowest = sorted(result["per_query"], key=lambda r: -r["ms"])[:5]
     (out / "takes_scale.json").write_text(json.dumps(result, indent=1) + "\n")
     md = f"""# Ten hours of takes (`bench/takes_scale.py --hours {args.hours:g} --queries {args.queries}`)
 
@@ -174,7 +180,13 @@ def main():
 | motion_search k = 10, p50 / p95 | {result['p50_ms']:.0f} ms / {result['p95_ms']:.0f} ms ({len(queries)} queries) |
 | exact `<~>` evaluations per query (mean) | {result['evaluations_mean']:,.0f} of {segments:,} segments |
 | hits per query (mean) | {result['hits_mean']:.1f} |
-"""
+
+The slowest queries (each query's time, exact evaluations and tenth hit's score are in the JSON):
+
+| query | class | ms | exact evaluations | tenth hit's score |
+|---|---|---|---|---|
+""" + "".join(f"| {r['query']} | {r['label']} | {r['ms']:.0f} | {r['evaluations']:,} | {r['tenth_score']:.3f} |\n"
+              for r in slowest)
     (out / "takes_scale.md").write_text(md)
     print(md)
 
