@@ -1,7 +1,26 @@
 -- pg_motion 0.10.0 -> 0.11.0: motion_search_runs, the runs of repetitions among a query's hits in
--- long takes. Stored values, models and indexes stay as they are: windows are cut faster, to the
--- same bytes.
+-- long takes; the operator ~@ (how long a motion lasts), which the GiST operator family gains, so
+-- that motion_search compares no window of another length exactly. Stored values, models and
+-- indexes stay as they are (an index answers ~@ at once); windows are cut faster, to the same
+-- bytes.
 \echo Use "ALTER EXTENSION pg_motion UPDATE TO '0.11.0'" to load this file. \quit
+
+-- How long a motion lasts, as an index on features can answer it: every entry passes (its key
+-- holds no duration) and each row is checked before its <~> is computed, so a search that asks
+-- only for windows of some lengths compares no window of another exactly.
+CREATE FUNCTION motion_lasts_between(features motion_features, seconds double precision[]) RETURNS boolean
+    IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_lasts_between_wrapper';
+COMMENT ON FUNCTION motion_lasts_between(motion_features, double precision[]) IS
+    'True when the motion lasts (frames over frame rate) from seconds[1] to seconds[2] seconds, both included (the function behind ~@); another shape of seconds is an error (22023).';
+CREATE OPERATOR ~@ (
+    LEFTARG = motion_features, RIGHTARG = double precision[], FUNCTION = motion_lasts_between
+);
+COMMENT ON OPERATOR ~@ (motion_features, double precision[]) IS
+    'Lasts between: features ~@ ARRAY[1.0, 2.5] is true when the motion lasts from 1 to 2.5 seconds; an index on features answers it, checking each row before ordering by <~>.';
+
+ALTER OPERATOR FAMILY motion_features_ops USING gist
+    ADD OPERATOR 3 ~@ (motion_features, double precision[]);
+COMMENT ON FUNCTION motion_gist_consistent(internal, motion_features, smallint, oid, internal) IS 'GiST support: for <~|, whether an entry''s lower bound is below the radius; for ~@, always (keys hold no duration); rows are rechecked.';
 
 CREATE FUNCTION motion_search_runs(
     segments regclass,

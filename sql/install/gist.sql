@@ -37,13 +37,27 @@ COMMENT ON FUNCTION motion_gist_union(internal, internal) IS 'GiST support: the 
 COMMENT ON FUNCTION motion_gist_penalty(internal, internal, internal) IS 'GiST support: how much a key would grow to take in a new one.';
 COMMENT ON FUNCTION motion_gist_picksplit(internal, internal) IS 'GiST support: quadratic split of a full page.';
 COMMENT ON FUNCTION motion_gist_same(motion_index_key, motion_index_key, internal) IS 'GiST support: key equality.';
-COMMENT ON FUNCTION motion_gist_consistent(internal, motion_features, smallint, oid, internal) IS 'GiST support: for <~|, whether an entry''s lower bound is below the radius; rows are rechecked.';
+COMMENT ON FUNCTION motion_gist_consistent(internal, motion_features, smallint, oid, internal) IS 'GiST support: for <~|, whether an entry''s lower bound is below the radius; for ~@, always (keys hold no duration); rows are rechecked.';
 COMMENT ON FUNCTION motion_gist_distance(internal, motion_features, smallint, oid, internal) IS 'GiST support: a lower bound of <~> for everything below an entry, under any model; leaf rows are rechecked.';
+
+-- How long a motion lasts, as an index on features can answer it: every entry passes (its key
+-- holds no duration) and each row is checked before its <~> is computed, so a search that asks
+-- only for windows of some lengths compares no window of another exactly.
+CREATE FUNCTION motion_lasts_between(features motion_features, seconds double precision[]) RETURNS boolean
+    IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_lasts_between_wrapper';
+COMMENT ON FUNCTION motion_lasts_between(motion_features, double precision[]) IS
+    'True when the motion lasts (frames over frame rate) from seconds[1] to seconds[2] seconds, both included (the function behind ~@); another shape of seconds is an error (22023).';
+CREATE OPERATOR ~@ (
+    LEFTARG = motion_features, RIGHTARG = double precision[], FUNCTION = motion_lasts_between
+);
+COMMENT ON OPERATOR ~@ (motion_features, double precision[]) IS
+    'Lasts between: features ~@ ARRAY[1.0, 2.5] is true when the motion lasts from 1 to 2.5 seconds; an index on features answers it, checking each row before ordering by <~>.';
 
 CREATE OPERATOR CLASS motion_features_ops
     DEFAULT FOR TYPE motion_features USING gist AS
     OPERATOR 1 <~> (motion_features, motion_features) FOR ORDER BY float_ops,
     OPERATOR 2 <~| (motion_features, motion_radius),
+    OPERATOR 3 ~@ (motion_features, double precision[]),
     FUNCTION 1 motion_gist_consistent(internal, motion_features, smallint, oid, internal),
     FUNCTION 2 motion_gist_union(internal, internal),
     FUNCTION 3 motion_gist_compress(internal),

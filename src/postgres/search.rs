@@ -99,6 +99,7 @@ fn motion_search(
                 s.features OPERATOR({extension}.<~>) $1 \
          FROM {table} s \
          WHERE ($2::pg_catalog.int8[] IS NULL OR s.take_id OPERATOR(pg_catalog.=) ANY ($2::pg_catalog.int8[])) \
+           AND s.features OPERATOR({extension}.~@) ARRAY[$3, $4]::pg_catalog.float8[] \
            AND (s.end_frame OPERATOR(pg_catalog.-) s.start_frame)::pg_catalog.float8 \
                OPERATOR(pg_catalog./) {extension}.motion_fps(s.features)::pg_catalog.float8 \
                OPERATOR(pg_catalog.>=) $3 \
@@ -107,11 +108,15 @@ fn motion_search(
                OPERATOR(pg_catalog.<=) $4 \
          ORDER BY s.features OPERATOR({extension}.<~>) $1"
     );
+    // The durations are asked twice: `~@` lets the index check each row's duration before its
+    // score is computed (a window of another length costs no comparison), and the frame columns
+    // keep what the function promises for a table filled by hand.
     // The candidates come in order of score, which only the index gives without scoring every
     // window; the planner cannot know that most windows near the query pass the length filter
-    // (it guesses 0.5%) and would scan and sort instead: 200,000 evaluations instead of 8,000 on
-    // ten hours of takes (bench/results/takes_scale.md).
-    let settings = [("enable_seqscan", "off")];
+    // (it guesses 0.5%) and would scan and sort instead (200,000 evaluations instead of 8,000 on
+    // ten hours of takes, bench/results/takes_scale.md), or answer `~@` by a bitmap scan (every
+    // row) and sort.
+    let settings = [("enable_seqscan", "off"), ("enable_bitmapscan", "off")];
     let (hits, read) = super::spi::read_with(&settings, |client| {
         // SAFETY: the bytes are a motion_features value (a varlena, as bytea is).
         let query = unsafe { pgrx::datum::DatumWithOid::new(query, features_type) };
@@ -152,6 +157,24 @@ fn motion_search(
         say_why_nothing(&table, takes.as_deref(), seconds, length_ratio);
     }
     TableIterator::new(hits)
+}
+
+/// `features ~@ seconds`: whether the motion lasts from `seconds[1]` to `seconds[2]` seconds
+/// (frames over frame rate, as `motion_search` measures a window), both included.
+#[pg_extern(sql = false, immutable, parallel_safe)]
+fn motion_lasts_between(features: &[u8], seconds: Array<'_, f64>) -> bool {
+    let v = view(features);
+    let mut bounds = seconds.iter();
+    let (Some(Some(shortest)), Some(Some(longest)), None) =
+        (bounds.next(), bounds.next(), bounds.next())
+    else {
+        invalid(format!(
+            "~@ takes two durations in seconds, shortest first, without NULLs: an array of 2, not of {}",
+            seconds.len()
+        ));
+    };
+    let lasts = v.frames as f64 / v.fps as f64;
+    shortest <= lasts && lasts <= longest
 }
 
 /// The NOTICE of a search that found no candidate: no segments at all, none of the takes asked
