@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
-# Long takes as they are recorded, on the development data (bench/takes.py, 4 minutes): clips
+# Long takes as they are recorded, on the development data (bench/takes.py, 2 to 3 minutes): clips
 # joined with no two neighbours of one class, in a plain random order, and as runs of three to ten
 # repetitions back to back; each with the model retrained on the takes' clips and with the
-# installed default model. Then cutting against 0.6.0 (bench/cutting.py, 2 minutes). Writes
+# installed default model. Then cutting against 0.6.0 (bench/cutting.py, 1 minute). Writes
 # bench/results/takes*.md and cutting.md (and their JSON).
 set -euo pipefail
 source "$(dirname "$0")/../tools/env.sh"
