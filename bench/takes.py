@@ -174,6 +174,40 @@ def boundary_errors(hits, truth, label):
     return out
 
 
+def true_runs(c, take_ids):
+    """Each take's runs of repetitions: (start, end, label, clips) of each."""
+    runs = {}
+    for take, s, e, lab, n in c.execute("SELECT take_id, min(start_frame), max(end_frame), min(label), count(*)"
+                                        " FROM bench_take_clips WHERE take_id = ANY(%s) GROUP BY take_id, run",
+                                        (take_ids,)):
+        runs.setdefault(take, []).append((s, e, lab, n))
+    return runs
+
+
+def runs_found(c, query_id, take_ids, hits=None, gap_ratio=None):
+    """motion_search_runs' RUNS_K runs for a query: (take, start, end, repetitions); NULL hits or
+    gap_ratio take its defaults."""
+    gap = "" if gap_ratio is None else ", gap_ratio => %s::float8"
+    return c.execute("SELECT take_id, start_frame, end_frame, repetitions FROM motion_search_runs("
+                     "'bench_take_segments', (SELECT features FROM motions WHERE id = %s), %s::integer, %s::integer,"
+                     f" %s::bigint[]{gap})",
+                     (query_id, RUNS_K, hits, take_ids) + (() if gap_ratio is None else (gap_ratio,))).fetchall()
+
+
+def judge_runs(found, runs, label):
+    """AP of the runs found against the true runs of `label` (IoU at least IOU), and for each run
+    found that matches one, how far its repetitions are from that run's clips."""
+    ap, _, _ = average_precision([(t, s, e) for t, s, e, _ in found],
+                                 {t: [(s, e, lab) for s, e, lab, _ in v] for t, v in runs.items()}, label)
+    off = []
+    for t, s, e, n in found:
+        best = max(((iou((s, e), (rs, re)), m) for rs, re, lab, m in runs.get(t, []) if lab == label),
+                   default=(0.0, 0))
+        if best[0] >= IOU:
+            off.append(abs(n - best[1]))
+    return ap, off
+
+
 def run_fold(c, name, take_rows, query_rows, names, rng, k, arrangement, model):
     if model == "retrained":
         c.execute("DROP TABLE IF EXISTS bench_takes_train")
@@ -187,12 +221,7 @@ def run_fold(c, name, take_rows, query_rows, names, rng, k, arrangement, model):
                                      " WHERE take_id = ANY(%s)", (take_ids,)):
         truth.setdefault(take, []).append((s, e, lab))
     aps, r10, rk, latencies, per_class, errors, relative = [], [], [], [], {}, [], []
-    # The runs of repetitions: each run's span, label and how many clips it holds.
-    runs = {}
-    for take, s, e, lab, run in c.execute("SELECT take_id, min(start_frame), max(end_frame), min(label), count(*)"
-                                          " FROM bench_take_clips WHERE take_id = ANY(%s) GROUP BY take_id, run",
-                                          (take_ids,)):
-        runs.setdefault(take, []).append((s, e, lab, run))
+    runs = true_runs(c, take_ids)
     run_aps, count_errors = [], []
     for q in query_rows:
         started = time.perf_counter()
@@ -208,17 +237,9 @@ def run_fold(c, name, take_rows, query_rows, names, rng, k, arrangement, model):
         rk.append(sum(flags) / relevant if relevant else 0.0)
         per_class.setdefault(q["label"], []).append(ap)
         if arrangement == "runs":
-            found = c.execute("SELECT take_id, start_frame, end_frame, repetitions FROM motion_search_runs("
-                              "'bench_take_segments', (SELECT features FROM motions WHERE id = %s), %s::integer, takes => %s::bigint[])",
-                              (q["id"], RUNS_K, take_ids)).fetchall()
-            run_ap, _, _ = average_precision([(t, s, e) for t, s, e, _ in found],
-                                             {t: [(s, e, lab) for s, e, lab, _ in v] for t, v in runs.items()}, q["label"])
+            run_ap, off = judge_runs(runs_found(c, q["id"], take_ids), runs, q["label"])
             run_aps.append(run_ap)
-            for t, s, e, n in found:
-                best = max(((iou((s, e), (rs, re)), m) for rs, re, lab, m in runs.get(t, []) if lab == q["label"]),
-                           default=(0.0, 0))
-                if best[0] >= IOU:
-                    count_errors.append(abs(n - best[1]))
+            count_errors += off
     segments = c.execute("SELECT count(*) FROM bench_take_segments WHERE take_id = ANY(%s)", (take_ids,)).fetchone()[0]
     return {
         "fold": name, "takes": len(take_ids), "take_frames": frames, "take_minutes": frames / FPS / 60,

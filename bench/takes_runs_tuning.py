@@ -14,7 +14,7 @@ writes bench/results/takes_runs_tuning.md.
 import pathlib
 import statistics
 
-from takes import IOU, RUNS_K, average_precision, connect, iou
+from takes import RUNS_K, connect, judge_runs, runs_found, true_runs
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 CHOICES = [(hits, gap) for hits in (2, 3, 5, 10) for gap in (0.5, 1.0, 2.0)]
@@ -35,29 +35,15 @@ def main():
             maps, exact = [], []
             for fold, ids in folds:
                 actor = fold.split()[-1]
-                runs = {}
-                for take, s, e, lab, n in c.execute(
-                        "SELECT take_id, min(start_frame), max(end_frame), min(label), count(*) FROM bench_take_clips"
-                        " WHERE take_id = ANY(%s) GROUP BY take_id, run", (ids,)):
-                    runs.setdefault(take, []).append((s, e, lab, n))
-                aps, right, found_total = [], 0, 0
+                runs = true_runs(c, ids)
+                aps, fold_off = [], []
                 for qid, label in c.execute("SELECT id, label FROM motions WHERE meta->>'actor' = %s ORDER BY id",
                                             (actor,)).fetchall():
-                    found = c.execute("SELECT take_id, start_frame, end_frame, repetitions FROM motion_search_runs("
-                                      "'bench_take_segments', (SELECT features FROM motions WHERE id = %s), %s::integer,"
-                                      " %s::integer, %s::bigint[], gap_ratio => %s)",
-                                      (qid, RUNS_K, hits * RUNS_K, ids, gap)).fetchall()
-                    ap, _, _ = average_precision([(t, s, e) for t, s, e, _ in found],
-                                                 {t: [(s, e, lab) for s, e, lab, _ in v] for t, v in runs.items()}, label)
+                    ap, o = judge_runs(runs_found(c, qid, ids, hits * RUNS_K, gap), runs, label)
                     aps.append(ap)
-                    for t, s, e, n in found:
-                        best = max(((iou((s, e), (rs, re)), m) for rs, re, lab, m in runs.get(t, []) if lab == label),
-                                   default=(0.0, 0))
-                        if best[0] >= IOU:
-                            found_total += 1
-                            right += n == best[1]
+                    fold_off += o
                 maps.append(statistics.mean(aps))
-                exact.append(right / found_total if found_total else 0.0)
+                exact.append(sum(e == 0 for e in fold_off) / len(fold_off) if fold_off else 0.0)
             lines.append(f"| {hits} | {gap:g} | {statistics.mean(maps):.3f} | {statistics.mean(exact):.2f} |")
             print(lines[-1], flush=True)
     finally:

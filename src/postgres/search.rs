@@ -161,7 +161,7 @@ fn motion_search(
 
 /// `features ~@ seconds`: whether the motion lasts from `seconds[1]` to `seconds[2]` seconds
 /// (frames over frame rate, as `motion_search` measures a window), both included.
-#[pg_extern(sql = false, immutable, parallel_safe)]
+#[pg_extern(sql = false)]
 fn motion_lasts_between(features: &[u8], seconds: Array<'_, f64>) -> bool {
     let v = view(features);
     let mut bounds = seconds.iter();

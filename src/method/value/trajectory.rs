@@ -93,41 +93,23 @@ fn normalised_row(
         frame[ROOT * 3 + 1] as f64,
         frame[ROOT * 3 + 2] as f64,
     ];
-    let mut row = [0.0f32; SAMPLE_WIDTH];
-    let put = |out: &mut [f32], v: [f64; 3]| {
-        out[0] = ((v[0] * l0 + v[2] * l2) * per_scale) as f32;
-        out[1] = (v[1] * per_scale) as f32;
-        out[2] = ((v[0] * f0 + v[2] * f2) * per_scale) as f32;
-    };
-    // Coordinate by coordinate over the joints (the root is joint 0, the coded joints follow), so
-    // that the arithmetic runs two joints at once.
+    // The rows' vectors coordinate by coordinate (the root is joint 0, the coded joints follow,
+    // then the root against the clip's origin), so that the arithmetic runs two rows at once.
     const { assert!(ROOT == 0) };
-    let (mut x, mut y, mut z) = (
-        [0.0f64; CODED_JOINT_COUNT],
-        [0.0f64; CODED_JOINT_COUNT],
-        [0.0f64; CODED_JOINT_COUNT],
-    );
+    const ROWS: usize = SAMPLE_WIDTH / 3;
+    let (mut x, mut y, mut z) = ([0.0f64; ROWS], [0.0f64; ROWS], [0.0f64; ROWS]);
     for (k, p) in frame[3..].chunks_exact(3).enumerate() {
         x[k] = p[0] as f64 - root[0];
         y[k] = p[1] as f64 - root[1];
         z[k] = p[2] as f64 - root[2];
     }
-    let (mut left, mut up, mut front) = (
-        [0.0f32; CODED_JOINT_COUNT],
-        [0.0f32; CODED_JOINT_COUNT],
-        [0.0f32; CODED_JOINT_COUNT],
-    );
-    for k in 0..CODED_JOINT_COUNT {
-        left[k] = ((x[k] * l0 + z[k] * l2) * per_scale) as f32;
-        up[k] = (y[k] * per_scale) as f32;
-        front[k] = ((x[k] * f0 + z[k] * f2) * per_scale) as f32;
+    [x[ROOT_ROW], y[ROOT_ROW], z[ROOT_ROW]] = sub(root, clip.origin);
+    let mut row = [0.0f32; SAMPLE_WIDTH];
+    for (k, out) in row.chunks_exact_mut(3).enumerate() {
+        out[0] = ((x[k] * l0 + z[k] * l2) * per_scale) as f32;
+        out[1] = (y[k] * per_scale) as f32;
+        out[2] = ((x[k] * f0 + z[k] * f2) * per_scale) as f32;
     }
-    for (k, out) in row[..ROOT_ROW * 3].chunks_exact_mut(3).enumerate() {
-        out[0] = left[k];
-        out[1] = up[k];
-        out[2] = front[k];
-    }
-    put(&mut row[ROOT_ROW * 3..], sub(root, clip.origin));
     row
 }
 
