@@ -155,13 +155,70 @@ impl<'a> Recording<'a> {
     }
 
     /// `span_encoded`, gathering the span's runs in `runs` (kept from one span to the next, so
-    /// that cutting a take allocates no runs per window).
+    /// that cutting a take allocates no runs per window). Cutting a take spends most of its time
+    /// here, on rows of numbers that wider vector units handle more of at once, so on a
+    /// processor with AVX-512 or AVX2 the same code runs compiled for it (`VectorUnit`). The
+    /// bytes are the same on every processor: a wider unit changes how many numbers one
+    /// instruction adds or multiplies, never what an addition or a multiplication gives (Rust
+    /// never fuses a multiplication and an addition it was not asked to fuse).
     pub fn span_encoded_with(&self, start: usize, end: usize, runs: &mut SpanRuns) -> Vec<u8> {
+        self.span_encoded_on(VectorUnit::detected(), start, end, runs)
+    }
+
+    /// `span_encoded_with` compiled for `unit`, or for the baseline where this processor lacks
+    /// `unit`.
+    pub(crate) fn span_encoded_on(
+        &self,
+        unit: VectorUnit,
+        start: usize,
+        end: usize,
+        runs: &mut SpanRuns,
+    ) -> Vec<u8> {
+        match unit {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the processor has the unit, checked first.
+            VectorUnit::Avx512 if unit.available() => unsafe {
+                self.span_encoded_avx512(start, end, runs)
+            },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as above.
+            VectorUnit::Avx2 if unit.available() => unsafe {
+                self.span_encoded_avx2(start, end, runs)
+            },
+            _ => self.span_encoded_baseline(start, end, runs),
+        }
+    }
+
+    /// `span_encoded_baseline` compiled for AVX-512.
+    ///
+    /// # Safety
+    /// The processor must have `VectorUnit::Avx512` (`VectorUnit::available`).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512dq")]
+    unsafe fn span_encoded_avx512(&self, start: usize, end: usize, runs: &mut SpanRuns) -> Vec<u8> {
+        self.span_encoded_baseline(start, end, runs)
+    }
+
+    /// `span_encoded_baseline` compiled for AVX2.
+    ///
+    /// # Safety
+    /// The processor must have `VectorUnit::Avx2` (`VectorUnit::available`).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn span_encoded_avx2(&self, start: usize, end: usize, runs: &mut SpanRuns) -> Vec<u8> {
+        self.span_encoded_baseline(start, end, runs)
+    }
+
+    /// `span_encoded_with` for the build's target processor. Inlined, with the trajectory it
+    /// computes, into each of the functions above, where it is compiled for their vector unit.
+    #[inline(always)]
+    fn span_encoded_baseline(&self, start: usize, end: usize, runs: &mut SpanRuns) -> Vec<u8> {
         let value = self.span_parts(start, end, runs);
         value.encode_with(|slot, out| write_runs(runs.joint(slot), out))
     }
 
     /// The span's value without its codes; each joint's runs (noise flagged) go to `runs`.
+    #[inline(always)]
     fn span_parts(&self, start: usize, end: usize, runs: &mut SpanRuns) -> MotionFeatures {
         debug_assert!(start + MIN_FRAMES <= end && end <= self.frames());
         let len = end - start;
@@ -208,6 +265,55 @@ impl<'a> Recording<'a> {
     }
 }
 
+/// The vector units a window's features are computed with, widest first.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum VectorUnit {
+    /// AVX-512 (its foundation, byte and word, vector length and doubleword and quadword
+    /// instructions): x86-64 processors since about 2017 (Intel) and 2022 (AMD).
+    #[cfg(target_arch = "x86_64")]
+    Avx512,
+    /// AVX2: x86-64 processors since about 2013.
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+    /// What the build's target guarantees (SSE2 on x86-64).
+    Baseline,
+}
+
+impl VectorUnit {
+    /// Every unit, widest first.
+    pub(crate) const ALL: &[VectorUnit] = &[
+        #[cfg(target_arch = "x86_64")]
+        VectorUnit::Avx512,
+        #[cfg(target_arch = "x86_64")]
+        VectorUnit::Avx2,
+        VectorUnit::Baseline,
+    ];
+
+    /// Whether this processor (and its operating system) has the unit.
+    pub(crate) fn available(self) -> bool {
+        match self {
+            #[cfg(target_arch = "x86_64")]
+            VectorUnit::Avx512 => {
+                std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("avx512bw")
+                    && std::arch::is_x86_feature_detected!("avx512vl")
+                    && std::arch::is_x86_feature_detected!("avx512dq")
+            }
+            #[cfg(target_arch = "x86_64")]
+            VectorUnit::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            VectorUnit::Baseline => true,
+        }
+    }
+
+    /// The widest unit this processor has (the detection is cached by the standard library).
+    pub(crate) fn detected() -> VectorUnit {
+        *Self::ALL
+            .iter()
+            .find(|u| u.available())
+            .unwrap_or(&VectorUnit::Baseline)
+    }
+}
+
 /// Every joint's runs over a span, one after another.
 pub struct SpanRuns {
     runs: Vec<Run>,
@@ -231,5 +337,44 @@ impl SpanRuns {
     fn joint(&self, slot: usize) -> &[Run] {
         let from = if slot == 0 { 0 } else { self.ends[slot - 1] };
         &self.runs[from..self.ends[slot]]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::method::segments::{windows, WindowParams};
+    use crate::method::test_poses::{turned, walk_clip};
+
+    /// Every window of a take has the same bytes whichever vector unit computed them: a
+    /// processor's unit must never change what the segments table stores or what a search finds.
+    #[test]
+    fn every_vector_unit_gives_a_window_the_same_bytes() {
+        // Walks of different gaits, one turned, so that windows have facings of every kind.
+        let mut take = walk_clip(400, 30.0, 1);
+        take.extend(turned(&walk_clip(300, 30.0, 2), 2.1));
+        take.extend(walk_clip(350, 30.0, 3));
+        let recording = Recording::new(take, 30.0, FeatureParams::default(), Recorded::Take)
+            .expect("a walk codes");
+        let spans = windows(recording.frames(), 30.0, &WindowParams::default());
+        let baseline: Vec<Vec<u8>> = {
+            let mut runs = SpanRuns::default();
+            spans
+                .iter()
+                .map(|w| recording.span_encoded_baseline(w.start, w.end, &mut runs))
+                .collect()
+        };
+        assert!(baseline.len() > 300, "{} windows", baseline.len());
+        assert_eq!(
+            baseline[0],
+            recording.span(spans[0].start, spans[0].end).encode()
+        );
+        for &unit in VectorUnit::ALL.iter().filter(|u| u.available()) {
+            let mut runs = SpanRuns::default();
+            for (w, expected) in spans.iter().zip(&baseline) {
+                let bytes = recording.span_encoded_on(unit, w.start, w.end, &mut runs);
+                assert!(bytes == *expected, "{unit:?} differs on frames {w:?}");
+            }
+        }
     }
 }

@@ -77,7 +77,7 @@ impl FrameSums {
 /// axes are horizontal (their Y is 0), so their products with Y are left out: adding a zero
 /// changes no sum, so every number is what the three-term dot product gives, and this row is what
 /// most of a long take's segmenting time is spent on.
-#[inline]
+#[inline(always)]
 fn normalised_row(
     positions: &Positions,
     t: usize,
@@ -158,6 +158,7 @@ pub fn resample_rows(rows: &[f32], width: usize, samples: usize) -> Vec<f32> {
 /// `samples x 51` bytes (as i8), frame-major. The same as quantising
 /// `resample_rows(normalised_positions(..))`, but only the rows the samples fall between are
 /// normalised, so a span of a long take costs the same as a short clip.
+#[inline(always)]
 pub fn compact_trajectory(
     positions: &Positions,
     clip: &BodyFrame,
@@ -203,7 +204,7 @@ pub fn compact_trajectory(
 /// branches, so that a row of them compiles to vector instructions (quantising was most of a long
 /// take's segmenting time). `q - trunc(q)` is exact for `0 <= q < 128`, so comparing it with one
 /// half rounds exactly. NaN, which no trajectory holds (positions are checked finite), gives 127.
-#[inline]
+#[inline(always)]
 pub(crate) fn quantise(v: f32) -> i8 {
     let q = (v / QUANTUM).abs();
     let q = if q <= 127.0 { q } else { 127.0 };
