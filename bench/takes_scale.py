@@ -3,7 +3,7 @@
 through the index on one backend.
 
     eval "$(bash tools/cluster.sh env)"
-    .venv/bin/python bench/takes_scale.py [--hours 10] [--queries 40]
+    .venv/bin/python bench/takes_scale.py [--hours 10] [--queries 40] [--repeat 3] [--reuse]
 
 The takes are the real clips of the `motions` table but a held-out group (Bandai-2 style `normal`,
 HDM05 actor `dg`), joined as bench/takes.py joins them (20 clips a take), and then documented
@@ -109,31 +109,39 @@ def build(c, args, rng):
 
 
 def run_queries(c, args):
-    """Times motion_search for clips of the held-out group and counts its exact evaluations."""
+    """Times motion_search for clips of the held-out group (each query's median over
+    `--repeat` rounds of every query) and counts its exact evaluations and index entries bounded."""
     held = c.execute(f"SELECT id, meta->>'folder' FROM motions WHERE {HELD_OUT}"
                      " ORDER BY meta->>'folder', meta->>'file'").fetchall()
     by_source = {}
     for i, source in held:
         by_source.setdefault(source, []).append(i)
     queries = [q for v in by_source.values() for q in random.Random(3).sample(v, min(len(v), args.queries // 2))]
-    latencies, evaluations, hits, tenth = [], [], [], []
+    times = {q: [] for q in queries}
+    evaluations, entries, hits, tenth = {}, {}, {}, {}
+    counters = "SELECT evaluations, index_entries FROM motion_similarity_counters()"
     c.execute("SELECT motion_search('bench_scale_segments', (SELECT features FROM motions WHERE id = %s))", (queries[0],))
-    for q in queries:
-        before = c.execute("SELECT evaluations FROM motion_similarity_counters()").fetchone()[0]
-        started = time.perf_counter()
-        found = c.execute("SELECT * FROM motion_search('bench_scale_segments', (SELECT features FROM motions WHERE id = %s))",
-                          (q,)).fetchall()
-        latencies.append(time.perf_counter() - started)
-        evaluations.append(c.execute("SELECT evaluations FROM motion_similarity_counters()").fetchone()[0] - before)
-        hits.append(len(found))
-        tenth.append(found[-1][3] if found else None)
-    return queries, latencies, evaluations, hits, tenth
+    for _ in range(args.repeat):
+        for q in queries:
+            before = c.execute(counters).fetchone()
+            started = time.perf_counter()
+            found = c.execute("SELECT * FROM motion_search('bench_scale_segments', (SELECT features FROM motions WHERE id = %s))",
+                              (q,)).fetchall()
+            times[q].append(time.perf_counter() - started)
+            after = c.execute(counters).fetchone()
+            evaluations[q], entries[q] = after[0] - before[0], after[1] - before[1]
+            hits[q] = len(found)
+            tenth[q] = found[-1][3] if found else None
+    latencies = [statistics.median(times[q]) for q in queries]
+    return (queries, latencies, [evaluations[q] for q in queries], [entries[q] for q in queries],
+            [hits[q] for q in queries], [tenth[q] for q in queries])
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--hours", type=float, default=10.0)
     ap.add_argument("--queries", type=int, default=40)
+    ap.add_argument("--repeat", type=int, default=3, help="rounds of every query; each query's median counts")
     ap.add_argument("--reuse", action="store_true",
                     help="keep the tables and build figures of the last run; time segmenting and the queries again")
     args = ap.parse_args()
@@ -152,7 +160,7 @@ def main():
         else:
             (takes, frames, segments, rate_one, rate_two, insert_seconds, index_seconds, table_bytes,
              index_bytes) = build(c, args, rng)
-        queries, latencies, evaluations, hits, tenth = run_queries(c, args)
+        queries, latencies, evaluations, entries, hits, tenth = run_queries(c, args)
         labels = dict(c.execute("SELECT id, label FROM motions WHERE id = ANY(%s)", (queries,)).fetchall())
     result = {
         "takes": takes, "frames": frames, "hours": frames / FPS / 3600, "segments": segments,
@@ -160,13 +168,15 @@ def main():
         "trigger_seconds": insert_seconds, "trigger_frames_per_second": frames / insert_seconds,
         "index_build_seconds": index_seconds, "table_bytes": table_bytes, "index_bytes": index_bytes,
         "queries": len(queries), "p50_ms": 1000 * statistics.median(latencies), "p95_ms": 1000 * percentile(latencies, 95),
-        "evaluations_mean": statistics.mean(evaluations), "hits_mean": statistics.mean(hits),
-        "per_query": [{"query": q, "label": labels[q], "ms": 1000 * t, "evaluations": e, "tenth_score": s}
-                      for q, t, e, s in zip(queries, latencies, evaluations, tenth)],
+        "evaluations_mean": statistics.mean(evaluations), "index_entries_mean": statistics.mean(entries),
+        "hits_mean": statistics.mean(hits), "repeat": args.repeat,
+        "per_query": [{"query": q, "label": labels[q], "ms": 1000 * t, "evaluations": e, "index_entries": n,
+                       "tenth_score": s}
+                      for q, t, e, n, s in zip(queries, latencies, evaluations, entries, tenth)],
     }
     slowest = sorted(result["per_query"], key=lambda r: -r["ms"])[:5]
     (out / "takes_scale.json").write_text(json.dumps(result, indent=1) + "\n")
-    md = f"""# Ten hours of takes (`bench/takes_scale.py --hours {args.hours:g} --queries {args.queries}`)
+    md = f"""# Ten hours of takes (`bench/takes_scale.py --hours {args.hours:g} --queries {args.queries} --repeat {args.repeat}`)
 
 | measure | value |
 |---|---|
@@ -177,15 +187,17 @@ def main():
 | takes into the takes table, cut by the trigger into the segments table (no index yet) | {insert_seconds:.0f} s, {result['trigger_frames_per_second']:,.0f} frames/s |
 | GiST index build | {index_seconds:.0f} s |
 | table / index / both | {table_bytes / 2**20:,.0f} MiB / {index_bytes / 2**20:,.0f} MiB / {(table_bytes + index_bytes) / 2**30:.2f} GiB ({(table_bytes + index_bytes) / 1e9:.2f} x 10^9 bytes) |
-| motion_search k = 10, p50 / p95 | {result['p50_ms']:.0f} ms / {result['p95_ms']:.0f} ms ({len(queries)} queries) |
+| motion_search k = 10, p50 / p95 (each query's median of {args.repeat}) | {result['p50_ms']:.0f} ms / {result['p95_ms']:.0f} ms ({len(queries)} queries; {result['p95_ms'] / result['p50_ms']:.1f} times) |
 | exact `<~>` evaluations per query (mean) | {result['evaluations_mean']:,.0f} of {segments:,} segments |
+| index entries bounded per query (mean) | {result['index_entries_mean']:,.0f} |
 | hits per query (mean) | {result['hits_mean']:.1f} |
 
-The slowest queries (each query's time, exact evaluations and tenth hit's score are in the JSON):
+The slowest queries (each query's time, exact evaluations, index entries and tenth hit's score are
+in the JSON):
 
-| query | class | ms | exact evaluations | tenth hit's score |
-|---|---|---|---|---|
-""" + "".join(f"| {r['query']} | {r['label']} | {r['ms']:.0f} | {r['evaluations']:,} | {r['tenth_score']:.3f} |\n"
+| query | class | ms | exact evaluations | index entries | tenth hit's score |
+|---|---|---|---|---|---|
+""" + "".join(f"| {r['query']} | {r['label']} | {r['ms']:.0f} | {r['evaluations']:,} | {r['index_entries']:,} | {r['tenth_score']:.3f} |\n"
               for r in slowest)
     (out / "takes_scale.md").write_text(md)
     print(md)

@@ -541,7 +541,7 @@ fn inputs_the_fuzzers_found_are_refused_or_round_trip() {
 /// change to the score's shape that the bound does not follow fails here, either way).
 #[test]
 fn the_index_bound_follows_the_score_the_cascade_gives() {
-    use crate::method::distance::cascade::{score, score_lower_bound, PATH_WEIGHT};
+    use crate::method::distance::cascade::{score, score_lower_bound, PATH_WEIGHT, REJECTED_FLOOR};
     use crate::method::distance::trajectory::{
         trajectory_distance, trajectory_distance_weighted, CoordinateWeights,
     };
@@ -609,6 +609,7 @@ fn the_index_bound_follows_the_score_the_cascade_gives() {
     let views: Vec<FeaturesView> = values.iter().cloned().map(FeaturesView::owned).collect();
     let keys: Vec<Vec<u8>> = views.iter().map(|v| IndexKey::of(v).encode()).collect();
     let leaves: Vec<Vec<u8>> = views.iter().map(leaf_key).collect();
+    let (mut rejected_at_leaf, mut rejected_unseen) = (0, 0);
     for (i, a) in views.iter().enumerate() {
         for (j, b) in views.iter().enumerate() {
             // Never above the score, not by a rounding: the executor refuses an index whose
@@ -625,6 +626,17 @@ fn the_index_bound_follows_the_score_the_cascade_gives() {
                 assert!(score_lower_bound(t) <= s, "{i} {j}");
                 assert!(prepared.score_lower_bound(&keys[j]) <= s, "{i} {j}");
                 assert!(prepared.score_lower_bound(&leaves[j]) <= s, "{i} {j}");
+                // Following the tree at a coded leaf: never above either, and the least a
+                // rejected pair scores wherever the tree must reject it.
+                let with_tree = prepared.with_tree(a, model);
+                let bound = with_tree.score_lower_bound(&leaves[j]);
+                assert!(bound <= s, "{i} {j}: {bound} above {s}");
+                assert!(with_tree.score_lower_bound(&keys[j]) <= s, "{i} {j}");
+                if bound == REJECTED_FLOOR {
+                    rejected_at_leaf += 1;
+                } else if s >= REJECTED_FLOOR {
+                    rejected_unseen += 1;
+                }
             }
             // And without a path term, a leaf's bound is an accepted pair's score itself, the
             // weights uniform or not.
@@ -644,4 +656,10 @@ fn the_index_bound_follows_the_score_the_cascade_gives() {
             }
         }
     }
+    // Most pairs the trees reject are known rejected at the leaf (the rest lie too close to a
+    // threshold for the unknown speeds to tell).
+    assert!(
+        rejected_at_leaf > 4 * rejected_unseen,
+        "{rejected_at_leaf} rejected at the leaf, {rejected_unseen} not"
+    );
 }

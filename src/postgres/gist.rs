@@ -12,14 +12,15 @@ use pgrx::prelude::*;
 use pgrx::{FromDatum, Internal, IntoDatum, PgMemoryContexts};
 
 use super::errors::{raise, OrRaise};
-use super::model_tables::statement_coordinate_weights;
+use super::model_tables::{statement_ranking_model, ModelKey};
 use crate::error::MotionError;
-use crate::method::distance::trajectory::CoordinateWeights;
 use crate::method::index::{growth_of, leaf_key, pick_split, union_of, IndexKey, PreparedQuery};
 use crate::method::value::view::FeaturesView;
 
 /// The strategy of the radius operator `<~|` (strategy 1, `<~>`, is the ordering operator).
 const WITHIN_RADIUS: i16 = 2;
+/// The strategy of `~@`, how long a motion lasts.
+const LASTS_BETWEEN: i16 = 3;
 
 /// The bytes of an index entry's key.
 ///
@@ -41,20 +42,20 @@ unsafe fn key_of(datum: pg_sys::Datum) -> IndexKey {
     IndexKey::decode(unsafe { key_bytes(datum) })
 }
 
-/// A scan's query, made ready once, with the bytes and the weights it was made from.
+/// A scan's query, made ready once, with the bytes and the model it was made from.
 struct CachedQuery {
     bytes: Vec<u8>,
-    weights: CoordinateWeights,
+    model: ModelKey,
     prepared: PreparedQuery,
 }
 
-/// The prepared form of `query` for this call site, under the coordinate weights of the model the
-/// statement ranks the query's part with (zero outside a part's joints, which the bound allows).
-/// GiST calls distance (or consistent) for every entry it looks at with the same query, so the
-/// query is widened once and kept in the function's `fn_extra`, keyed by its bytes (as pg_trgm's
-/// GiST distance keys its query) and the weights, and freed with the function's memory context.
-/// Reading its header (for its part) and comparing 1.5 kB of bytes cost a small fraction of one
-/// bound.
+/// The prepared form of `query` for this call site, under the model the statement ranks the
+/// query's part with (its coordinate weights, zero outside a part's joints, which the bound
+/// allows, and its tree, which a coded leaf's bound follows). GiST calls distance (or
+/// consistent) for every entry it looks at with the same query, so the query is made ready once
+/// and kept in the function's `fn_extra`, keyed by its bytes (as pg_trgm's GiST distance keys
+/// its query) and the model, and freed with the function's memory context. Reading its header
+/// (for its part) and comparing 1.5 kB of bytes cost a small fraction of one bound.
 ///
 /// # Safety
 /// `fcinfo` must be the call's `FunctionCallInfo`; its `flinfo` (when set) lives as long as its
@@ -62,11 +63,12 @@ struct CachedQuery {
 /// The reference is valid until the next call of this function on the same `flinfo`.
 unsafe fn prepared_query<'a>(fcinfo: pg_sys::FunctionCallInfo, query: &[u8]) -> &'a PreparedQuery {
     let view = FeaturesView::parse(query).or_raise();
-    let weights = statement_coordinate_weights(view.part);
+    let model = statement_ranking_model(view.part);
     let fresh = || CachedQuery {
         bytes: query.to_vec(),
-        weights,
-        prepared: PreparedQuery::new(&view, &weights),
+        model: model.key,
+        prepared: PreparedQuery::new(&view, &model.model.coordinates)
+            .with_tree(&view, &model.model),
     };
     // SAFETY: the caller's contract; the slot, when set, was made below by
     // leak_and_drop_on_delete in fn_mcxt and is dropped only when that context goes.
@@ -78,7 +80,7 @@ unsafe fn prepared_query<'a>(fcinfo: pg_sys::FunctionCallInfo, query: &[u8]) -> 
         }
         let slot = (*flinfo).fn_extra as *mut CachedQuery;
         if !slot.is_null() {
-            if (*slot).bytes != query || (*slot).weights != weights {
+            if (*slot).bytes != query || (*slot).model != model.key {
                 *slot = fresh();
             }
             return &(*slot).prepared;
@@ -248,7 +250,9 @@ fn motion_gist_same(a: &[u8], b: &[u8], mut result: Internal) -> Internal {
 
 /// consistent(GISTENTRY *entry, query, strategy, subtype, bool *recheck) -> bool: false only when
 /// no value below the entry can match. For `<~|` (within a radius) that is when the entry's bound
-/// of `<~>` is at least the radius; every match is rechecked on the heap row.
+/// of `<~>` is at least the radius; every match is rechecked on the heap row. For `~@` (how long
+/// a motion lasts) a coded leaf knows its value's duration and answers exactly, without a
+/// recheck; any other entry may hold values of any duration.
 #[pg_extern(sql = false)]
 fn motion_gist_consistent(
     entry_in: Internal,
@@ -260,6 +264,33 @@ fn motion_gist_consistent(
 ) -> bool {
     // SAFETY: GiST passes a bool * for the recheck flag.
     unsafe { set(&mut recheck, true) };
+    if strategy == LASTS_BETWEEN {
+        // SAFETY: for strategy 3 the query is the operator's right argument, a float8[]; the
+        // entry is a GISTENTRY holding a key of this class.
+        let (seconds, key) = unsafe {
+            (
+                query
+                    .unwrap()
+                    .and_then(|d| Array::<f64>::from_datum(d, false)),
+                key_bytes(entry(&entry_in).key),
+            )
+        };
+        // The operator's own checks of its durations (and their errors) are the recheck's.
+        let Some(seconds) = seconds.filter(|s| s.len() == 2 && !s.contains_nulls()) else {
+            return true;
+        };
+        let (Some(Some(shortest)), Some(Some(longest))) = (seconds.get(0), seconds.get(1)) else {
+            return true;
+        };
+        return match PreparedQuery::lasts_between(key, shortest, longest) {
+            Some(lasts) => {
+                // SAFETY: as above.
+                unsafe { set(&mut recheck, false) };
+                lasts
+            }
+            None => true,
+        };
+    }
     if strategy != WITHIN_RADIUS {
         return true;
     }
@@ -275,9 +306,9 @@ fn motion_gist_consistent(
 }
 
 /// distance(GISTENTRY *entry, query, strategy, subtype, bool *recheck) -> float8: a lower bound of
-/// `value <~> query` for every value below the entry, under any model (keys hold no model, so a
-/// retrain never invalidates an index). Leaf distances are rechecked: the executor computes the
-/// real `<~>` on the heap row and reorders.
+/// `value <~> query` for every value below the entry, under the statement's model (keys hold no
+/// model, so a retrain never invalidates an index). Leaf distances are rechecked: the executor
+/// computes the real `<~>` on the heap row and reorders.
 #[pg_extern(sql = false)]
 fn motion_gist_distance(
     entry_in: Internal,

@@ -433,12 +433,11 @@ fn statement_choice(key: Option<StatementKey>, part: Option<Part>) -> ModelKey {
     model
 }
 
-/// The coordinate weights of the model the running statement ranks `part` with: the index's
-/// bounds weigh by them, as the `<~>` that rechecks them does.
-pub fn statement_coordinate_weights(part: Option<Part>) -> CoordinateWeights {
+/// The model the running statement ranks `part` with, as `<~>` (`statement_model`) chooses it:
+/// the index's bounds weigh by its coordinate weights and follow its tree, as the `<~>` that
+/// rechecks them does.
+pub fn statement_ranking_model(part: Option<Part>) -> Rc<LoadedModel> {
     model_by_key(statement_choice(statement_key(), part))
-        .model
-        .coordinates
 }
 
 /// What a call site keeps in its `fn_extra`.

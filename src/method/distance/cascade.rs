@@ -67,6 +67,46 @@ pub fn score_lower_bound(t: f64) -> f64 {
     accepted_score(t).min(REJECTED_FLOOR)
 }
 
+/// Whether the tree could accept a pair whose joint distances are known only roughly:
+/// `sides(joint, threshold)` tells whether that joint's distance could be at most `threshold`
+/// (the similar branch) and whether it could be above it (the dissimilar one). Every branch the
+/// distances could take is followed, and the answer is whether any of the leaves reached
+/// accepts; when it is `false`, the pair scores at least `REJECTED_FLOOR`, whatever the
+/// distances really are.
+pub fn may_accept(model: &Model, mut sides: impl FnMut(usize, f64) -> (bool, bool)) -> bool {
+    // Children come after their parent (`Model::check`), so one pass in order of the nodes
+    // marks every node the distances could reach, each node once.
+    let mut small = [false; 128];
+    let mut large = Vec::new();
+    let reached: &mut [bool] = if model.nodes.len() <= small.len() {
+        &mut small[..model.nodes.len()]
+    } else {
+        large.resize(model.nodes.len(), false);
+        &mut large
+    };
+    reached[0] = true;
+    for (at, node) in model.nodes.iter().enumerate() {
+        if !reached[at] {
+            continue;
+        }
+        let Some(joint) = node.joint else {
+            if node.accepted {
+                return true;
+            }
+            continue;
+        };
+        // As `walk_with` decides: similar when the distance is at most the threshold.
+        let (similar, dissimilar) = sides(joint, node.threshold);
+        if similar {
+            reached[node.similar as usize] = true;
+        }
+        if dissimilar {
+            reached[node.dissimilar as usize] = true;
+        }
+    }
+    false
+}
+
 /// The one walk behind `walk` and `score`: from the root to a leaf, computing each node's joint
 /// distance once and handing every visit to `visit`; then the leaf's score. Returns the leaf,
 /// the trajectory distance where it was paid, and the score.

@@ -15,6 +15,7 @@
 use super::dtw::{banded_dtw, banded_dtw_pair};
 use crate::method::coding::relations::CODE_BITS;
 use crate::method::coding::skeleton::CODED_JOINT_COUNT;
+use crate::method::value::format::CODE_SAMPLES;
 use crate::method::value::trajectory::{QUANTUM, SAMPLE_WIDTH};
 use crate::method::value::view::FeaturesView;
 
@@ -98,21 +99,28 @@ fn trajectory_part(t: f64) -> f64 {
     t / (t + TRAJECTORY_HALF)
 }
 
-/// The paper's part of `d_j`: codes and speed.
+/// The paper's part of `d_j`: codes (their DTW summed over `samples`) and speed (its term).
 #[inline]
-fn code_part(a: &FeaturesView, b: &FeaturesView, slot: usize, dtw: u32) -> f64 {
-    ALPHA * normalise(dtw, a.codes(slot).len())
-        + (1.0 - ALPHA) * speed_term(a.speed[slot], b.speed[slot])
+fn code_part(dtw: u32, samples: usize, speed: f64) -> f64 {
+    ALPHA * normalise(dtw, samples) + (1.0 - ALPHA) * speed
 }
 
-/// `d_j(a, b)` for a coded joint slot, in [0, 1]: half the codes' part (docs/method.md,
-/// "Per-joint distance"), half the joint's own trajectory.
-pub fn joint_distance(a: &FeaturesView, b: &FeaturesView, slot: usize) -> f64 {
-    let (ca, cb) = (a.codes(slot), b.codes(slot));
+/// `d_j` from its parts: the codes' DTW over `samples`, the speed term, and the joint's own
+/// trajectory distance `t`.
+#[inline]
+fn blend(dtw: u32, samples: usize, speed: f64, t: f64) -> f64 {
+    (1.0 - TRAJECTORY_WEIGHT) * code_part(dtw, samples, speed)
+        + TRAJECTORY_WEIGHT * trajectory_part(t)
+}
+
+/// Both DTWs of one joint slot of two motions, given by their trajectories and that joint's
+/// codes: the codes' summed Hamming cost and the joint's own trajectory distance (body scales).
+/// One pass, each side's samples gathered once so the band's cells read two small arrays (a
+/// third faster than two DTWs).
+#[inline]
+fn joint_dtws(ta: &[i8], ca: &[u8], tb: &[i8], cb: &[u8], slot: usize) -> (u32, f64) {
     let n = ca.len();
-    debug_assert_eq!(a.trajectory().len(), n * SAMPLE_WIDTH);
-    // Both DTWs (codes, and the joint's trajectory at the same sample count) in one pass, each
-    // side's samples gathered once so the band's cells read two small arrays (a third faster).
+    debug_assert_eq!(ta.len(), n * SAMPLE_WIDTH);
     let gather = |t: &[i8], codes: &[u8]| {
         let mut out = [[0i16; 4]; 64];
         for (i, row) in out.iter_mut().enumerate().take(n) {
@@ -126,7 +134,7 @@ pub fn joint_distance(a: &FeaturesView, b: &FeaturesView, slot: usize) -> f64 {
         }
         out
     };
-    let (pa, pb) = (gather(a.trajectory(), ca), gather(b.trajectory(), cb));
+    let (pa, pb) = (gather(ta, ca), gather(tb, cb));
     let (codes_sum, track_sum) = banded_dtw_pair(n, band(n), |i, j| {
         let (x, y) = (&pa[i], &pb[j]);
         let d = |k: usize| (x[k] - y[k]) as i32;
@@ -136,9 +144,176 @@ pub fn joint_distance(a: &FeaturesView, b: &FeaturesView, slot: usize) -> f64 {
             (dx * dx + dy * dy + dz * dz) as u32,
         )
     });
-    let t = (track_sum as f64 / n as f64).sqrt() * QUANTUM as f64;
-    (1.0 - TRAJECTORY_WEIGHT) * code_part(a, b, slot, codes_sum)
-        + TRAJECTORY_WEIGHT * trajectory_part(t)
+    (
+        codes_sum,
+        (track_sum as f64 / n as f64).sqrt() * QUANTUM as f64,
+    )
+}
+
+/// `d_j(a, b)` for a coded joint slot, in [0, 1]: half the codes' part (docs/method.md,
+/// "Per-joint distance"), half the joint's own trajectory.
+pub fn joint_distance(a: &FeaturesView, b: &FeaturesView, slot: usize) -> f64 {
+    let (ca, cb) = (a.codes(slot), b.codes(slot));
+    let (dtw, t) = joint_dtws(a.trajectory(), ca, b.trajectory(), cb, slot);
+    blend(dtw, ca.len(), speed_term(a.speed[slot], b.speed[slot]), t)
+}
+
+/// A query made ready for `JointRanges`: its trajectory and codes, and for every joint and
+/// sample the envelope of what the samples within the band hold (the OR and AND of the codes,
+/// the least and most of each coordinate), from which any row's DTWs are bounded below in one
+/// pass over its samples.
+#[derive(Clone, Debug)]
+pub struct QueryJoints {
+    trajectory: Vec<i8>,
+    codes: [[u8; CODE_SAMPLES]; CODED_JOINT_COUNT],
+    any: [[u8; CODE_SAMPLES]; CODED_JOINT_COUNT],
+    all: [[u8; CODE_SAMPLES]; CODED_JOINT_COUNT],
+    low: [[[i8; 3]; CODE_SAMPLES]; CODED_JOINT_COUNT],
+    high: [[[i8; 3]; CODE_SAMPLES]; CODED_JOINT_COUNT],
+}
+
+impl QueryJoints {
+    /// `query`'s joints; its trajectory must hold `CODE_SAMPLES` samples, as every value's does.
+    pub fn new(query: &FeaturesView) -> Self {
+        let n = CODE_SAMPLES;
+        let w = band(n);
+        let t = query.trajectory();
+        debug_assert_eq!(t.len(), n * SAMPLE_WIDTH);
+        let mut out = QueryJoints {
+            trajectory: t.to_vec(),
+            codes: [[0; CODE_SAMPLES]; CODED_JOINT_COUNT],
+            any: [[0; CODE_SAMPLES]; CODED_JOINT_COUNT],
+            all: [[0; CODE_SAMPLES]; CODED_JOINT_COUNT],
+            low: [[[0; 3]; CODE_SAMPLES]; CODED_JOINT_COUNT],
+            high: [[[0; 3]; CODE_SAMPLES]; CODED_JOINT_COUNT],
+        };
+        for slot in 0..CODED_JOINT_COUNT {
+            let codes = query.codes(slot);
+            out.codes[slot].copy_from_slice(codes);
+            for i in 0..n {
+                let (from, to) = (i.saturating_sub(w), (i + w).min(n - 1));
+                let (mut any, mut all) = (0u8, 0x1fu8);
+                let (mut low, mut high) = ([i8::MAX; 3], [i8::MIN; 3]);
+                for j in from..=to {
+                    any |= codes[j];
+                    all &= codes[j];
+                    for k in 0..3 {
+                        let v = t[j * SAMPLE_WIDTH + 3 * slot + k];
+                        low[k] = low[k].min(v);
+                        high[k] = high[k].max(v);
+                    }
+                }
+                (out.any[slot][i], out.all[slot][i]) = (any, all);
+                (out.low[slot][i], out.high[slot][i]) = (low, high);
+            }
+        }
+        out
+    }
+
+    /// Lower bounds of both DTWs of joint `slot` against a row of this trajectory and codes:
+    /// every sample of the row is matched to at least one of the query's within the band, which
+    /// costs at least the distance to their envelope (`code_lower_bound`'s argument, for the
+    /// trajectory too).
+    fn envelope_bounds(&self, row: &[i8], codes: &[u8], slot: usize) -> (u32, f64) {
+        let (mut code_sum, mut track) = (0u32, 0u32);
+        for (i, &c) in codes.iter().enumerate() {
+            let (any, all) = (self.any[slot][i], self.all[slot][i]);
+            code_sum += POPCOUNT[(((c & !any) | (!c & all)) & 0x1f) as usize];
+            for k in 0..3 {
+                let v = row[i * SAMPLE_WIDTH + 3 * slot + k] as i32;
+                let (lo, hi) = (self.low[slot][i][k] as i32, self.high[slot][i][k] as i32);
+                let gap = (lo - v).max(v - hi).max(0);
+                track += (gap * gap) as u32;
+            }
+        }
+        let n = codes.len();
+        (code_sum, (track as f64 / n as f64).sqrt() * QUANTUM as f64)
+    }
+}
+
+/// What is known of the joint distances of a pair whose speeds are not known (an index entry
+/// keeps a row's trajectory and codes but not its speeds): for each joint, where its distance
+/// could fall against a threshold, learnt as cheaply as the threshold allows and kept.
+pub struct JointRanges<'a, C: FnMut(usize) -> [u8; CODE_SAMPLES]> {
+    /// The row's trajectory and its codes, joint by joint (`<~>`'s left side).
+    row: &'a [i8],
+    row_codes: C,
+    query: &'a QueryJoints,
+    known: [Known; CODED_JOINT_COUNT],
+}
+
+/// What `JointRanges` knows of one joint's distance (each with the speed term at its least for
+/// the lower end and at its most, 1, for the upper one).
+#[derive(Clone, Copy)]
+enum Known {
+    Nothing,
+    /// From the envelopes' bound to the diagonal path's distance, the codes kept.
+    Roughly(f64, f64, [u8; CODE_SAMPLES]),
+    /// From the first to the second, the DTWs computed.
+    Between(f64, f64),
+}
+
+impl<'a, C: FnMut(usize) -> [u8; CODE_SAMPLES]> JointRanges<'a, C> {
+    pub fn new(row: &'a [i8], row_codes: C, query: &'a QueryJoints) -> Self {
+        JointRanges {
+            row,
+            row_codes,
+            query,
+            known: [Known::Nothing; CODED_JOINT_COUNT],
+        }
+    }
+
+    /// Whether joint `slot`'s distance could be at most `threshold`, and whether it could be
+    /// above it (`cascade::may_accept`'s question). Each DTW lies between its envelope bound
+    /// and its diagonal path's cost, and the distance grows with each of its parts (every
+    /// operation rounds monotonically), so these two, one pass over the samples each, settle
+    /// most thresholds; otherwise the DTWs are computed, and the speed term alone, from 0 to 1,
+    /// is left unknown.
+    pub fn sides(&mut self, slot: usize, threshold: f64) -> (bool, bool) {
+        loop {
+            match self.known[slot] {
+                Known::Between(low, high) => return (low <= threshold, high > threshold),
+                Known::Roughly(_, high, _) if high <= threshold => return (true, false),
+                Known::Roughly(low, _, _) if low > threshold => return (false, true),
+                Known::Roughly(_, _, codes) => {
+                    let q = self.query;
+                    let (dtw, t) =
+                        joint_dtws(self.row, &codes, &q.trajectory, &q.codes[slot], slot);
+                    let n = codes.len();
+                    self.known[slot] = Known::Between(blend(dtw, n, 0.0, t), blend(dtw, n, 1.0, t));
+                }
+                Known::Nothing => {
+                    let codes = (self.row_codes)(slot);
+                    let q = self.query;
+                    let n = codes.len();
+                    let (most, t_most) =
+                        joint_diagonal(self.row, &codes, &q.trajectory, &q.codes[slot], slot);
+                    let (least, t_least) = q.envelope_bounds(self.row, &codes, slot);
+                    self.known[slot] = Known::Roughly(
+                        blend(least, n, 0.0, t_least),
+                        blend(most, n, 1.0, t_most),
+                        codes,
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// `joint_dtws` along the diagonal path alone (sample `i` against sample `i`): at least what
+/// each DTW finds, the diagonal being one of the paths it chooses from.
+fn joint_diagonal(ta: &[i8], ca: &[u8], tb: &[i8], cb: &[u8], slot: usize) -> (u32, f64) {
+    let n = ca.len();
+    let (mut codes, mut track) = (0u32, 0u32);
+    for i in 0..n {
+        let o = i * SAMPLE_WIDTH + 3 * slot;
+        codes += hamming(ca[i], cb[i]);
+        for k in 0..3 {
+            let d = ta[o + k] as i32 - tb[o + k] as i32;
+            track += (d * d) as u32;
+        }
+    }
+    (codes, (track as f64 / n as f64).sqrt() * QUANTUM as f64)
 }
 
 /// An exact lower bound of `joint_distance(a, b, slot)`: the code envelope bound in place of the
@@ -147,7 +322,7 @@ pub fn joint_lower_bound(a: &FeaturesView, b: &FeaturesView, slot: usize) -> f64
     let (ca, cb) = (a.codes(slot), b.codes(slot));
     let w = band(ca.len());
     let lb = code_lower_bound(ca, cb, w).max(code_lower_bound(cb, ca, w));
-    (1.0 - TRAJECTORY_WEIGHT) * code_part(a, b, slot, lb)
+    (1.0 - TRAJECTORY_WEIGHT) * code_part(lb, ca.len(), speed_term(a.speed[slot], b.speed[slot]))
 }
 
 /// All 16 joint distances.

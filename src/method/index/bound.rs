@@ -1,11 +1,15 @@
 //! The bound an index entry gives: a lower bound of `<~>` for every value below it, under any
-//! model (see the room's notes in `mod.rs`).
+//! model with the query's coordinate weights, and at a coded leaf under the query's tree (see
+//! the room's notes in `mod.rs`).
 
-use super::keys::{as_i8, Header, HEADER, LEAF, PAIRS, STRIDE};
+use super::keys::{as_i8, Header, LeafCodes, CODED_LEAF, HEADER, LEAF, PAIRS, STRIDE};
+use crate::method::distance::cascade::{may_accept, REJECTED_FLOOR};
+use crate::method::distance::joint::{JointRanges, QueryJoints};
 use crate::method::distance::trajectory::{
     box_distance_widened, trajectory_distance_widened, widen, widen_sample, CoordinateWeights,
     WideSample, LANES,
 };
+use crate::method::tree::Model;
 use crate::method::value::format::TRAJECTORY_SAMPLES;
 use crate::method::value::trajectory::{QUANTUM, ROOT_ROW, SAMPLE_WIDTH};
 use crate::method::value::view::FeaturesView;
@@ -20,6 +24,62 @@ pub struct PreparedQuery {
     /// A query of three tracked points (`method::tracked`), whose frame each row gives anew:
     /// bounded exactly at a leaf, and by its points' heights above one.
     tracked: bool,
+    /// The statement's tree and what of the query it compares joint by joint (`with_tree`).
+    tree: Option<Box<QueryTree>>,
+    /// The least bound of a leaf this query has been bounded against so far that the tree may
+    /// accept (for a leaf it accepts, the bound is the pair's score).
+    best_leaf: std::cell::Cell<f64>,
+}
+
+/// A coded leaf is followed down the tree only when its bound is at most this much above the
+/// best bound of a leaf the tree may accept seen so far (for such a leaf, the pair's score):
+/// the rows a scan reads before its answers are complete lie about that close to the best. 0.1
+/// spared the slow searches of ten hours of takes most of their rechecks where 0.05 spared few
+/// and 0.2 cost more than it spared (bench/results/index_tuning.md, "Following the tree at the
+/// leaves"). A leaf above it is bounded by its trajectory alone, which costs only its row's
+/// recheck, should the scan read it.
+pub const TREE_MARGIN: f64 = 0.1;
+
+/// What a coded leaf is compared with to learn whether the tree must reject it, and how often
+/// following the tree has paid in this scan.
+#[derive(Clone, Debug)]
+struct QueryTree {
+    model: Model,
+    joints: QueryJoints,
+    /// Leaves followed down the tree, those found rejected, and leaves passed by since following
+    /// stopped paying.
+    followed: std::cell::Cell<u32>,
+    rejected: std::cell::Cell<u32>,
+    passed: std::cell::Cell<u32>,
+}
+
+/// Leaves a scan follows down the tree before it judges whether doing so pays.
+const TREE_TRIAL: u32 = 64;
+/// Following pays while at least this share of the leaves followed are found rejected: a query
+/// whose nearest rows the tree accepts gains nothing from it, and following every leaf near the
+/// best made the new-clip top ten over 100,000 clips a quarter slower at p95; a quarter kept the
+/// clips' latency and the takes' gains, a half did no better (bench/results/index_tuning.md,
+/// "Following the tree at the leaves").
+const TREE_PAYS: f64 = 0.25;
+/// While it does not pay, one leaf in this many is still followed, to see whether it does again.
+const TREE_SAMPLE: u32 = 16;
+
+impl QueryTree {
+    fn worth_following(&self) -> bool {
+        let (followed, rejected) = (self.followed.get(), self.rejected.get());
+        if followed < TREE_TRIAL || rejected as f64 >= TREE_PAYS * followed as f64 {
+            return true;
+        }
+        let passed = self.passed.get() + 1;
+        self.passed.set(passed % TREE_SAMPLE);
+        passed == TREE_SAMPLE
+    }
+
+    fn followed(&self, rejected: bool) {
+        self.followed.set(self.followed.get().saturating_add(1));
+        self.rejected
+            .set(self.rejected.get().saturating_add(rejected as u32));
+    }
 }
 
 impl PreparedQuery {
@@ -30,7 +90,40 @@ impl PreparedQuery {
             tracked: query
                 .part
                 .is_some_and(crate::method::parts::Part::is_tracked),
+            tree: None,
+            best_leaf: std::cell::Cell::new(f64::INFINITY),
         }
+    }
+
+    /// The same query bounded with the tree of `model` too, the model the statement compares
+    /// it with: a coded leaf whose joint distances, whatever its speeds, can only lead the tree
+    /// to rejecting leaves is bounded by `REJECTED_FLOOR`, the least a rejected pair scores, so
+    /// a scan never reads a row the tree must reject while better ones remain. A query from
+    /// tracked points (no codes), or whose speeds are not all finite and non-negative, is
+    /// bounded by its trajectory alone.
+    pub fn with_tree(mut self, query: &FeaturesView, model: &Model) -> Self {
+        let speeds_known = query.speed.iter().all(|v| v.is_finite() && *v >= 0.0);
+        if self.tracked || !speeds_known {
+            return self;
+        }
+        self.tree = Some(Box::new(QueryTree {
+            model: model.clone(),
+            joints: QueryJoints::new(query),
+            followed: Default::default(),
+            rejected: Default::default(),
+            passed: Default::default(),
+        }));
+        self
+    }
+
+    /// Whether the tree must reject the row of coded leaf `key` (of `samples` samples) against
+    /// this query.
+    fn tree_rejects(&self, tree: &QueryTree, key: &[u8], samples: usize) -> bool {
+        let leaf = LeafCodes::of(key, samples);
+        let trajectory = as_i8(&key[HEADER..HEADER + samples * SAMPLE_WIDTH]);
+        // The row is `<~>`'s left side, as in `s.features <~> query`.
+        let mut ranges = JointRanges::new(trajectory, |slot| leaf.codes(slot), &tree.joints);
+        !may_accept(&tree.model, |slot, threshold| ranges.sides(slot, threshold))
     }
 
     /// A lower bound of the (penalised, banded) trajectory DTW between the query and any value
@@ -42,7 +135,8 @@ impl PreparedQuery {
             return 0.0;
         };
         let body = as_i8(&key[HEADER..]);
-        if h.kind == LEAF {
+        if h.kind == LEAF || h.kind == CODED_LEAF {
+            let body = &body[..n * SAMPLE_WIDTH];
             if self.tracked {
                 let row = crate::method::tracked::tracked_trajectory(body);
                 return trajectory_distance_widened(&self.samples, &row, QUANTUM, &self.weights);
@@ -110,8 +204,40 @@ impl PreparedQuery {
 
     /// A lower bound of `query <~> v` for every value `v` below the key, under any model with
     /// these coordinate weights: the cascade's own bound of its score, of this key's trajectory
-    /// bound.
+    /// bound; for a coded leaf that the tree (`with_tree`) must reject, the least a rejected pair
+    /// scores.
     pub fn score_lower_bound(&self, key: &[u8]) -> f64 {
-        crate::method::distance::cascade::score_lower_bound(self.trajectory_lower_bound(key))
+        let bound =
+            crate::method::distance::cascade::score_lower_bound(self.trajectory_lower_bound(key));
+        let Some(tree) = &self.tree else {
+            return bound;
+        };
+        match Header::read(key) {
+            Some(h)
+                if h.kind == CODED_LEAF
+                    && h.samples == self.samples.len()
+                    && bound < REJECTED_FLOOR
+                    && bound <= self.best_leaf.get() + TREE_MARGIN
+                    && tree.worth_following() =>
+            {
+                let rejects = self.tree_rejects(tree, key, h.samples);
+                tree.followed(rejects);
+                if rejects {
+                    return REJECTED_FLOOR;
+                }
+                self.best_leaf.set(self.best_leaf.get().min(bound));
+                bound
+            }
+            _ => bound,
+        }
+    }
+
+    /// Whether the value of a coded leaf key lasts from `shortest` to `longest` seconds, as
+    /// `~@` measures it (frames over frame rate, both included); `None` for any other key.
+    pub fn lasts_between(key: &[u8], shortest: f64, longest: f64) -> Option<bool> {
+        let h = Header::read(key).filter(|h| h.kind == CODED_LEAF)?;
+        let leaf = LeafCodes::of(key, h.samples);
+        let lasts = leaf.frames as f64 / leaf.fps as f64;
+        Some(shortest <= lasts && lasts <= longest)
     }
 }

@@ -1,17 +1,28 @@
-//! The keys' layout: a leaf's trajectory, an inner entry's box (per sample, or per pair of
-//! samples where that costs it little), and what GiST computes over them without allocating:
-//! the growth of a box (penalty) and the box covering many keys (union).
+//! The keys' layout: a leaf's trajectory (with its value's codes and duration), an inner
+//! entry's box (per sample, or per pair of samples where that costs it little), and what GiST
+//! computes over them without allocating: the growth of a box (penalty) and the box covering
+//! many keys (union).
 
-use crate::method::value::format::TRAJECTORY_SAMPLES;
+use crate::method::coding::relations::CODE_BITS;
+use crate::method::coding::skeleton::CODED_JOINT_COUNT;
+use crate::method::value::format::{CODE_SAMPLES, TRAJECTORY_SAMPLES};
 use crate::method::value::trajectory::SAMPLE_WIDTH;
 use crate::method::value::view::FeaturesView;
 
 pub const KEY_VERSION: u16 = 3;
 pub(super) const HEADER: usize = 8;
-/// The kind field of a leaf key (one value's trajectory), of a box, and of a box of sample pairs.
+/// The kind field of a leaf key (one value's trajectory), of a box, of a box of sample pairs,
+/// and of a coded leaf key (one value's trajectory, codes and duration).
 pub(super) const LEAF: usize = 0;
 pub(super) const BOX: usize = 1;
 pub(super) const PAIRS: usize = 2;
+pub(super) const CODED_LEAF: usize = 3;
+/// Codes a coded leaf keeps: every coded joint's code samples.
+const CODES: usize = CODED_JOINT_COUNT * CODE_SAMPLES;
+/// Bytes of a coded leaf's codes, `CODE_BITS` bits each, packed.
+pub(super) const PACKED_CODES: usize = (CODES * CODE_BITS as usize).div_ceil(8);
+/// Bytes of a coded leaf's duration: its value's frames (u32) and frame rate (f32).
+pub(super) const DURATION: usize = 8;
 /// Trajectory samples a row of a box of sample pairs covers.
 pub const STRIDE: usize = 2;
 /// A box is stored as a box of sample pairs when that widens it by at most this share of its
@@ -39,11 +50,12 @@ impl Header {
         let body = match kind {
             LEAF => samples * SAMPLE_WIDTH,
             BOX => 2 * samples * SAMPLE_WIDTH,
+            CODED_LEAF => samples * SAMPLE_WIDTH + PACKED_CODES + DURATION,
             _ => 2 * samples / STRIDE * SAMPLE_WIDTH,
         };
         (u16_at(0) == KEY_VERSION as usize
             && width == SAMPLE_WIDTH
-            && kind <= PAIRS
+            && kind <= CODED_LEAF
             && (1..=TRAJECTORY_SAMPLES).contains(&samples)
             && (kind != PAIRS || samples.is_multiple_of(STRIDE))
             && bytes.len() == HEADER + body)
@@ -66,12 +78,77 @@ pub(super) fn as_i8(bytes: &[u8]) -> &[i8] {
     unsafe { std::slice::from_raw_parts(bytes.as_ptr() as *const i8, bytes.len()) }
 }
 
-/// The key a leaf entry keeps for one value: its trajectory.
+/// The key a leaf entry keeps for one value: its trajectory, then its codes and its duration
+/// (frames and frame rate), so that a scan learns at the leaf, without reading the row, when the
+/// tree must reject the pair (`PreparedQuery::score_lower_bound`) and whether the row lasts as
+/// long as `~@` asks. A value restricted to a part (a query, never indexed), or whose speeds are
+/// not all finite and non-negative (none that pg_motion computes), keeps its trajectory alone,
+/// which bounds it by that alone.
 pub fn leaf_key(value: &FeaturesView) -> Vec<u8> {
     let t = value.trajectory();
-    let mut out = header(t.len() / SAMPLE_WIDTH, LEAF);
+    let coded = value.part.is_none() && value.speed.iter().all(|v| v.is_finite() && *v >= 0.0);
+    let kind = if coded { CODED_LEAF } else { LEAF };
+    let mut out = header(t.len() / SAMPLE_WIDTH, kind);
     out.extend(t.iter().map(|&v| v as u8));
+    if coded {
+        let mut packed = [0u8; PACKED_CODES];
+        for (i, &code) in (0..CODED_JOINT_COUNT)
+            .flat_map(|slot| value.codes(slot))
+            .enumerate()
+        {
+            let bit = i * CODE_BITS as usize;
+            let word = ((code as u16) & ((1 << CODE_BITS) - 1)) << (bit % 8);
+            packed[bit / 8] |= word as u8;
+            if let Some(next) = packed.get_mut(bit / 8 + 1) {
+                *next |= (word >> 8) as u8;
+            }
+        }
+        out.extend_from_slice(&packed);
+        out.extend_from_slice(&value.frames.to_le_bytes());
+        out.extend_from_slice(&value.fps.to_le_bytes());
+    }
     out
+}
+
+/// What a coded leaf key keeps besides its trajectory.
+pub(super) struct LeafCodes<'a> {
+    packed: &'a [u8],
+    pub(super) frames: u32,
+    pub(super) fps: f32,
+}
+
+impl<'a> LeafCodes<'a> {
+    /// The codes and duration of a coded leaf key of `samples` trajectory samples (its header
+    /// read and checked).
+    pub(super) fn of(key: &'a [u8], samples: usize) -> LeafCodes<'a> {
+        let at = HEADER + samples * SAMPLE_WIDTH;
+        let (packed, duration) = key[at..].split_at(PACKED_CODES);
+        let word = |o: usize| {
+            [
+                duration[o],
+                duration[o + 1],
+                duration[o + 2],
+                duration[o + 3],
+            ]
+        };
+        LeafCodes {
+            packed,
+            frames: u32::from_le_bytes(word(0)),
+            fps: f32::from_le_bytes(word(4)),
+        }
+    }
+
+    /// Joint slot `slot`'s code samples, as `FeaturesView::codes` gives them.
+    pub(super) fn codes(&self, slot: usize) -> [u8; CODE_SAMPLES] {
+        let mut out = [0u8; CODE_SAMPLES];
+        for (k, code) in out.iter_mut().enumerate() {
+            let bit = (slot * CODE_SAMPLES + k) * CODE_BITS as usize;
+            let low = self.packed[bit / 8] as u16;
+            let high = self.packed.get(bit / 8 + 1).copied().unwrap_or(0) as u16;
+            *code = (((high << 8 | low) >> (bit % 8)) & ((1 << CODE_BITS) - 1)) as u8;
+        }
+        out
+    }
 }
 
 /// A box on the stack: its rows (one a sample, or one a pair of samples when `stride` is 2) of
@@ -178,9 +255,9 @@ fn rows_of(bytes: &[u8]) -> Option<Rows> {
         max: [0; CELLS],
     };
     let cells = rows.cells();
-    if h.kind == LEAF {
-        rows.min[..cells].copy_from_slice(body);
-        rows.max[..cells].copy_from_slice(body);
+    if h.kind == LEAF || h.kind == CODED_LEAF {
+        rows.min[..cells].copy_from_slice(&body[..cells]);
+        rows.max[..cells].copy_from_slice(&body[..cells]);
     } else {
         rows.min[..cells].copy_from_slice(&body[..cells]);
         rows.max[..cells].copy_from_slice(&body[cells..]);

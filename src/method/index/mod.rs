@@ -5,6 +5,14 @@
 //! trajectory sample and coordinate (min and max), and its bound is the same DTW with each cell's
 //! cost the least any value in the box could pay (`distance::trajectory::box_distance_widened`).
 //!
+//! A leaf also keeps its value's codes and duration (a coded leaf). Its codes and trajectory give
+//! every joint distance of the pair but for the speed term (`distance::joint::JointRanges`), so
+//! the bound can follow the statement's tree: a row whose distances, whatever its speeds, lead
+//! only to rejecting leaves is bounded by the least a rejected pair scores, and a scan never reads
+//! it while better rows remain (a query far from every row, whose tenth answer scores 0.5 or
+//! more, would otherwise read every row whose trajectory comes that close, only for the tree to
+//! reject nearly all). Its duration answers `~@` at the leaf, without reading the row.
+//!
 //! A wide box, as the boxes high in the tree are, is kept at half the time resolution: one row of
 //! minima and maxima for each pair of consecutive samples (sample `j` of every value below lies
 //! in row `j / STRIDE`, so the bound still holds). That halves its size where merging the pairs
@@ -15,13 +23,18 @@
 //! Keys depend on no model, so a retrain never invalidates an index. Their bound holds under
 //! every tree: a pair the tree accepts scores `T / (1 + T)`, a pair it rejects scores at least 1
 //! (see `cascade`), so `min(f(LB_T), 1)` is a lower bound of the score for every value below an
-//! entry, where `LB_T <= T` is the key's trajectory bound.
+//! entry, where `LB_T <= T` is the key's trajectory bound; and a coded leaf's tree bound is
+//! computed under the model the statement's `<~>` compares with (`cascade::may_accept`).
 //!
 //! Layout (little-endian): u16 key version (3), u16 samples S, u16 coordinates W, u16 kind; a
 //! leaf key (kind 0) then holds S x W trajectory bytes (i8), a box (kind 1) S x W minima and
-//! S x W maxima, a box of sample pairs (kind 2) S/STRIDE x W minima and maxima. A key with S = 0
-//! covers everything. Keys are stored uncompressed (the key type's storage is `plain`): a key
-//! decompressed at every visit would cost more than its bound saves.
+//! S x W maxima, a box of sample pairs (kind 2) S/STRIDE x W minima and maxima, a coded leaf
+//! (kind 3) the trajectory bytes, every coded joint's code samples (5 bits each, packed, 160
+//! bytes) and the value's frames (u32) and frame rate (f32): 992 bytes, eight leaves to a page.
+//! Leaves of kind 0, which indexes built before coded leaves hold, stay valid (bounded by their
+//! trajectory alone; `REINDEX` makes them coded). A key with S = 0 covers everything. Keys are
+//! stored uncompressed (the key type's storage is `plain`): a key decompressed at every visit
+//! would cost more than its bound saves.
 
 mod bound;
 mod keys;
@@ -29,6 +42,6 @@ mod split;
 #[cfg(test)]
 mod tests;
 
-pub use bound::PreparedQuery;
+pub use bound::{PreparedQuery, TREE_MARGIN};
 pub use keys::{growth_of, leaf_key, union_of, IndexKey, COARSE_SLACK, KEY_VERSION, STRIDE};
 pub use split::pick_split;

@@ -110,7 +110,8 @@ fn the_bound_never_exceeds_the_trajectory_distance_under_any_weights() {
     }
     .union(&all);
     assert_eq!(wide.encode().len(), 8 + 2 * 16 / STRIDE * SAMPLE_WIDTH);
-    assert_eq!(leaf_key(&values[0]).len(), 8 + 16 * SAMPLE_WIDTH);
+    // A leaf keeps its trajectory, its codes (5 bits each) and its duration: eight to a page.
+    assert_eq!(leaf_key(&values[0]).len(), 8 + 16 * SAMPLE_WIDTH + 160 + 8);
     for q in &values {
         let prepared = PreparedQuery::new(q, &CoordinateWeights::UNIFORM);
         let t_all = prepared.trajectory_lower_bound(&all.encode());
@@ -271,4 +272,69 @@ fn a_split_separates_distinct_groups() {
     assert_eq!(group_of(0), group_of(1));
     assert_eq!(group_of(1), group_of(2));
     assert_ne!(group_of(0), group_of(3));
+}
+
+/// A coded leaf gives back its value's codes, every joint's in order, and answers `~@` as the
+/// operator does on the row.
+#[test]
+fn a_leaf_keeps_its_values_codes_and_duration() {
+    use super::keys::LeafCodes;
+    use crate::method::coding::skeleton::CODED_JOINT_COUNT;
+    for (seed, frames) in [(1, 21), (2, 47), (3, 240)] {
+        let v = view(seed, frames);
+        let key = leaf_key(&v);
+        let leaf = LeafCodes::of(&key, 16);
+        for slot in 0..CODED_JOINT_COUNT {
+            assert_eq!(leaf.codes(slot), v.codes(slot), "joint slot {slot}");
+        }
+        let lasts = frames as f64 / 30.0;
+        for (shortest, longest, inside) in [
+            (lasts, lasts, true),
+            (lasts / 2.0, lasts * 2.0, true),
+            (lasts * 1.01, lasts * 2.0, false),
+            (0.0, lasts * 0.99, false),
+        ] {
+            assert_eq!(
+                PreparedQuery::lasts_between(&key, shortest, longest),
+                Some(inside),
+                "{frames} frames within {shortest}..{longest} s"
+            );
+        }
+    }
+    // A box knows no durations.
+    let (_, _, all) = walks_and_keys();
+    assert_eq!(PreparedQuery::lasts_between(&all.encode(), 0.0, 1e9), None);
+}
+
+/// What a coded leaf tells of a joint's distance, whatever the row's speeds, always admits the
+/// side of a threshold the exact distance falls on.
+#[test]
+fn a_leafs_joint_ranges_admit_the_exact_distance() {
+    use crate::method::coding::skeleton::CODED_JOINT_COUNT;
+    use crate::method::distance::joint::{joint_distance, JointRanges, QueryJoints};
+    let values: Vec<_> = (0..8).map(|s| view(s, 24 + 11 * s as usize)).collect();
+    let (mut settled, mut asked) = (0, 0);
+    for q in &values {
+        let joints = QueryJoints::new(q);
+        for v in &values {
+            let t = v.trajectory();
+            for threshold in [0.05, 0.15, 0.25, 0.35, 0.5, 0.7] {
+                let mut ranges =
+                    JointRanges::new(t, |slot| v.codes(slot).try_into().unwrap(), &joints);
+                for slot in 0..CODED_JOINT_COUNT {
+                    let d = joint_distance(v, q, slot);
+                    let (similar, dissimilar) = ranges.sides(slot, threshold);
+                    assert!(similar || dissimilar);
+                    assert!(
+                        if d <= threshold { similar } else { dissimilar },
+                        "joint {slot}: {d} against {threshold}, sides {similar} {dissimilar}"
+                    );
+                    asked += 1;
+                    settled += (similar != dissimilar) as usize;
+                }
+            }
+        }
+    }
+    // The speed term alone is unknown, so most questions are settled.
+    assert!(settled * 10 > asked * 8, "{settled} of {asked} settled");
 }
