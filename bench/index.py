@@ -40,15 +40,25 @@ HELD_OUT = "coalesce(meta->>'style' = 'normal' OR meta->>'actor' = 'dg', false)"
 
 def add_variations(variants, statement):
     """Runs `statement` (with `{v}` for the variation's number) for variations 1..variants, over
-    two connections (the machine's two cores)."""
+    two connections (the machine's two cores). An error in either stops both and is raised, so a
+    benchmark never goes on with half a library."""
+    errors = []
+
     def work(part):
-        with psycopg.connect(autocommit=True) as c:
-            for v in range(1 + part, variants + 1, 2):
-                c.execute(statement.format(v=v))
+        try:
+            with psycopg.connect(autocommit=True) as c:
+                for v in range(1 + part, variants + 1, 2):
+                    if errors:
+                        return
+                    c.execute(statement.format(v=v))
+        except Exception as e:  # noqa: BLE001 (raised again below, in the caller's thread)
+            errors.append(e)
 
     threads = [threading.Thread(target=work, args=(p,)) for p in range(2)]
     [t.start() for t in threads]
     [t.join() for t in threads]
+    if errors:
+        raise errors[0]
 
 
 def build(n, source):
@@ -62,7 +72,7 @@ def build(n, source):
     variants = max(0, -(-(n - base) // base))
     started = time.monotonic()
     add_variations(variants, "INSERT INTO bench_library (label, variant, features) SELECT label, {v},"
-                   " motion_features(motion_variation(joints, {v} * 1000003 + id, {v} % 2 = 0), fps) FROM " + source
+                   " motion_features(motion_variation(joints, {v}::bigint * 1000003 + id, {v} % 2 = 0), fps) FROM " + source
                    + f" WHERE NOT {HELD_OUT}")
     with psycopg.connect(autocommit=True) as c:
         c.execute(f"DELETE FROM bench_library WHERE id > {n}")
