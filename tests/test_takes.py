@@ -207,6 +207,36 @@ def test_search_finds_where_the_action_happens_through_the_index(takes, clips):
     assert fast == 3
 
 
+def test_how_long_a_window_lasts_is_answered_by_the_index_as_by_the_rows(takes, clips):
+    """`~@` through the index (its leaves know each window's duration and answer without the row)
+    gives the rows a scan gives, at a range's very ends too."""
+    conn = takes
+    joints, _ = join_clips([c["joints"] for c in clips[:12]], names(conn))
+    conn.execute("INSERT INTO t_takes VALUES (1, 30, %b)", (joints,))
+    total = conn.execute("SELECT count(*) FROM t_segments").fetchone()[0]
+    # Every duration of the ladder at 30 fps, exactly (frames over frame rate), and around them.
+    exact = [n / 30 for n in DURATIONS_AT_30]
+    ranges = [(1.0, 1.0), (exact[0], exact[0]), (exact[0], 1.0), (1.0, 2.0), (2.0000001, 3.0),
+              (0.0, 100.0), (5.0, 4.0), (exact[-1], exact[-1]), (exact[-1] + 1e-9, 100.0)]
+    sql = ("SELECT start_frame, end_frame FROM t_segments WHERE features ~@ ARRAY[%s, %s]::float8[]"
+           " ORDER BY 1, 2")
+    counts = []
+    for lo, hi in ranges:
+        for bitmap in ("on", "off"):
+            conn.execute(f"SET enable_bitmapscan = {bitmap}")
+            conn.execute("SET enable_seqscan = off")
+            plan = "\n".join(r[0] for r in conn.execute("EXPLAIN " + sql, (lo, hi)))
+            conn.execute("RESET enable_seqscan")
+            assert "t_segments_features_idx" in plan, plan
+            by_index, by_scan = by_index_and_by_scan(conn, sql, (lo, hi))
+            conn.execute("RESET enable_bitmapscan")
+            assert by_index == by_scan, (lo, hi, bitmap)
+            assert all(lo <= (e - s) / 30 <= hi for s, e in by_scan), (lo, hi)
+        counts.append(len(by_scan))
+    assert counts[0] > 0 and counts[5] == total and counts[6] == 0, counts
+    assert counts[7] > 0 and counts[8] == 0, counts
+
+
 def test_search_edge_cases_are_documented_results(takes, clips):
     conn = takes
     joints = np.concatenate([c["joints"] for c in clips[:5]])
