@@ -130,10 +130,18 @@ impl PreparedQuery {
     /// below the key, in body scales: that DTW itself for a leaf key, 0 where nothing can be
     /// bounded (a damaged key, or one of another layout).
     pub fn trajectory_lower_bound(&self, key: &[u8]) -> f64 {
+        self.header_of(key)
+            .map_or(0.0, |h| self.trajectory_bound(key, &h))
+    }
+
+    /// The header of `key` when it is one this query can bound (of its sample count).
+    fn header_of(&self, key: &[u8]) -> Option<Header> {
+        Header::read(key).filter(|h| h.samples == self.samples.len())
+    }
+
+    /// `trajectory_lower_bound` of a key whose header `h` was read (`header_of`).
+    fn trajectory_bound(&self, key: &[u8], h: &Header) -> f64 {
         let n = self.samples.len();
-        let Some(h) = Header::read(key).filter(|h| h.samples == n) else {
-            return 0.0;
-        };
         let body = as_i8(&key[HEADER..]);
         if h.kind == LEAF || h.kind == CODED_LEAF {
             let body = &body[..n * SAMPLE_WIDTH];
@@ -207,15 +215,17 @@ impl PreparedQuery {
     /// bound; for a coded leaf that the tree (`with_tree`) must reject, the least a rejected pair
     /// scores.
     pub fn score_lower_bound(&self, key: &[u8]) -> f64 {
-        let bound =
-            crate::method::distance::cascade::score_lower_bound(self.trajectory_lower_bound(key));
+        let header = self.header_of(key);
+        let t = header
+            .as_ref()
+            .map_or(0.0, |h| self.trajectory_bound(key, h));
+        let bound = crate::method::distance::cascade::score_lower_bound(t);
         let Some(tree) = &self.tree else {
             return bound;
         };
-        match Header::read(key) {
+        match header {
             Some(h)
                 if h.kind == CODED_LEAF
-                    && h.samples == self.samples.len()
                     && bound < REJECTED_FLOOR
                     && bound <= self.best_leaf.get() + TREE_MARGIN
                     && tree.worth_following() =>

@@ -255,13 +255,14 @@ fn rows_of(bytes: &[u8]) -> Option<Rows> {
         max: [0; CELLS],
     };
     let cells = rows.cells();
-    if h.kind == LEAF || h.kind == CODED_LEAF {
-        rows.min[..cells].copy_from_slice(&body[..cells]);
-        rows.max[..cells].copy_from_slice(&body[..cells]);
+    // A leaf's box has no size: its trajectory is both its minima and its maxima.
+    let highs = if h.kind == LEAF || h.kind == CODED_LEAF {
+        0
     } else {
-        rows.min[..cells].copy_from_slice(&body[..cells]);
-        rows.max[..cells].copy_from_slice(&body[cells..]);
-    }
+        cells
+    };
+    rows.min[..cells].copy_from_slice(&body[..cells]);
+    rows.max[..cells].copy_from_slice(&body[highs..highs + cells]);
     Some(rows)
 }
 

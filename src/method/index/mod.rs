@@ -42,6 +42,6 @@ mod split;
 #[cfg(test)]
 mod tests;
 
-pub use bound::{PreparedQuery, TREE_MARGIN};
+pub use bound::PreparedQuery;
 pub use keys::{growth_of, leaf_key, union_of, IndexKey, COARSE_SLACK, KEY_VERSION, STRIDE};
 pub use split::pick_split;
