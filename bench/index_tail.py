@@ -3,7 +3,7 @@
 size, one at a time, with what each one cost.
 
     eval "$(bash tools/cluster.sh env)"
-    .venv/bin/python bench/index_tail.py [--rows 1000000] [--queries 200] [--out index_tail_1m]
+    .venv/bin/python bench/index_tail.py [--rows 1000000] [--queries 200] [--by-inserts-too] [--out index_tail_1m]
 
 The library is bench/index.py's (the real clips but the held-out group, and variations of them);
 the queries are clips of the held-out group (Bandai-2 style `normal`, HDM05 actor `dg`): neither
@@ -12,7 +12,10 @@ latency through the index, the index entries whose bound was computed and the ex
 evaluations (motion_similarity_counters()), the shared buffers the scan touched (EXPLAIN
 (ANALYZE, BUFFERS)), the tenth answer's score (the radius the scan must prove), and the query's
 class and source. Writes bench/results/OUT.json and OUT.md: the percentiles, the slowest queries,
-the work by class and by the tenth score, and how latency follows the entries bounded.
+the work by class and by the tenth score, and how latency follows the entries bounded. With
+--by-inserts-too the same queries run first through the index built by inserts (buffering = on:
+through penalty and picksplit, as Postgres builds a class without sort support), then through the
+sorted build, side by side.
 """
 
 import argparse
@@ -71,33 +74,51 @@ def main():
     ap.add_argument("--source", default="motions")
     ap.add_argument("--out", default="index_tail_1m")
     ap.add_argument("--keep", action="store_true", help="reuse bench_library and its index if they hold --rows rows")
+    ap.add_argument("--by-inserts-too", action="store_true",
+                    help="also build the index by inserts (WITH (buffering = on)) and run the same queries through it first")
     args = ap.parse_args()
     with psycopg.connect(autocommit=True, prepare_threshold=None) as c:
         have = c.execute("SELECT to_regclass('bench_library') IS NOT NULL AND to_regclass('bench_library_features') IS NOT NULL"
                          ).fetchone()[0]
-        if not (args.keep and have and c.execute("SELECT count(*) FROM bench_library").fetchone()[0] == args.rows):
-            rows, fill = index.build(args.rows, args.source)
-            start = time.monotonic()
-            c.execute("CREATE INDEX bench_library_features ON bench_library USING gist (features)")
-            build = time.monotonic() - start
-        else:
-            rows, fill, build = args.rows, None, None
+        fresh = not (args.keep and have and c.execute("SELECT count(*) FROM bench_library").fetchone()[0] == args.rows)
+        rows, fill = index.build(args.rows, args.source) if fresh else (args.rows, None)
         sql = (f"SELECT id, features <~> (SELECT features FROM {args.source} WHERE id = %s) AS d"
                " FROM bench_library ORDER BY d LIMIT 10")
         c.execute("SET max_parallel_workers_per_gather = 0")
         qs = queries_of(c, args.source, args.queries)
-        one(c, sql, qs[0][0])  # warm
-        per = []
-        for qid, label, source in qs:
-            r = one(c, sql, qid)
-            r.update({"query": qid, "label": label, "source": source})
-            per.append(r)
-        index_mb = c.execute("SELECT pg_relation_size('bench_library_features')").fetchone()[0] / 2**20
+        # The index built by inserts first (when asked), then the sorted build the tables keep.
+        builds = (["inserts"] if args.by_inserts_too else []) + ["sorted"]
+        runs = {}
+        for how in builds:
+            build = None
+            if fresh or how == "inserts" or args.by_inserts_too:
+                c.execute("DROP INDEX IF EXISTS bench_library_features")
+                start = time.monotonic()
+                c.execute("CREATE INDEX bench_library_features ON bench_library USING gist (features)"
+                          + (" WITH (buffering = on)" if how == "inserts" else ""))
+                build = time.monotonic() - start
+            one(c, sql, qs[0][0])  # warm
+            per = []
+            for qid, label, source in qs:
+                r = one(c, sql, qid)
+                r.update({"query": qid, "label": label, "source": source})
+                per.append(r)
+            runs[how] = {"index_build_seconds": build,
+                         "index_mb": c.execute("SELECT pg_relation_size('bench_library_features')").fetchone()[0] / 2**20,
+                         "per": per}
+    build, index_mb, per = runs["sorted"]["index_build_seconds"], runs["sorted"]["index_mb"], runs["sorted"]["per"]
     ms = [p["ms"] for p in per]
-    out = {"command": f"python bench/index_tail.py --rows {args.rows} --queries {args.queries} --out {args.out}",
+    command = (f"python bench/index_tail.py --rows {args.rows} --queries {args.queries}"
+               + (" --by-inserts-too" if args.by_inserts_too else "") + f" --out {args.out}")
+    out = {"command": command,
            "rows": rows, "fill_seconds": fill, "index_build_seconds": build, "index_mb": round(index_mb, 1),
            "queries": len(per), "latency_ms": summary(ms), "entries": summary([p["entries"] for p in per]),
            "per_query": per}
+    if "inserts" in runs:
+        r = runs["inserts"]
+        out["by_inserts"] = {"index_build_seconds": r["index_build_seconds"], "index_mb": round(r["index_mb"], 1),
+                             "latency_ms": summary([p["ms"] for p in r["per"]]),
+                             "entries": summary([p["entries"] for p in r["per"]]), "per_query": r["per"]}
     (ROOT / "bench" / "results" / f"{args.out}.json").write_text(json.dumps(out, indent=1) + "\n")
 
     p50 = out["latency_ms"]["p50"]
@@ -108,8 +129,17 @@ def main():
              f"Index {index_mb:,.0f} MB" + (f", built in {build:.1f} s" if build else "") + f". {len(per)} queries:"
              f" p50 {p50:.2f} ms, p95 {out['latency_ms']['p95']:.2f} ms, max {out['latency_ms']['max']:.1f} ms"
              f" (p95 / p50 {out['latency_ms']['p95'] / p50:.1f}); index entries bounded p50"
-             f" {out['entries']['p50']:,.0f}, p95 {out['entries']['p95']:,.0f}.", "",
-             f"## How latency follows the work ({len(slow)} queries over 3 x p50)", "",
+             f" {out['entries']['p50']:,.0f}, p95 {out['entries']['p95']:,.0f}.", ""]
+    if "by_inserts" in out:
+        lines += ["## The sorted build against a build by inserts (same run, same queries)", "",
+                  "| build | index MB | build s | p50 ms | p95 ms | p95 / p50 | entries p50 | entries p95 |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for name, r in (("by inserts (`WITH (buffering = on)`)", out["by_inserts"]), ("sorted (`CREATE INDEX`)", out)):
+            lat, ent = r["latency_ms"], r["entries"]
+            lines.append(f"| {name} | {r['index_mb']:,.0f} | {r['index_build_seconds']:.1f} | {lat['p50']:.2f} |"
+                         f" {lat['p95']:.2f} | {lat['p95'] / lat['p50']:.1f} | {ent['p50']:,.0f} | {ent['p95']:,.0f} |")
+        lines.append("")
+    lines += [f"## How latency follows the work ({len(slow)} queries over 3 x p50)", "",
              f"Pearson correlation over the queries: latency and entries bounded"
              f" {statistics.correlation(ms, [p['entries'] for p in per]):.3f}, latency and index buffers"
              f" {statistics.correlation(ms, [p['index_buffers'] for p in per]):.3f}, latency and the tenth answer's score"

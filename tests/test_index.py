@@ -1,7 +1,8 @@
 """The GiST index for ORDER BY features <~> q LIMIT k: the same answers as a sequential scan, for
 queries drawn from the library and for new clips (of performers the library does not hold), through
-inserts, updates, deletes, VACUUM, REINDEX, CREATE INDEX CONCURRENTLY, a retrain (also one whose
-tree rejects the matches) and a crash; used by the planner, also under WHERE filters."""
+inserts, updates, deletes, VACUUM, REINDEX, CREATE INDEX CONCURRENTLY, a build by inserts as well as
+the sorted one, a retrain (also one whose tree rejects the matches) and a crash; used by the
+planner, also under WHERE filters."""
 
 import subprocess
 
@@ -144,6 +145,26 @@ def test_answers_stay_exact_after_reindex_and_a_concurrent_build(conn, library):
     conn.execute("CREATE INDEX CONCURRENTLY idx_features ON idx USING gist (features)")
     assert conn.execute("SELECT indisvalid FROM pg_index WHERE indexrelid = 'idx_features'::regclass").fetchone()[0]
     assert_both_kinds_exact(conn, 30)
+
+
+def test_a_sorted_build_is_smaller_than_a_build_by_inserts_and_answers_alike(conn, library):
+    # CREATE INDEX sorts the rows (the class's sort support) and packs them into full pages;
+    # buffering = on makes Postgres insert them instead, through penalty and picksplit (by way of
+    # buffers), as it builds an index whose class has no sort support, which leaves pages about
+    # half full.
+    size = "SELECT pg_relation_size('idx_features')"
+    conn.execute("REINDEX INDEX idx_features")
+    sorted_pages = conn.execute(size).fetchone()[0] // 8192
+    conn.execute("DROP INDEX idx_features")
+    conn.execute("CREATE INDEX idx_features ON idx USING gist (features) WITH (buffering = on)")
+    try:
+        inserted_pages = conn.execute(size).fetchone()[0] // 8192
+        assert sorted_pages < 0.8 * inserted_pages, (sorted_pages, inserted_pages)
+        assert_both_kinds_exact(conn, 30)
+    finally:
+        conn.execute("DROP INDEX idx_features")
+        conn.execute("CREATE INDEX idx_features ON idx USING gist (features)")
+    assert conn.execute(size).fetchone()[0] // 8192 == sorted_pages
 
 
 def test_answers_stay_exact_after_a_retrain(conn, library):

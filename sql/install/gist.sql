@@ -32,6 +32,8 @@ CREATE FUNCTION motion_gist_consistent(internal, motion_features, smallint, oid,
     IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_gist_consistent_wrapper';
 CREATE FUNCTION motion_gist_distance(internal, motion_features, smallint, oid, internal) RETURNS double precision
     IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_gist_distance_wrapper';
+CREATE FUNCTION motion_gist_sortsupport(internal) RETURNS void
+    IMMUTABLE STRICT PARALLEL SAFE LANGUAGE c AS 'MODULE_PATHNAME', 'motion_gist_sortsupport_wrapper';
 COMMENT ON FUNCTION motion_gist_compress(internal) IS 'GiST support: a motion_features value to its leaf key, its trajectory.';
 COMMENT ON FUNCTION motion_gist_union(internal, internal) IS 'GiST support: the box covering a set of keys.';
 COMMENT ON FUNCTION motion_gist_penalty(internal, internal, internal) IS 'GiST support: how much a key would grow to take in a new one.';
@@ -39,6 +41,7 @@ COMMENT ON FUNCTION motion_gist_picksplit(internal, internal) IS 'GiST support: 
 COMMENT ON FUNCTION motion_gist_same(motion_index_key, motion_index_key, internal) IS 'GiST support: key equality.';
 COMMENT ON FUNCTION motion_gist_consistent(internal, motion_features, smallint, oid, internal) IS 'GiST support: for <~|, whether an entry''s lower bound is below the radius; for ~@, always (keys hold no duration); rows are rechecked.';
 COMMENT ON FUNCTION motion_gist_distance(internal, motion_features, smallint, oid, internal) IS 'GiST support: a lower bound of <~> for everything below an entry, under any model; leaf rows are rechecked.';
+COMMENT ON FUNCTION motion_gist_sortsupport(internal) IS 'GiST support: the order a sorted build lays leaves out in (a Morton code of posture, travel and arm motion).';
 
 -- How long a motion lasts, as an index on features can answer it: every entry passes (its key
 -- holds no duration) and each row is checked before its <~> is computed, so a search that asks
@@ -65,6 +68,7 @@ CREATE OPERATOR CLASS motion_features_ops
     FUNCTION 6 motion_gist_picksplit(internal, internal),
     FUNCTION 7 motion_gist_same(motion_index_key, motion_index_key, internal),
     FUNCTION 8 motion_gist_distance(internal, motion_features, smallint, oid, internal),
+    FUNCTION 11 motion_gist_sortsupport(internal),
     STORAGE motion_index_key;
 COMMENT ON OPERATOR CLASS motion_features_ops USING gist IS
     'Default GiST class for motion_features: leaf keys are the values'' trajectories, inner keys boxes around them (independent of any model), the distance a lower bound of <~>, rows rechecked: ORDER BY features <~> q LIMIT k returns exactly what a sequential scan returns.';

@@ -14,7 +14,9 @@ use pgrx::{FromDatum, Internal, IntoDatum, PgMemoryContexts};
 use super::errors::{raise, OrRaise};
 use super::model_tables::{statement_ranking_model, ModelKey};
 use crate::error::MotionError;
-use crate::method::index::{growth_of, leaf_key, pick_split, union_of, IndexKey, PreparedQuery};
+use crate::method::index::{
+    build_order, growth_of, leaf_key, pick_split, union_of, IndexKey, PreparedQuery,
+};
 use crate::method::value::view::FeaturesView;
 
 /// The strategy of the radius operator `<~|` (strategy 1, `<~>`, is the ordering operator).
@@ -326,4 +328,78 @@ fn motion_gist_distance(
         let key = key_bytes(entry(&entry_in).key);
         prepared_query(fcinfo, query).score_lower_bound(key)
     }
+}
+
+/// sortsupport(SortSupport ssup): how a sorted build (`CREATE INDEX`, `REINDEX`; PostgreSQL
+/// builds a GiST index this way when every column's class has this function and no `buffering`
+/// is asked for) orders the leaf keys before it packs them into pages and builds the levels
+/// above from their unions. The order is `method::index::build_order`'s Morton code, kept as
+/// each key's abbreviation, ties broken by the keys' bytes; it decides only how tight the boxes
+/// are, never what a scan returns. Rows inserted later go down the tree by penalty, as before.
+#[pg_extern(sql = false)]
+fn motion_gist_sortsupport(mut ssup: Internal) {
+    // SAFETY: GiST passes the SortSupport it fills, valid for the call.
+    let s =
+        unsafe { ssup.get_mut::<pg_sys::SortSupportData>() }.expect("GiST passes a SortSupport");
+    if s.abbreviate {
+        s.comparator = Some(compare_abbreviations);
+        s.abbrev_converter = Some(abbreviate_key);
+        s.abbrev_abort = Some(never_abort_abbreviation);
+        s.abbrev_full_comparator = Some(compare_keys);
+    } else {
+        s.comparator = Some(compare_keys);
+    }
+}
+
+/// Two keys in build order: by their Morton codes, then by their bytes.
+///
+/// # Safety
+/// `a` and `b` must be keys of this class (non-null varlena datums), as the sort passes them.
+#[pg_guard]
+unsafe extern "C-unwind" fn compare_keys(
+    a: pg_sys::Datum,
+    b: pg_sys::Datum,
+    _ssup: pg_sys::SortSupport,
+) -> std::ffi::c_int {
+    // SAFETY: the caller's contract.
+    let (a, b) = unsafe { (key_bytes(a), key_bytes(b)) };
+    (build_order(a), a).cmp(&(build_order(b), b)) as std::ffi::c_int
+}
+
+/// A key's abbreviation: its Morton code.
+///
+/// # Safety
+/// `key` must be a key of this class (a non-null varlena datum), as the sort passes it.
+#[pg_guard]
+unsafe extern "C-unwind" fn abbreviate_key(
+    key: pg_sys::Datum,
+    _ssup: pg_sys::SortSupport,
+) -> pg_sys::Datum {
+    // SAFETY: the caller's contract.
+    pg_sys::Datum::from(build_order(unsafe { key_bytes(key) }) as usize)
+}
+
+/// Two abbreviations (Morton codes) in order.
+///
+/// # Safety
+/// None beyond the sort's: the datums are abbreviations made by `abbreviate_key`.
+#[pg_guard]
+unsafe extern "C-unwind" fn compare_abbreviations(
+    a: pg_sys::Datum,
+    b: pg_sys::Datum,
+    _ssup: pg_sys::SortSupport,
+) -> std::ffi::c_int {
+    a.value().cmp(&b.value()) as std::ffi::c_int
+}
+
+/// The sort never gives up abbreviating: the codes are the order itself, not a prefix of it.
+///
+/// # Safety
+/// None: it reads nothing.
+#[pg_guard]
+unsafe extern "C-unwind" fn never_abort_abbreviation(
+    _count: std::ffi::c_int,
+    _ssup: pg_sys::SortSupport,
+) -> bool {
+    false
 }

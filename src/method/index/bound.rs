@@ -2,7 +2,9 @@
 //! model with the query's coordinate weights, and at a coded leaf under the query's tree (see
 //! the room's notes in `mod.rs`).
 
-use super::keys::{as_i8, Header, LeafCodes, CODED_LEAF, HEADER, LEAF, PAIRS, STRIDE};
+use super::keys::{
+    as_i8, leaf_trajectory, Header, LeafBuffer, LeafCodes, HEADER, LEAF_BUFFER, PAIRS, STRIDE,
+};
 use crate::method::distance::cascade::{may_accept, REJECTED_FLOOR};
 use crate::method::distance::joint::{JointRanges, QueryJoints};
 use crate::method::distance::trajectory::{
@@ -116,11 +118,10 @@ impl PreparedQuery {
         self
     }
 
-    /// Whether the tree must reject the row of coded leaf `key` (of `samples` samples) against
-    /// this query.
-    fn tree_rejects(&self, tree: &QueryTree, key: &[u8], samples: usize) -> bool {
-        let leaf = LeafCodes::of(key, samples);
-        let trajectory = as_i8(&key[HEADER..HEADER + samples * SAMPLE_WIDTH]);
+    /// Whether the tree must reject the row of coded leaf `key`, of trajectory `trajectory`,
+    /// against this query.
+    fn tree_rejects(&self, tree: &QueryTree, key: &[u8], trajectory: &[i8]) -> bool {
+        let leaf = LeafCodes::of(key);
         // The row is `<~>`'s left side, as in `s.features <~> query`.
         let mut ranges = JointRanges::new(trajectory, |slot| leaf.codes(slot), &tree.joints);
         !may_accept(&tree.model, |slot, threshold| ranges.sides(slot, threshold))
@@ -130,8 +131,9 @@ impl PreparedQuery {
     /// below the key, in body scales: that DTW itself for a leaf key, 0 where nothing can be
     /// bounded (a damaged key, or one of another layout).
     pub fn trajectory_lower_bound(&self, key: &[u8]) -> f64 {
+        let mut buffer: LeafBuffer = [0; LEAF_BUFFER];
         self.header_of(key)
-            .map_or(0.0, |h| self.trajectory_bound(key, &h))
+            .map_or(0.0, |h| self.trajectory_bound(key, &h, &mut buffer).0)
     }
 
     /// The header of `key` when it is one this query can bound (of its sample count).
@@ -139,18 +141,28 @@ impl PreparedQuery {
         Header::read(key).filter(|h| h.samples == self.samples.len())
     }
 
-    /// `trajectory_lower_bound` of a key whose header `h` was read (`header_of`).
-    fn trajectory_bound(&self, key: &[u8], h: &Header) -> f64 {
+    /// `trajectory_lower_bound` of a key whose header `h` was read (`header_of`), and for a leaf
+    /// its trajectory (decoded into `buffer` if packed).
+    fn trajectory_bound<'a>(
+        &self,
+        key: &'a [u8],
+        h: &Header,
+        buffer: &'a mut LeafBuffer,
+    ) -> (f64, Option<&'a [i8]>) {
         let n = self.samples.len();
-        let body = as_i8(&key[HEADER..]);
-        if h.kind == LEAF || h.kind == CODED_LEAF {
-            let body = &body[..n * SAMPLE_WIDTH];
-            if self.tracked {
-                let row = crate::method::tracked::tracked_trajectory(body);
-                return trajectory_distance_widened(&self.samples, &row, QUANTUM, &self.weights);
-            }
-            return trajectory_distance_widened(&self.samples, body, QUANTUM, &self.weights);
+        if h.is_leaf() {
+            let Some(t) = leaf_trajectory(key, h, buffer) else {
+                return (0.0, None);
+            };
+            let bound = if self.tracked {
+                let row = crate::method::tracked::tracked_trajectory(t);
+                trajectory_distance_widened(&self.samples, &row, QUANTUM, &self.weights)
+            } else {
+                trajectory_distance_widened(&self.samples, t, QUANTUM, &self.weights)
+            };
+            return (bound, Some(t));
         }
+        let body = as_i8(&key[HEADER..]);
         // Sample j reads row j / stride.
         let stride = if h.kind == PAIRS { STRIDE } else { 1 };
         let mut min = [[0i16; LANES]; TRAJECTORY_SAMPLES];
@@ -168,9 +180,11 @@ impl PreparedQuery {
             }
         }
         if self.tracked {
-            return self.tracked_box_bound(&mut min[..n], &mut max[..n]);
+            return (self.tracked_box_bound(&mut min[..n], &mut max[..n]), None);
         }
-        box_distance_widened(&self.samples, &min[..n], &max[..n], QUANTUM, &self.weights)
+        let bound =
+            box_distance_widened(&self.samples, &min[..n], &max[..n], QUANTUM, &self.weights);
+        (bound, None)
     }
 
     /// A lower bound of a tracked query's distance to any row of a box (`min`, `max` per sample,
@@ -216,21 +230,22 @@ impl PreparedQuery {
     /// scores.
     pub fn score_lower_bound(&self, key: &[u8]) -> f64 {
         let header = self.header_of(key);
-        let t = header
+        let mut buffer: LeafBuffer = [0; LEAF_BUFFER];
+        let (t, trajectory) = header
             .as_ref()
-            .map_or(0.0, |h| self.trajectory_bound(key, h));
+            .map_or((0.0, None), |h| self.trajectory_bound(key, h, &mut buffer));
         let bound = crate::method::distance::cascade::score_lower_bound(t);
         let Some(tree) = &self.tree else {
             return bound;
         };
-        match header {
-            Some(h)
-                if h.kind == CODED_LEAF
+        match (header, trajectory) {
+            (Some(h), Some(trajectory))
+                if h.has_codes()
                     && bound < REJECTED_FLOOR
                     && bound <= self.best_leaf.get() + TREE_MARGIN
                     && tree.worth_following() =>
             {
-                let rejects = self.tree_rejects(tree, key, h.samples);
+                let rejects = self.tree_rejects(tree, key, trajectory);
                 tree.followed(rejects);
                 if rejects {
                     return REJECTED_FLOOR;
@@ -245,8 +260,8 @@ impl PreparedQuery {
     /// Whether the value of a coded leaf key lasts from `shortest` to `longest` seconds, as
     /// `~@` measures it (frames over frame rate, both included); `None` for any other key.
     pub fn lasts_between(key: &[u8], shortest: f64, longest: f64) -> Option<bool> {
-        let h = Header::read(key).filter(|h| h.kind == CODED_LEAF)?;
-        let leaf = LeafCodes::of(key, h.samples);
+        Header::read(key).filter(Header::has_codes)?;
+        let leaf = LeafCodes::of(key);
         let lasts = leaf.frames as f64 / leaf.fps as f64;
         Some(shortest <= lasts && lasts <= longest)
     }

@@ -6,23 +6,29 @@
 use crate::method::coding::relations::CODE_BITS;
 use crate::method::coding::skeleton::CODED_JOINT_COUNT;
 use crate::method::value::format::{CODE_SAMPLES, TRAJECTORY_SAMPLES};
+use crate::method::value::recording::VectorUnit;
 use crate::method::value::trajectory::SAMPLE_WIDTH;
 use crate::method::value::view::FeaturesView;
 
 pub const KEY_VERSION: u16 = 3;
 pub(super) const HEADER: usize = 8;
 /// The kind field of a leaf key (one value's trajectory), of a box, of a box of sample pairs,
-/// and of a coded leaf key (one value's trajectory, codes and duration).
+/// of a coded leaf key (one value's trajectory, codes and duration), and of a packed leaf key (a
+/// coded leaf whose trajectory keeps, for each coordinate, its least value and each sample's
+/// offset from it in as few bits as the coordinate's range needs).
 pub(super) const LEAF: usize = 0;
 pub(super) const BOX: usize = 1;
 pub(super) const PAIRS: usize = 2;
 pub(super) const CODED_LEAF: usize = 3;
+pub(super) const PACKED_LEAF: usize = 4;
 /// Codes a coded leaf keeps: every coded joint's code samples.
 const CODES: usize = CODED_JOINT_COUNT * CODE_SAMPLES;
 /// Bytes of a coded leaf's codes, `CODE_BITS` bits each, packed.
 pub(super) const PACKED_CODES: usize = (CODES * CODE_BITS as usize).div_ceil(8);
 /// Bytes of a coded leaf's duration: its value's frames (u32) and frame rate (f32).
 pub(super) const DURATION: usize = 8;
+/// A packed leaf's widest offset: 8 bits, an i8 coordinate's whole range.
+const WIDEST: usize = 8;
 /// Trajectory samples a row of a box of sample pairs covers.
 pub const STRIDE: usize = 2;
 /// A box is stored as a box of sample pairs when that widens it by at most this share of its
@@ -32,6 +38,32 @@ pub const STRIDE: usize = 2;
 pub const COARSE_SLACK: f64 = 0.25;
 /// Cells of a box's minima (or maxima) at the stored trajectory's sample count.
 const CELLS: usize = TRAJECTORY_SAMPLES * SAMPLE_WIDTH;
+/// Room for a leaf's trajectory decoded, and for the padding lanes of its last sample's row as
+/// a packed leaf is unpacked (`unpack_sixteen`).
+pub(super) type LeafBuffer = [i8; LEAF_BUFFER];
+pub(super) const LEAF_BUFFER: usize = CELLS + UNPACK_LANES - SAMPLE_WIDTH;
+/// Lanes a packed leaf's row is unpacked in: the coordinates, padded to whole vectors of 16.
+const UNPACK_LANES: usize = SAMPLE_WIDTH.next_multiple_of(16);
+
+/// Bytes of a packed leaf's coordinate widths: a nibble each.
+const WIDTHS: usize = SAMPLE_WIDTH.div_ceil(2);
+
+/// Width in bits of coordinate `c`'s offsets in a packed leaf's `widths` bytes.
+fn width_of(widths: &[u8], c: usize) -> usize {
+    ((widths[c / 2] >> (4 * (c % 2))) & 15) as usize
+}
+
+/// Bytes of a packed leaf's trajectory whose widths bytes are `widths` (`None` for a width
+/// over `WIDEST`, a damaged key).
+fn packed_size(widths: &[u8], samples: usize) -> Option<usize> {
+    let (mut size, mut widest) = (SAMPLE_WIDTH + WIDTHS, 0);
+    for c in 0..SAMPLE_WIDTH {
+        let w = width_of(widths, c);
+        widest = widest.max(w);
+        size += (samples * w).div_ceil(8);
+    }
+    (widest <= WIDEST).then_some(size)
+}
 
 /// A key's header fields, read without copying its body.
 pub(super) struct Header {
@@ -51,16 +83,195 @@ impl Header {
             LEAF => samples * SAMPLE_WIDTH,
             BOX => 2 * samples * SAMPLE_WIDTH,
             CODED_LEAF => samples * SAMPLE_WIDTH + PACKED_CODES + DURATION,
+            PACKED_LEAF => {
+                let widths = bytes.get(HEADER + SAMPLE_WIDTH..HEADER + SAMPLE_WIDTH + WIDTHS)?;
+                packed_size(widths, samples)? + PACKED_CODES + DURATION
+            }
             _ => 2 * samples / STRIDE * SAMPLE_WIDTH,
         };
         (u16_at(0) == KEY_VERSION as usize
             && width == SAMPLE_WIDTH
-            && kind <= CODED_LEAF
+            && kind <= PACKED_LEAF
             && (1..=TRAJECTORY_SAMPLES).contains(&samples)
             && (kind != PAIRS || samples.is_multiple_of(STRIDE))
             && bytes.len() == HEADER + body)
             .then_some(Header { samples, kind })
     }
+
+    /// Whether the key is a leaf's (one value), of any of the leaf layouts.
+    pub(super) fn is_leaf(&self) -> bool {
+        matches!(self.kind, LEAF | CODED_LEAF | PACKED_LEAF)
+    }
+
+    /// Whether the key is a leaf's that keeps its value's codes and duration.
+    pub(super) fn has_codes(&self) -> bool {
+        matches!(self.kind, CODED_LEAF | PACKED_LEAF)
+    }
+}
+
+/// The trajectory of leaf key `key` (header `h`, read from it by `Header::read`): its bytes as they are, or a packed
+/// leaf's decoded into `buffer`; `None` for a packed leaf whose offsets reach past an i8 (a
+/// damaged key).
+pub(super) fn leaf_trajectory<'a>(
+    key: &'a [u8],
+    h: &Header,
+    buffer: &'a mut LeafBuffer,
+) -> Option<&'a [i8]> {
+    debug_assert!(h.is_leaf());
+    let (samples, n) = (h.samples, h.samples * SAMPLE_WIDTH);
+    let body = &key[HEADER..];
+    if h.kind != PACKED_LEAF {
+        return Some(as_i8(&body[..n]));
+    }
+    let (least, rest) = body.split_at(SAMPLE_WIDTH);
+    let (widths, offsets) = rest.split_at(WIDTHS);
+    let least: &[u8; SAMPLE_WIDTH] = least.try_into().ok()?;
+    // The header checked the key's length, so the codes and duration (more than eight bytes)
+    // follow the offsets: eight bytes read from any offset stay within the key.
+    const { assert!(PACKED_CODES + DURATION >= 8) };
+    let unpacked = if samples == TRAJECTORY_SAMPLES {
+        unpack_sixteen(least, widths, offsets, buffer)
+    } else {
+        unpack_any(least, widths, offsets, samples, buffer)
+    };
+    unpacked.then_some(&buffer[..n])
+}
+
+/// Unpacks a packed leaf's offsets of `samples` samples into `buffer`, one bit field at a time;
+/// false where a value reaches past 127.
+pub(super) fn unpack_any(
+    least: &[u8; SAMPLE_WIDTH],
+    widths: &[u8],
+    mut offsets: &[u8],
+    samples: usize,
+    buffer: &mut LeafBuffer,
+) -> bool {
+    let mut fits = true;
+    for (c, &base) in least.iter().enumerate() {
+        let w = width_of(widths, c);
+        let (these, more) = offsets.split_at((samples * w).div_ceil(8));
+        offsets = more;
+        for t in 0..samples {
+            let bit = t * w;
+            let byte = |k: usize| these.get(k).copied().unwrap_or(0) as u32;
+            let offset = ((byte(bit / 8) | byte(bit / 8 + 1) << 8) >> (bit % 8)) & ((1 << w) - 1);
+            let value = base as i8 as i32 + offset as i32;
+            fits &= value <= i8::MAX as i32;
+            buffer[t * SAMPLE_WIDTH + c] = value as i8;
+        }
+    }
+    fits
+}
+
+/// `unpack_any` for sixteen samples: every coordinate's four quarters are read first, then each
+/// sample's row is made from them lane by lane, which compiles to vector shifts (the fields'
+/// widths differ from lane to lane). Needs four readable bytes past the offsets.
+fn unpack_sixteen(
+    least: &[u8; SAMPLE_WIDTH],
+    widths: &[u8],
+    offsets: &[u8],
+    buffer: &mut LeafBuffer,
+) -> bool {
+    // SAFETY: `detected` gives a unit the processor has.
+    unsafe { unpack_sixteen_with(VectorUnit::detected(), least, widths, offsets, buffer) }
+}
+
+/// `unpack_sixteen` by the code compiled for `unit`.
+///
+/// # Safety
+/// The processor must have `unit` (`VectorUnit::available`).
+pub(super) unsafe fn unpack_sixteen_with(
+    unit: VectorUnit,
+    least: &[u8; SAMPLE_WIDTH],
+    widths: &[u8],
+    offsets: &[u8],
+    buffer: &mut LeafBuffer,
+) -> bool {
+    match unit {
+        // SAFETY: the caller's contract: the processor has the unit.
+        #[cfg(target_arch = "x86_64")]
+        VectorUnit::Avx512 => unsafe { unpack_sixteen_avx512(least, widths, offsets, buffer) },
+        // SAFETY: as above.
+        #[cfg(target_arch = "x86_64")]
+        VectorUnit::Avx2 => unsafe { unpack_sixteen_avx2(least, widths, offsets, buffer) },
+        VectorUnit::Baseline => unpack_sixteen_portable(least, widths, offsets, buffer),
+    }
+}
+
+/// The same code compiled for AVX-512, whose lanes are twice as many and which narrows 32-bit
+/// lanes to bytes in one instruction.
+///
+/// # Safety
+/// The CPU must have the AVX-512 subsets `VectorUnit::Avx512` names.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512dq")]
+unsafe fn unpack_sixteen_avx512(
+    least: &[u8; SAMPLE_WIDTH],
+    widths: &[u8],
+    offsets: &[u8],
+    buffer: &mut LeafBuffer,
+) -> bool {
+    unpack_sixteen_portable(least, widths, offsets, buffer)
+}
+
+/// The same code compiled for AVX2, whose shifts take a count per lane.
+///
+/// # Safety
+/// The CPU must have AVX2 (`is_x86_feature_detected!("avx2")`).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn unpack_sixteen_avx2(
+    least: &[u8; SAMPLE_WIDTH],
+    widths: &[u8],
+    offsets: &[u8],
+    buffer: &mut LeafBuffer,
+) -> bool {
+    unpack_sixteen_portable(least, widths, offsets, buffer)
+}
+
+#[inline(always)]
+fn unpack_sixteen_portable(
+    least: &[u8; SAMPLE_WIDTH],
+    widths: &[u8],
+    offsets: &[u8],
+    buffer: &mut LeafBuffer,
+) -> bool {
+    // Four samples' fields make a quarter of a coordinate's offsets, at most 4 x 8 bits: each
+    // quarter is a u32 lane (eight or sixteen to a vector).
+    const QUARTER: usize = TRAJECTORY_SAMPLES / 4;
+    let mut quarters = [[0u32; UNPACK_LANES]; 4];
+    let mut width = [0u32; UNPACK_LANES];
+    let mut base = [0i32; UNPACK_LANES];
+    let mut at = 0;
+    for c in 0..SAMPLE_WIDTH {
+        let w = width_of(widths, c);
+        // Samples 0 to 7 take the coordinate's first w bytes, 8 to 15 the next w.
+        let word = |o: usize| u64::from_le_bytes(offsets[o..o + 8].try_into().unwrap());
+        let (first, second) = (word(at), word(at + w));
+        let half = 4 * w as u32;
+        quarters[0][c] = first as u32;
+        quarters[1][c] = (first >> half) as u32;
+        quarters[2][c] = second as u32;
+        quarters[3][c] = (second >> half) as u32;
+        (width[c], base[c]) = (w as u32, least[c] as i8 as i32);
+        at += 2 * w;
+    }
+    let mut highest = [i32::MIN; UNPACK_LANES];
+    for (q, quarter) in quarters.iter().enumerate() {
+        for k in 0..QUARTER {
+            // A row of all the lanes: the padding lanes run into the next sample's cells (or the
+            // buffer's spare room), which the next row then writes.
+            let out = &mut buffer[(q * QUARTER + k) * SAMPLE_WIDTH..][..UNPACK_LANES];
+            for c in 0..UNPACK_LANES {
+                let mask = (1u32 << width[c]) - 1;
+                let value = base[c] + ((quarter[c] >> (k as u32 * width[c])) & mask) as i32;
+                highest[c] = highest[c].max(value);
+                out[c] = value as i8;
+            }
+        }
+    }
+    let highest = highest.iter().fold(i32::MIN, |a, &b| a.max(b));
+    highest <= i8::MAX as i32
 }
 
 pub(super) fn header(samples: usize, kind: usize) -> Vec<u8> {
@@ -86,10 +297,19 @@ pub(super) fn as_i8(bytes: &[u8]) -> &[i8] {
 /// which bounds it by that alone.
 pub fn leaf_key(value: &FeaturesView) -> Vec<u8> {
     let t = value.trajectory();
+    let samples = t.len() / SAMPLE_WIDTH;
     let coded = value.part.is_none() && value.speed.iter().all(|v| v.is_finite() && *v >= 0.0);
-    let kind = if coded { CODED_LEAF } else { LEAF };
-    let mut out = header(t.len() / SAMPLE_WIDTH, kind);
-    out.extend(t.iter().map(|&v| v as u8));
+    let packed = coded.then(|| packed_trajectory(t)).flatten();
+    let kind = match (coded, &packed) {
+        (false, _) => LEAF,
+        (true, None) => CODED_LEAF,
+        (true, Some(_)) => PACKED_LEAF,
+    };
+    let mut out = header(samples, kind);
+    match packed {
+        Some(bytes) => out.extend_from_slice(&bytes),
+        None => out.extend(t.iter().map(|&v| v as u8)),
+    }
     if coded {
         let mut packed = [0u8; PACKED_CODES];
         for (i, &code) in (0..CODED_JOINT_COUNT)
@@ -110,6 +330,40 @@ pub fn leaf_key(value: &FeaturesView) -> Vec<u8> {
     out
 }
 
+/// A trajectory as a packed leaf keeps it: each coordinate's least value (i8), each
+/// coordinate's width in bits (a nibble: the fewest that hold its range), then each coordinate's
+/// offsets from its least value, sample after sample, in that many bits each; or `None` where
+/// that would not be smaller than the trajectory itself.
+fn packed_trajectory(t: &[i8]) -> Option<Vec<u8>> {
+    let samples = t.len() / SAMPLE_WIDTH;
+    let column = |c: usize| (0..samples).map(move |s| t[s * SAMPLE_WIDTH + c]);
+    let least: Vec<i8> = (0..SAMPLE_WIDTH)
+        .map(|c| column(c).min().unwrap_or(0))
+        .collect();
+    let widths: Vec<usize> = (0..SAMPLE_WIDTH)
+        .map(|c| {
+            let range = column(c)
+                .map(|v| v as i16 - least[c] as i16)
+                .max()
+                .unwrap_or(0);
+            (u16::BITS - (range as u16).leading_zeros()) as usize
+        })
+        .collect();
+    let mut out: Vec<u8> = least.iter().map(|&v| v as u8).collect();
+    out.extend((0..WIDTHS).map(|k| {
+        let high = widths.get(2 * k + 1).copied().unwrap_or(0);
+        (widths[2 * k] | high << 4) as u8
+    }));
+    for (c, &w) in widths.iter().enumerate() {
+        let mut bits = 0u128;
+        for (s, v) in column(c).enumerate() {
+            bits |= ((v as i16 - least[c] as i16) as u128) << (s * w);
+        }
+        out.extend_from_slice(&bits.to_le_bytes()[..(samples * w).div_ceil(8)]);
+    }
+    (samples > 0 && out.len() < t.len()).then_some(out)
+}
+
 /// What a coded leaf key keeps besides its trajectory.
 pub(super) struct LeafCodes<'a> {
     packed: &'a [u8],
@@ -118,10 +372,10 @@ pub(super) struct LeafCodes<'a> {
 }
 
 impl<'a> LeafCodes<'a> {
-    /// The codes and duration of a coded leaf key of `samples` trajectory samples (its header
-    /// read and checked).
-    pub(super) fn of(key: &'a [u8], samples: usize) -> LeafCodes<'a> {
-        let at = HEADER + samples * SAMPLE_WIDTH;
+    /// The codes and duration of a coded or packed leaf key (its header read and checked): the
+    /// key's last bytes.
+    pub(super) fn of(key: &'a [u8]) -> LeafCodes<'a> {
+        let at = key.len() - PACKED_CODES - DURATION;
         let (packed, duration) = key[at..].split_at(PACKED_CODES);
         let word = |o: usize| {
             [
@@ -255,14 +509,16 @@ fn rows_of(bytes: &[u8]) -> Option<Rows> {
         max: [0; CELLS],
     };
     let cells = rows.cells();
-    // A leaf's box has no size: its trajectory is both its minima and its maxima.
-    let highs = if h.kind == LEAF || h.kind == CODED_LEAF {
-        0
+    if h.is_leaf() {
+        // A leaf's box has no size: its trajectory is both its minima and its maxima.
+        let mut buffer: LeafBuffer = [0; LEAF_BUFFER];
+        let t = leaf_trajectory(bytes, &h, &mut buffer)?;
+        rows.min[..cells].copy_from_slice(t);
+        rows.max[..cells].copy_from_slice(t);
     } else {
-        cells
-    };
-    rows.min[..cells].copy_from_slice(&body[..cells]);
-    rows.max[..cells].copy_from_slice(&body[highs..highs + cells]);
+        rows.min[..cells].copy_from_slice(&body[..cells]);
+        rows.max[..cells].copy_from_slice(&body[cells..2 * cells]);
+    }
     Some(rows)
 }
 

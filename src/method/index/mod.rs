@@ -31,17 +31,27 @@
 //! S x W maxima, a box of sample pairs (kind 2) S/STRIDE x W minima and maxima, a coded leaf
 //! (kind 3) the trajectory bytes, every coded joint's code samples (5 bits each, packed, 160
 //! bytes) and the value's frames (u32) and frame rate (f32): 992 bytes, eight leaves to a page.
-//! Leaves of kind 0, which indexes built before coded leaves hold, stay valid (bounded by their
-//! trajectory alone; `REINDEX` makes them coded). A key with S = 0 covers everything. Keys are
-//! stored uncompressed (the key type's storage is `plain`): a key decompressed at every visit
-//! would cost more than its bound saves.
+//! A packed leaf (kind 4) is a coded leaf whose trajectory is kept coordinate by coordinate:
+//! each coordinate's least value (W bytes, i8), its width in bits (W nibbles: the fewest that
+//! hold its range over the samples, 0 to 8), then for each coordinate its S offsets from that
+//! least value in that many bits (S x width / 8 bytes, sample 0 in the lowest bits). Most joints
+//! move a few quanta relative to the root over a clip, so a leaf of a library of clips is about
+//! 500 bytes, fourteen to a page. A value is kept as a packed leaf where that is smaller, as a
+//! coded leaf otherwise. A scan unpacks a packed leaf in one vector pass before its bound (about
+//! half the bound's cost), so the bound is exactly a coded leaf's.
+//! Leaves of kinds 0 and 3, which indexes built before hold, stay valid (kind 0 bounded by its
+//! trajectory alone; `REINDEX` makes them packed). A key with S = 0 covers everything. Keys are
+//! stored without Postgres' own compression (the key type's storage is `plain`): a general
+//! decompressor at every visit would cost more than its bound saves.
 
 mod bound;
 mod keys;
+mod order;
 mod split;
 #[cfg(test)]
 mod tests;
 
 pub use bound::PreparedQuery;
 pub use keys::{growth_of, leaf_key, union_of, IndexKey, COARSE_SLACK, KEY_VERSION, STRIDE};
+pub use order::build_order;
 pub use split::pick_split;

@@ -110,8 +110,12 @@ fn the_bound_never_exceeds_the_trajectory_distance_under_any_weights() {
     }
     .union(&all);
     assert_eq!(wide.encode().len(), 8 + 2 * 16 / STRIDE * SAMPLE_WIDTH);
-    // A leaf keeps its trajectory, its codes (5 bits each) and its duration: eight to a page.
-    assert_eq!(leaf_key(&values[0]).len(), 8 + 16 * SAMPLE_WIDTH + 160 + 8);
+    // A leaf keeps its trajectory (packed: the first sample, four bits a later cell, a few cells
+    // listed), its codes (5 bits each) and its duration, in less than a whole trajectory takes.
+    for v in &values {
+        let len = leaf_key(v).len();
+        assert!(len < 8 + 16 * SAMPLE_WIDTH + 160 + 8, "{len}");
+    }
     for q in &values {
         let prepared = PreparedQuery::new(q, &CoordinateWeights::UNIFORM);
         let t_all = prepared.trajectory_lower_bound(&all.encode());
@@ -283,7 +287,7 @@ fn a_leaf_keeps_its_values_codes_and_duration() {
     for (seed, frames) in [(1, 21), (2, 47), (3, 240)] {
         let v = view(seed, frames);
         let key = leaf_key(&v);
-        let leaf = LeafCodes::of(&key, 16);
+        let leaf = LeafCodes::of(&key);
         for slot in 0..CODED_JOINT_COUNT {
             assert_eq!(leaf.codes(slot), v.codes(slot), "joint slot {slot}");
         }
@@ -337,4 +341,85 @@ fn a_leafs_joint_ranges_admit_the_exact_distance() {
     }
     // The speed term alone is unknown, so most questions are settled.
     assert!(settled * 10 > asked * 8, "{settled} of {asked} settled");
+}
+
+/// A value of `view(seed, 60)`'s but for its trajectory.
+fn with_trajectory(seed: u64, trajectory: Vec<i8>) -> FeaturesView<'static> {
+    FeaturesView::owned(MotionFeatures {
+        trajectory,
+        ..MotionFeatures::compute(&walk_clip(60, 30.0, seed), 30.0, Default::default()).unwrap()
+    })
+}
+
+/// A packed leaf gives back its value's trajectory to the byte, also where a coordinate spans
+/// the whole range of an i8; a trajectory that packing would not shrink is kept whole; a packed
+/// leaf whose widths or values are damaged bounds nothing (it covers everything).
+#[test]
+fn a_packed_leaf_gives_back_its_trajectory_exactly() {
+    use super::keys::{
+        leaf_trajectory, unpack_any, unpack_sixteen_with, Header, LeafBuffer, LEAF_BUFFER,
+    };
+    use crate::method::value::recording::VectorUnit;
+    let decoded = |key: &[u8]| -> Option<Vec<i8>> {
+        let h = Header::read(key)?;
+        let mut buffer: LeafBuffer = [0; LEAF_BUFFER];
+        leaf_trajectory(key, &h, &mut buffer).map(|t| t.to_vec())
+    };
+    let walk = view(3, 60);
+    let mut extremes = walk.trajectory().to_vec();
+    extremes[5] = -128;
+    extremes[9 * SAMPLE_WIDTH + 5] = 127;
+    let mut rng = crate::rng::Rng::new(5);
+    let noise: Vec<i8> = (0..16 * SAMPLE_WIDTH)
+        .map(|_| (rng.unit() * 254.0 - 127.0) as i8)
+        .collect();
+    let whole = 8 + 16 * SAMPLE_WIDTH + 160 + 8;
+    for v in (0..8).map(|s| view(s, 30 + 17 * s as usize)).chain([
+        with_trajectory(3, extremes),
+        with_trajectory(4, noise.clone()),
+    ]) {
+        let key = leaf_key(&v);
+        assert_eq!(decoded(&key).as_deref(), Some(v.trajectory()));
+        if key.len() < whole {
+            // Every vector unit the processor has, and the code for any sample count, unpack it
+            // alike.
+            let (least, rest) = key[8..].split_at(SAMPLE_WIDTH);
+            let (widths, offsets) = rest.split_at(SAMPLE_WIDTH.div_ceil(2));
+            let least: &[u8; SAMPLE_WIDTH] = least.try_into().unwrap();
+            let mut buffer: LeafBuffer = [0; LEAF_BUFFER];
+            assert!(unpack_any(least, widths, offsets, 16, &mut buffer));
+            assert_eq!(&buffer[..16 * SAMPLE_WIDTH], v.trajectory());
+            for &unit in VectorUnit::ALL.iter().filter(|u| u.available()) {
+                let mut buffer: LeafBuffer = [0; LEAF_BUFFER];
+                // SAFETY: the processor has the unit, checked by the filter.
+                assert!(unsafe { unpack_sixteen_with(unit, least, widths, offsets, &mut buffer) });
+                assert_eq!(&buffer[..16 * SAMPLE_WIDTH], v.trajectory(), "{unit:?}");
+            }
+        }
+        assert_eq!(
+            IndexKey::decode(&key),
+            IndexKey::decode(&{
+                let mut plain = header(16, super::keys::LEAF);
+                plain.extend(v.trajectory().iter().map(|&x| x as u8));
+                plain
+            })
+        );
+        assert_eq!(key.len() < whole, v.trajectory() != noise.as_slice());
+    }
+    // Damage: a width over 8 bits; a least value whose offsets reach past 127.
+    let key = leaf_key(&walk);
+    let widths = 8 + SAMPLE_WIDTH;
+    let mut too_wide = key.clone();
+    too_wide[widths] |= 9;
+    let mut past = key.clone();
+    let c = (0..SAMPLE_WIDTH)
+        .find(|&c| (key[widths + c / 2] >> (4 * (c % 2))) & 15 > 0)
+        .unwrap();
+    past[8 + c] = 127;
+    let prepared = PreparedQuery::new(&walk, &CoordinateWeights::UNIFORM);
+    for damaged in [too_wide, past] {
+        assert_eq!(decoded(&damaged), None);
+        assert!(IndexKey::decode(&damaged).covers_everything());
+        assert_eq!(prepared.trajectory_lower_bound(&damaged), 0.0);
+    }
 }
