@@ -257,8 +257,9 @@ impl PreparedQuery {
         }
     }
 
-    /// Whether the value of a coded leaf key lasts from `shortest` to `longest` seconds, as
-    /// `~@` measures it (frames over frame rate, both included); `None` for any other key.
+    /// Whether the value of a coded (or packed) leaf key lasts from `shortest` to `longest`
+    /// seconds, as `~@` measures it (frames over frame rate, both included); `None` for any
+    /// other key.
     pub fn lasts_between(key: &[u8], shortest: f64, longest: f64) -> Option<bool> {
         Header::read(key).filter(Header::has_codes)?;
         let leaf = LeafCodes::of(key);
