@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
 # Fuzzes the parsers that take untrusted input: motion_features text input and binary receive,
+# the index keys a damaged page could hold,
 # the BVH, ASF/AMC, FBX and glTF importers and the FBX array pass (cargo fuzz, libFuzzer,
 # nightly Rust).
 #   bash fuzz/run.sh [SECONDS_PER_TARGET]      default 120
@@ -15,7 +16,7 @@ command -v cargo-fuzz >/dev/null 2>&1 || cargo install cargo-fuzz --locked
 export CC=clang CFLAGS="-fsanitize=fuzzer-no-link,address"
 cargo +nightly fuzz build -O >/dev/null
 out=../bench/results/fuzz.md
-targets="${PGM_FUZZ_TARGETS:-text_input binary_receive bvh asf_amc fbx fbx_arrays gltf}"
+targets="${PGM_FUZZ_TARGETS:-text_input binary_receive bvh asf_amc fbx fbx_arrays gltf index_keys}"
 # The targets run side by side, one job each, sharing the machine's cores.
 fuzz_one() {
   local target=$1
