@@ -54,15 +54,31 @@ fn width_of(widths: &[u8], c: usize) -> usize {
 }
 
 /// Bytes of a packed leaf's trajectory whose widths bytes are `widths` (`None` for a width
-/// over `WIDEST`, a damaged key).
+/// over `WIDEST` or a padding nibble that is not 0, a damaged key). The header reads it for
+/// every packed leaf a scan bounds, so the widths are summed byte by byte.
 fn packed_size(widths: &[u8], samples: usize) -> Option<usize> {
-    let (mut size, mut widest) = (SAMPLE_WIDTH + WIDTHS, 0);
-    for c in 0..SAMPLE_WIDTH {
-        let w = width_of(widths, c);
-        widest = widest.max(w);
-        size += (samples * w).div_ceil(8);
+    let (mut sum, mut widest) = (0usize, 0u8);
+    for &byte in widths {
+        let (low, high) = (byte & 15, byte >> 4);
+        widest = widest.max(low).max(high);
+        sum += (low + high) as usize;
     }
-    (widest <= WIDEST).then_some(size)
+    let padding = if SAMPLE_WIDTH % 2 == 1 {
+        widths[WIDTHS - 1] >> 4
+    } else {
+        0
+    };
+    if widest as usize > WIDEST || padding != 0 {
+        return None;
+    }
+    let offsets = if samples.is_multiple_of(8) {
+        sum * samples / 8
+    } else {
+        (0..SAMPLE_WIDTH)
+            .map(|c| (samples * width_of(widths, c)).div_ceil(8))
+            .sum()
+    };
+    Some(SAMPLE_WIDTH + WIDTHS + offsets)
 }
 
 /// A key's header fields, read without copying its body.

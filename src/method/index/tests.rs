@@ -406,18 +406,21 @@ fn a_packed_leaf_gives_back_its_trajectory_exactly() {
         );
         assert_eq!(key.len() < whole, v.trajectory() != noise.as_slice());
     }
-    // Damage: a width over 8 bits; a least value whose offsets reach past 127.
+    // Damage: a width over 8 bits, a padding nibble set, a least value whose offsets reach past
+    // 127.
     let key = leaf_key(&walk);
     let widths = 8 + SAMPLE_WIDTH;
     let mut too_wide = key.clone();
     too_wide[widths] |= 9;
+    let mut padding = key.clone();
+    padding[widths + SAMPLE_WIDTH / 2] |= 0x10;
     let mut past = key.clone();
     let c = (0..SAMPLE_WIDTH)
         .find(|&c| (key[widths + c / 2] >> (4 * (c % 2))) & 15 > 0)
         .unwrap();
     past[8 + c] = 127;
     let prepared = PreparedQuery::new(&walk, &CoordinateWeights::UNIFORM);
-    for damaged in [too_wide, past] {
+    for damaged in [too_wide, padding, past] {
         assert_eq!(decoded(&damaged), None);
         assert!(IndexKey::decode(&damaged).covers_everything());
         assert_eq!(prepared.trajectory_lower_bound(&damaged), 0.0);
