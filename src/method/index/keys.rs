@@ -125,9 +125,9 @@ impl Header {
     }
 }
 
-/// The trajectory of leaf key `key` (header `h`, read from it by `Header::read`): its bytes as they are, or a packed
-/// leaf's decoded into `buffer`; `None` for a packed leaf whose offsets reach past an i8 (a
-/// damaged key).
+/// The trajectory of leaf key `key` (header `h`, read from it by `Header::read`): its bytes as
+/// they are, or a packed leaf's decoded into `buffer`; `None` for a packed leaf whose offsets
+/// reach past an i8 (a damaged key).
 pub(super) fn leaf_trajectory<'a>(
     key: &'a [u8],
     h: &Header,
@@ -181,7 +181,8 @@ pub(super) fn unpack_any(
 
 /// `unpack_any` for sixteen samples: every coordinate's four quarters are read first, then each
 /// sample's row is made from them lane by lane, which compiles to vector shifts (the fields'
-/// widths differ from lane to lane). Needs four readable bytes past the offsets.
+/// widths differ from lane to lane). Needs eight readable bytes past the offsets (a packed
+/// leaf's codes and duration follow them).
 fn unpack_sixteen(
     least: &[u8; SAMPLE_WIDTH],
     widths: &[u8],
