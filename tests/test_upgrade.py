@@ -5,8 +5,8 @@
   extension's objects exactly as a fresh install makes them.
 - The previous release, in the slow tier: built from its commit (cached outside the work tree), a
   database it made (stored motions, a GiST index, a trained and active model) is updated in place;
-  every value still reads, queries give the same answers through the rebuilt index and a scan, and
-  the model is still active."""
+  every value still reads, queries give the same answers through the kept index and a scan, also
+  after rows are added to it and after a REINDEX, and the model is still active."""
 
 import os
 import pathlib
@@ -208,6 +208,16 @@ def test_a_database_of_the_previous_release_updates_in_place_and_keeps_its_data(
                              " (SELECT atttypid::regtype::text FROM pg_attribute WHERE attrelid = 'up_features'::regclass)"
                              ).fetchone() == ("kept by upgrades", "motion_index_key")
             upgraded_catalog = c.execute(CATALOG).fetchall()
+            # Rows written after the update go into the index built before it, in this build's
+            # leaf layout beside the old leaves: it answers as the scan does, and so does the index
+            # REINDEX then builds.
+            c.execute("INSERT INTO up (name, label, fps, joints, features)"
+                      " SELECT name || ' varied', label, fps, motion_variation(joints, id, id % 2 = 0),"
+                      " motion_features(motion_variation(joints, id, id % 2 = 0), fps) FROM up WHERE id % 3 = 0")
+            mixed = by_index_and_by_scan(c, ANSWERS)
+            assert mixed[0] == mixed[1] and mixed[0] != before["answers"]
+            c.execute("REINDEX INDEX up_features")
+            assert by_index_and_by_scan(c, ANSWERS) == mixed
         assert_catalog_of_a_fresh_install(upgraded_catalog, fresh)
     finally:
         drop_database(upgraded)
