@@ -8,45 +8,16 @@
 use libfuzzer_sys::fuzz_target;
 use pg_motion::method::distance::trajectory::CoordinateWeights;
 use pg_motion::method::index::{build_order, growth_of, leaf_key, union_of, IndexKey, PreparedQuery};
-use pg_motion::method::tree::{Model, Node};
-use pg_motion::method::value::features::MotionFeatures;
-use pg_motion::method::value::params::FeatureParams;
 use pg_motion::method::value::view::FeaturesView;
 
-/// A body swinging its arms for 24 frames at `phase`, as joint positions.
-fn clip(phase: f32) -> MotionFeatures {
-    let mut values = Vec::new();
-    for t in 0..24 {
-        let s = (t as f32 * 0.3 + phase).sin() * 0.2;
-        let frame: [[f32; 3]; 17] = [
-            [0.0, 1.0, 0.0],
-            [0.1, 0.95, 0.0],
-            [-0.1, 0.95, 0.0],
-            [0.1, 0.5, 0.05],
-            [-0.1, 0.5, 0.05],
-            [0.1, 0.08, 0.0],
-            [-0.1, 0.08, 0.0],
-            [0.1, 0.02, 0.12],
-            [-0.1, 0.02, 0.12],
-            [0.0, 1.35, 0.0],
-            [0.0, 1.65, 0.02],
-            [0.18, 1.45, 0.0],
-            [-0.18, 1.45, 0.0],
-            [0.2, 1.17, s],
-            [-0.2, 1.17, -s],
-            [0.21, 0.92 + s, 2.0 * s],
-            [-0.21, 0.92 - s, -2.0 * s],
-        ];
-        values.extend(frame.iter().flatten());
-    }
-    MotionFeatures::compute(&values, 30.0, FeatureParams::default()).expect("a valid clip")
-}
+#[path = "common.rs"]
+mod common;
 
 fuzz_target!(|data: &[u8]| {
     let Some((&choice, patches)) = data.split_first() else {
         return;
     };
-    let (a, b) = (clip(0.0), clip(1.3));
+    let (a, b) = (common::swaying_clip(0.0), common::swaying_clip(1.3));
     let (a, b) = (FeaturesView::owned(a), FeaturesView::owned(b));
     let (leaf_a, leaf_b) = (leaf_key(&a), leaf_key(&b));
     let mut key = match choice % 3 {
@@ -60,27 +31,7 @@ fuzz_target!(|data: &[u8]| {
             key[at] ^= patch[2];
         }
     }
-    let leaf = |accepted| Node {
-        joint: None,
-        threshold: 0.0,
-        similar: 0,
-        dissimilar: 0,
-        pairs: 2,
-        same_pairs: 1,
-        accepted,
-        gain: 0.0,
-    };
-    let model = Model::new(vec![
-        Node {
-            joint: Some(3),
-            threshold: 0.3,
-            similar: 1,
-            dissimilar: 2,
-            ..leaf(false)
-        },
-        leaf(true),
-        leaf(false),
-    ]);
+    let model = common::one_decision_model();
     let uniform = CoordinateWeights::UNIFORM;
     for query in [&a, &b] {
         let plain = PreparedQuery::new(query, &uniform);

@@ -350,35 +350,45 @@ pub fn leaf_key(value: &FeaturesView) -> Vec<u8> {
 /// A trajectory as a packed leaf keeps it: each coordinate's least value (i8), each
 /// coordinate's width in bits (a nibble: the fewest that hold its range), then each coordinate's
 /// offsets from its least value, sample after sample, in that many bits each; or `None` where
-/// that would not be smaller than the trajectory itself.
+/// that would not be smaller than the trajectory itself. A trajectory has at most 16 samples.
 fn packed_trajectory(t: &[i8]) -> Option<Vec<u8>> {
     let samples = t.len() / SAMPLE_WIDTH;
-    let column = |c: usize| (0..samples).map(move |s| t[s * SAMPLE_WIDTH + c]);
-    let least: Vec<i8> = (0..SAMPLE_WIDTH)
-        .map(|c| column(c).min().unwrap_or(0))
-        .collect();
-    let widths: Vec<usize> = (0..SAMPLE_WIDTH)
-        .map(|c| {
-            let range = column(c)
-                .map(|v| v as i16 - least[c] as i16)
-                .max()
-                .unwrap_or(0);
-            (u16::BITS - (range as u16).leading_zeros()) as usize
-        })
-        .collect();
-    let mut out: Vec<u8> = least.iter().map(|&v| v as u8).collect();
+    // Each coordinate's least and greatest value, a sample's row at a time (the loop vectorises).
+    let (mut least, mut most) = ([i8::MAX; SAMPLE_WIDTH], [i8::MIN; SAMPLE_WIDTH]);
+    for row in t.chunks_exact(SAMPLE_WIDTH) {
+        for c in 0..SAMPLE_WIDTH {
+            (least[c], most[c]) = (least[c].min(row[c]), most[c].max(row[c]));
+        }
+    }
+    let widths: [usize; SAMPLE_WIDTH] = std::array::from_fn(|c| {
+        let range = (most[c] as i16 - least[c] as i16) as u16;
+        (u16::BITS - range.leading_zeros()) as usize
+    });
+    let size = SAMPLE_WIDTH
+        + WIDTHS
+        + widths
+            .iter()
+            .map(|w| (samples * w).div_ceil(8))
+            .sum::<usize>();
+    if samples == 0 || size >= t.len() {
+        return None;
+    }
+    let mut out = Vec::with_capacity(size);
+    out.extend(least.iter().map(|&v| v as u8));
     out.extend((0..WIDTHS).map(|k| {
         let high = widths.get(2 * k + 1).copied().unwrap_or(0);
         (widths[2 * k] | high << 4) as u8
     }));
     for (c, &w) in widths.iter().enumerate() {
-        let mut bits = 0u128;
-        for (s, v) in column(c).enumerate() {
-            bits |= ((v as i16 - least[c] as i16) as u128) << (s * w);
+        // Samples 0 to 7 fill one word, 8 to 15 the next (at most 8 x 8 bits each), joined once.
+        let mut halves = [0u64; 2];
+        for (s, row) in t.chunks_exact(SAMPLE_WIDTH).enumerate() {
+            halves[s / 8] |= ((row[c] as i16 - least[c] as i16) as u64) << (s % 8 * w);
         }
+        let bits = halves[0] as u128 | (halves[1] as u128) << (8 * w);
         out.extend_from_slice(&bits.to_le_bytes()[..(samples * w).div_ceil(8)]);
     }
-    (samples > 0 && out.len() < t.len()).then_some(out)
+    Some(out)
 }
 
 /// What a coded leaf key keeps besides its trajectory.
