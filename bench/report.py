@@ -20,6 +20,7 @@ METHODS = [("Cascade", "cascade (tree + learnt coordinate weights)"),
            ("Uniform", "cascade, the same tree with uniform weights"),
            ("DefaultModel", "cascade, default-like model (every development clip but the queries)"),
            ("DefaultUniform", "default-like model with uniform weights"),
+           ("DefaultForest", "default-like forest (majority of `--forest N` trees; a prototype)"),
            ("AllJoint", "weighted all-joint"),
            ("PositionDtw", "DTW on positions"), ("VelocityDtw", "DTW on positions and velocities"),
            ("Embedding", "32-frame embedding, L2")]

@@ -21,6 +21,10 @@
 //! `--default-model` adds the cascade under a model trained as the installed default is, with
 //! motion_retrain's defaults over every development clip of both sets but the fold's queries:
 //! how far a user who never retrains is from one who retrains on their own library.
+//! `--forest N` (with `--default-model`) adds N such trees grown from consecutive seeds, deciding
+//! by majority (`forest_score`): a prototype the extension does not have, for measuring whether
+//! several trees would rank better than one. `--weight-power P` learns every model's coordinate
+//! weights with power P instead of `ranking::WEIGHT_POWER`.
 //!
 //! `--part NAME` (a name of `motion_part_names()`, or joints joined by `+`) restricts every method
 //! to a part of the body: the cascade's models are trained for the part (`motion_retrain(...,
@@ -295,6 +299,8 @@ enum Method {
     Untrained,
     /// The query as three tracked points (`--tracked`), by their trajectory in their own frame.
     Tracked,
+    /// A forest of default-like trees (`--forest N --default-model`), by majority vote.
+    DefaultForest,
 }
 
 const ALL_METHODS: [Method; 5] = [
@@ -326,6 +332,9 @@ fn methods() -> Vec<Method> {
         .collect();
     if default_model_wanted() {
         out.insert(1, Method::DefaultModel);
+        if forest_size() > 0 {
+            out.insert(2, Method::DefaultForest);
+        }
     }
     if part().is_some() {
         out.insert(1, Method::Untrained);
@@ -350,6 +359,41 @@ fn default_model_wanted() -> bool {
     std::env::args().any(|a| a == "--default-model")
 }
 
+/// `--forest N`: with `--default-model`, also N default-like trees grown from seeds `--seed`,
+/// `--seed` + 1, ... (0: none).
+fn forest_size() -> u64 {
+    let args: Vec<String> = std::env::args().collect();
+    args.iter()
+        .position(|a| a == "--forest")
+        .and_then(|i| args.get(i + 1))
+        .map(|v| v.parse().expect("--forest takes a number of trees"))
+        .unwrap_or(0)
+}
+
+/// How a forest of trees would score a pair: accepted when most of its trees accept it, then
+/// ranked by the first tree's weighted trajectory distance (as `<~>` ranks, `t / (1 + t)`);
+/// rejected pairs after every accepted one, by how few trees accepted them. A prototype for
+/// measuring, not a method of the extension.
+fn forest_score(forest: &[Model], q: &FeaturesView, g: &FeaturesView) -> f64 {
+    use pg_motion::method::distance::trajectory::trajectory_distance_weighted;
+    use pg_motion::method::value::trajectory::QUANTUM;
+    let votes = forest
+        .iter()
+        .filter(|m| walk(m, q, g).unwrap().accepted)
+        .count();
+    if 2 * votes > forest.len() {
+        let t = trajectory_distance_weighted(
+            q.trajectory(),
+            g.trajectory(),
+            QUANTUM,
+            &forest[0].coordinates,
+        );
+        t / (1.0 + t)
+    } else {
+        2.0 - votes as f64 / forest.len() as f64
+    }
+}
+
 struct Fold<'a> {
     queries: Vec<&'a Clip>,
     /// Ranked for each query, the query itself left out (leave-one-out galleries hold it).
@@ -368,6 +412,8 @@ struct Fold<'a> {
     untrained: Option<Model>,
     /// With `--tracked`: the model tracked queries compare by (every pair accepted).
     tracked: Option<Model>,
+    /// With `--forest N --default-model`: N default-like trees.
+    default_forest: Vec<Model>,
 }
 
 fn score(method: Method, fold: &Fold, q: &Clip, g: &Clip) -> f64 {
@@ -392,6 +438,7 @@ fn score(method: Method, fold: &Fold, q: &Clip, g: &Clip) -> f64 {
             pg_motion::method::distance::cascade::score(model, query, &g.view).unwrap()
         }
         Method::Embedding => l2(&q.embedding, &g.embedding),
+        Method::DefaultForest => forest_score(&fold.default_forest, &q.view, &g.view),
         Method::DefaultUniform => {
             let model = fold.default_uniform.as_ref().expect("--default-model");
             pg_motion::method::distance::cascade::score(model, &q.view, &g.view).unwrap()
@@ -775,7 +822,7 @@ fn main() {
         .collect();
     let sample_queries: usize = opt("--sample-queries", "0").parse().unwrap();
     let number = |name: &str| opt(name, "").parse::<f64>().ok();
-    let params = TrainParams::from_options(&TrainOptions {
+    let mut params = TrainParams::from_options(&TrainOptions {
         r: number("--r").map(|v| v as i64),
         pairs: number("--pairs").map(|v| v as i64),
         min_leaf: number("--min-leaf").map(|v| v as i64),
@@ -786,6 +833,9 @@ fn main() {
         seed: number("--seed").map(|v| v as i64),
     })
     .expect("training options in range");
+    if let Some(power) = number("--weight-power") {
+        params.weight_power = power;
+    }
     if !data.is_dir() {
         eprintln!("skipped: {} is absent", data.display());
         return;
@@ -826,16 +876,26 @@ fn main() {
             let trained = train(&views, &labels_of(&spec.training), &params).unwrap();
             let train_seconds = t.elapsed().as_secs_f64();
             let weights = trained.model.joint_weights();
-            let default_model = default_model_wanted().then(|| {
-                // Both sets, as the installed default is trained, but this fold's queries.
-                let rest: Vec<&Clip> = loaded
-                    .iter()
-                    .flat_map(|(_, cs)| cs.iter())
-                    .filter(|c| !spec.held_back.iter().any(|q| std::ptr::eq(*q, *c)))
-                    .collect();
-                let views: Vec<FeaturesView> = rest.iter().map(|c| c.view.clone()).collect();
-                train(&views, &labels_of(&rest), &params).unwrap().model
-            });
+            // Both sets, as the installed default is trained, but this fold's queries.
+            let rest: Vec<&Clip> = loaded
+                .iter()
+                .flat_map(|(_, cs)| cs.iter())
+                .filter(|c| !spec.held_back.iter().any(|q| std::ptr::eq(*q, *c)))
+                .collect();
+            let rest_views: Vec<FeaturesView> = rest.iter().map(|c| c.view.clone()).collect();
+            let default_like = |seed: u64| {
+                let mut p = params;
+                p.grow.seed = seed;
+                train(&rest_views, &labels_of(&rest), &p).unwrap().model
+            };
+            let default_model = default_model_wanted().then(|| default_like(params.grow.seed));
+            let default_forest: Vec<Model> = if default_model_wanted() {
+                (0..forest_size())
+                    .map(|k| default_like(params.grow.seed + k))
+                    .collect()
+            } else {
+                Vec::new()
+            };
             let fold = Fold {
                 queries: spec.queries,
                 gallery: spec.gallery,
@@ -847,16 +907,17 @@ fn main() {
                 uniform: uniform_weights(&trained.model),
                 untrained: part().map(Model::untrained_part),
                 tracked: tracked_wanted().then(|| Model::untrained_part(Part::TRACKED)),
+                default_forest,
             };
             let name = spec.name;
             let r = run_fold(&name, &fold, threads, train_seconds, &trained);
             let map = |m: &str| r.quality.get(m).map(|q| q.map).unwrap_or(f64::NAN);
             eprintln!(
-                "{name}: {} x {}; tree {} leaves ({:.1} s, held-out {:.3}); recall {:.3} precision {:.3}; mAP cascade {:.3} untrained part {:.3} uniform weights {:.3} default model {:.3} all-joint {:.3} dtw {:.3} dtw+velocity {:.3} embedding {:.3}; comparisons {:.2}, accepted {:.3} ({:.0} s)",
+                "{name}: {} x {}; tree {} leaves ({:.1} s, held-out {:.3}); recall {:.3} precision {:.3}; mAP cascade {:.3} untrained part {:.3} uniform weights {:.3} default model {:.3} default forest {:.3} all-joint {:.3} dtw {:.3} dtw+velocity {:.3} embedding {:.3}; comparisons {:.2}, accepted {:.3} ({:.0} s)",
                 r.queries, r.gallery, r.tree_leaves, train_seconds, r.held_out_accuracy,
                 r.accepted_recall.values().sum::<f64>() / r.accepted_recall.len() as f64,
                 r.accepted_precision.values().sum::<f64>() / r.accepted_precision.len() as f64,
-                map("Cascade"), map("Untrained"), map("Uniform"), map("DefaultModel"), map("AllJoint"), map("PositionDtw"), map("VelocityDtw"), map("Embedding"),
+                map("Cascade"), map("Untrained"), map("Uniform"), map("DefaultModel"), map("DefaultForest"), map("AllJoint"), map("PositionDtw"), map("VelocityDtw"), map("Embedding"),
                 r.cascade_joint_comparisons, r.cascade_accepted_share, started.elapsed().as_secs_f64()
             );
             if spec.timed {

@@ -30,6 +30,9 @@ pub struct TrainParams {
     pub held_out_share: f64,
     /// The part of the body the model compares; `None` for the whole body.
     pub part: Option<crate::method::parts::Part>,
+    /// How sharply the coordinate weights follow their ratio (`ranking::WEIGHT_POWER`; the
+    /// benchmark varies it, SQL does not).
+    pub weight_power: f64,
 }
 
 impl Default for TrainParams {
@@ -40,6 +43,7 @@ impl Default for TrainParams {
             pairs: 4000,
             held_out_share: 0.2,
             part: None,
+            weight_power: ranking::WEIGHT_POWER,
         }
     }
 }
@@ -108,6 +112,7 @@ impl TrainParams {
             pairs: whole(o.pairs, d.pairs, 20, crate::limits::MAX_PAIRS, "pairs")?,
             held_out_share: d.held_out_share,
             part: o.part,
+            weight_power: d.weight_power,
         })
     }
 
@@ -220,8 +225,14 @@ pub fn train(
     model.part = params.part;
     // From a stream of its own, so that the tree is the one the seed always gave.
     let mut ranking_rng = crate::rng::Rng::new(params.grow.seed ^ RANKING_STREAM);
-    model.coordinates =
-        ranking::learn_coordinate_weights(&model, motions, labels, training, &mut ranking_rng)?;
+    model.coordinates = ranking::learn_coordinate_weights(
+        &model,
+        motions,
+        labels,
+        training,
+        params.weight_power,
+        &mut ranking_rng,
+    )?;
     let correct = test_examples
         .iter()
         .filter(|e| model.nodes[model.leaf_of(&e.distances)].accepted == e.same)

@@ -34,7 +34,7 @@ pub const RANKING_PAIRS: usize = 20_000;
 /// `labels`): over the pairs the tree accepts, which are the pairs the weights rank, each
 /// coordinate's mean squared difference over pairs of different classes against the same over
 /// pairs of one class (samples compared at the same time, the trajectories being resampled to one
-/// length); raised to `WEIGHT_POWER`, scaled to sum to `COORDINATE_WEIGHT_TOTAL` and capped at
+/// length); raised to `power` (`WEIGHT_POWER` unless the benchmark varies it), scaled to sum to `COORDINATE_WEIGHT_TOTAL` and capped at
 /// `MAX_COORDINATE_WEIGHT`. The pairs are drawn as the tree's are, from classes chosen uniformly
 /// (`pairs::balanced_pairs`). Counting every pair instead, a model learnt on Bandai-2 and HDM05
 /// together weighed what tells the two sources apart, pairs the tree rejects anyway, and ranked
@@ -45,6 +45,7 @@ pub fn learn_coordinate_weights(
     motions: &[FeaturesView],
     labels: &[u32],
     members: &[usize],
+    power: f64,
     rng: &mut Rng,
 ) -> Result<CoordinateWeights> {
     let mut by_class: std::collections::BTreeMap<u32, Vec<usize>> = Default::default();
@@ -98,7 +99,7 @@ pub fn learn_coordinate_weights(
             let other = sums[0][k] / samples[0] + RATIO_FLOOR;
             let same = sums[1][k] / samples[1] + RATIO_FLOOR;
             if inside[k] {
-                (other / same).powf(WEIGHT_POWER)
+                (other / same).powf(power)
             } else {
                 0.0
             }
