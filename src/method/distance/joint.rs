@@ -31,7 +31,7 @@ pub const TRAJECTORY_HALF: f64 = 0.3;
 
 /// The band half-width for sequences of `n` samples.
 #[inline]
-pub fn band(n: usize) -> usize {
+pub const fn band(n: usize) -> usize {
     (BAND_FRACTION * n as f64).ceil() as usize
 }
 
@@ -113,40 +113,78 @@ fn blend(dtw: u32, samples: usize, speed: f64, t: f64) -> f64 {
         + TRAJECTORY_WEIGHT * trajectory_part(t)
 }
 
+/// The band of the per-joint DTWs: `band(CODE_SAMPLES)`, every value having that many samples.
+const JOINT_BAND: usize = band(CODE_SAMPLES);
+/// The band's diagonals, `j - i` from `-JOINT_BAND` to `JOINT_BAND`.
+const DIAGONALS: usize = 2 * JOINT_BAND + 1;
+
 /// Both DTWs of one joint slot of two motions, given by their trajectories and that joint's
-/// codes: the codes' summed Hamming cost and the joint's own trajectory distance (body scales).
-/// One pass, each side's samples gathered once so the band's cells read two small arrays (a
-/// third faster than two DTWs).
+/// codes (`CODE_SAMPLES` each): the codes' summed Hamming cost and the joint's own trajectory
+/// distance (body scales). Each side's coordinates and codes are gathered once into a column
+/// each (the second side's padded by the band on both ends), every cell of the band is costed
+/// along its diagonal in passes the compiler makes vector operations, and the two DTWs then run
+/// together over the costed band: the same integer sums as costing each cell in the DTW, so the
+/// same values, in half the time (a third with AVX2; bench/results/tuning.md, "Per-joint
+/// distance").
 #[inline]
 fn joint_dtws(ta: &[i8], ca: &[u8], tb: &[i8], cb: &[u8], slot: usize) -> (u32, f64) {
-    let n = ca.len();
-    debug_assert_eq!(ta.len(), n * SAMPLE_WIDTH);
-    let gather = |t: &[i8], codes: &[u8]| {
-        let mut out = [[0i16; 4]; 64];
-        for (i, row) in out.iter_mut().enumerate().take(n) {
-            let o = i * SAMPLE_WIDTH + 3 * slot;
-            *row = [
-                t[o] as i16,
-                t[o + 1] as i16,
-                t[o + 2] as i16,
-                codes[i] as i16,
-            ];
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above (the check is cached after the first).
+        return unsafe { joint_dtws_avx2(ta, ca, tb, cb, slot) };
+    }
+    joint_dtws_portable(ta, ca, tb, cb, slot)
+}
+
+/// The same code compiled for AVX2, whose eight 32-bit lanes and multiplies cost the band in
+/// a quarter of baseline x86-64's instructions.
+///
+/// # Safety
+/// The CPU must have AVX2 (`is_x86_feature_detected!("avx2")`).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn joint_dtws_avx2(ta: &[i8], ca: &[u8], tb: &[i8], cb: &[u8], slot: usize) -> (u32, f64) {
+    joint_dtws_portable(ta, ca, tb, cb, slot)
+}
+
+#[inline(always)]
+fn joint_dtws_portable(ta: &[i8], ca: &[u8], tb: &[i8], cb: &[u8], slot: usize) -> (u32, f64) {
+    const N: usize = CODE_SAMPLES;
+    const W: usize = JOINT_BAND;
+    debug_assert!(ca.len() == N && cb.len() == N);
+    debug_assert!(ta.len() == N * SAMPLE_WIDTH && tb.len() == N * SAMPLE_WIDTH);
+    // Columns x, y, z, code; b's sample j at j + W.
+    let mut a = [[0i32; N]; 4];
+    let mut b = [[0i32; N + 2 * W]; 4];
+    for i in 0..N {
+        let o = i * SAMPLE_WIDTH + 3 * slot;
+        for k in 0..3 {
+            a[k][i] = ta[o + k] as i32;
+            b[k][i + W] = tb[o + k] as i32;
         }
-        out
-    };
-    let (pa, pb) = (gather(ta, ca), gather(tb, cb));
-    let (codes_sum, track_sum) = banded_dtw_pair(n, band(n), |i, j| {
-        let (x, y) = (&pa[i], &pb[j]);
-        let d = |k: usize| (x[k] - y[k]) as i32;
-        let (dx, dy, dz) = (d(0), d(1), d(2));
-        (
-            hamming(x[3] as u8, y[3] as u8),
-            (dx * dx + dy * dy + dz * dz) as u32,
-        )
-    });
+        a[3][i] = ca[i] as i32;
+        b[3][i + W] = cb[i] as i32;
+    }
+    // Cell (i, i + d - W) of the band costs codes[d][i] and track[d][i]; cells beyond the
+    // sequences' ends are costed from the padding and never read.
+    let mut codes = [[0u32; N]; DIAGONALS];
+    let mut track = [[0u32; N]; DIAGONALS];
+    for d in 0..DIAGONALS {
+        for i in 0..N {
+            let j = i + d;
+            let (dx, dy, dz) = (a[0][i] - b[0][j], a[1][i] - b[1][j], a[2][i] - b[2][j]);
+            track[d][i] = (dx * dx + dy * dy + dz * dz) as u32;
+            // The Hamming distance of two 5-bit codes, bit by bit (no table, so it vectorises).
+            let x = ((a[3][i] ^ b[3][j]) & 31) as u32;
+            codes[d][i] =
+                (x & 1) + ((x >> 1) & 1) + ((x >> 2) & 1) + ((x >> 3) & 1) + ((x >> 4) & 1);
+        }
+    }
+    let (codes_sum, track_sum) =
+        banded_dtw_pair(N, W, |i, j| (codes[j + W - i][i], track[j + W - i][i]));
     (
         codes_sum,
-        (track_sum as f64 / n as f64).sqrt() * QUANTUM as f64,
+        (track_sum as f64 / N as f64).sqrt() * QUANTUM as f64,
     )
 }
 
@@ -412,6 +450,55 @@ mod tests {
             let abandoned = code_dtw(&a, &b, w, d.saturating_sub(1));
             assert!(abandoned == u32::MAX || abandoned == d);
             assert_eq!(code_dtw(&a, &b, w, d), d);
+        }
+    }
+
+    #[test]
+    fn both_joint_dtws_are_the_two_banded_dtws_cell_by_cell() {
+        let mut j = crate::method::test_poses::Jitter::new(11);
+        let mut byte = move || (j.next() * 128.0).clamp(-128.0, 127.0) as i8;
+        for round in 0..300 {
+            // Any coordinates (the extremes included) and any code bytes.
+            let (mut ta, mut tb) = (
+                vec![0i8; CODE_SAMPLES * SAMPLE_WIDTH],
+                vec![0i8; CODE_SAMPLES * SAMPLE_WIDTH],
+            );
+            for v in ta.iter_mut().chain(tb.iter_mut()) {
+                *v = if round % 10 == 0 {
+                    [i8::MIN, i8::MAX][byte() as usize & 1]
+                } else {
+                    byte()
+                };
+            }
+            let (ca, cb): (Vec<u8>, Vec<u8>) = (0..CODE_SAMPLES)
+                .map(|_| (byte() as u8, byte() as u8))
+                .unzip();
+            for slot in 0..CODED_JOINT_COUNT {
+                // The vector unit's code and the portable one alike.
+                let (codes, track) = joint_dtws(&ta, &ca, &tb, &cb, slot);
+                assert_eq!(
+                    (codes, track),
+                    joint_dtws_portable(&ta, &ca, &tb, &cb, slot)
+                );
+                let w = band(CODE_SAMPLES);
+                assert_eq!(
+                    codes,
+                    banded_dtw(CODE_SAMPLES, w, 0, u32::MAX, |i, j| hamming(ca[i], cb[j]))
+                );
+                let sum = banded_dtw(CODE_SAMPLES, w, 0, u32::MAX, |i, j| {
+                    (0..3)
+                        .map(|k| {
+                            let d = ta[i * SAMPLE_WIDTH + 3 * slot + k] as i32
+                                - tb[j * SAMPLE_WIDTH + 3 * slot + k] as i32;
+                            (d * d) as u32
+                        })
+                        .sum()
+                });
+                assert_eq!(
+                    track,
+                    (sum as f64 / CODE_SAMPLES as f64).sqrt() * QUANTUM as f64
+                );
+            }
         }
     }
 
