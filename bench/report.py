@@ -101,9 +101,11 @@ def main():
     (RESULTS / "retrieval.md").write_text("\n".join(lines))
 
     fig, ax = plt.subplots(figsize=(10, 3.8))
-    width = 0.8 / len(METHODS)
-    for k, (key, label) in enumerate(METHODS):
-        xs = [i + (k - (len(METHODS) - 1) / 2) * width for i in range(len(splits))]
+    # The methods this run measured, in the table's order.
+    shown = [(key, label) for key, label in METHODS if any(k == key for _, k in summary)]
+    width = 0.8 / len(shown)
+    for k, (key, label) in enumerate(shown):
+        xs = [i + (k - (len(shown) - 1) / 2) * width for i in range(len(splits))]
         ys = [summary.get((s, key), {}).get("map", 0) for s in splits]
         ax.bar(xs, ys, width, label=label)
     ax.set_xticks(range(len(splits)), splits)
