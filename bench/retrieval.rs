@@ -130,15 +130,19 @@ fn clip(values: Vec<f32>, fps: f32, label: &str, group: &str) -> Clip {
     }
 }
 
+/// The word after `name` on the command line, if it is there.
+fn arg_value(name: &str) -> Option<String> {
+    let mut args = std::env::args().skip_while(|a| a != name);
+    args.next()?;
+    args.next()
+}
+
 /// `--part NAME`: the part every method is restricted to.
 fn part() -> Option<Part> {
     static PART: std::sync::OnceLock<Option<Part>> = std::sync::OnceLock::new();
     *PART.get_or_init(|| {
-        let args: Vec<String> = std::env::args().collect();
-        args.iter()
-            .position(|a| a == "--part")
-            .and_then(|i| args.get(i + 1))
-            .map(|p| Part::parse(p).expect("--part takes a part's name or joints joined by +"))
+        arg_value("--part")
+            .map(|p| Part::parse(&p).expect("--part takes a part's name or joints joined by +"))
     })
 }
 
@@ -155,12 +159,7 @@ fn width() -> usize {
 
 /// `--judge upper|lower`: which half of a stitched clip its label is; by default the part's.
 fn judge_lower() -> bool {
-    let args: Vec<String> = std::env::args().collect();
-    match args
-        .iter()
-        .position(|a| a == "--judge")
-        .and_then(|i| args.get(i + 1))
-    {
+    match arg_value("--judge") {
         Some(half) => half == "lower",
         None => part().is_some_and(|p| {
             let legs = Part::named("legs").unwrap().bits();
@@ -313,10 +312,7 @@ const ALL_METHODS: [Method; 5] = [
 
 /// `--velocity-seconds`, for choosing `baselines::VELOCITY_SECONDS`.
 fn velocity_seconds() -> f32 {
-    let args: Vec<String> = std::env::args().collect();
-    args.iter()
-        .position(|a| a == "--velocity-seconds")
-        .and_then(|i| args.get(i + 1))
+    arg_value("--velocity-seconds")
         .map(|v| v.parse().expect("--velocity-seconds takes seconds"))
         .unwrap_or(baselines::VELOCITY_SECONDS)
 }
@@ -362,10 +358,7 @@ fn default_model_wanted() -> bool {
 /// `--forest N`: with `--default-model`, also N default-like trees grown from seeds `--seed`,
 /// `--seed` + 1, ... (0: none).
 fn forest_size() -> u64 {
-    let args: Vec<String> = std::env::args().collect();
-    args.iter()
-        .position(|a| a == "--forest")
-        .and_then(|i| args.get(i + 1))
+    arg_value("--forest")
         .map(|v| v.parse().expect("--forest takes a number of trees"))
         .unwrap_or(0)
 }
@@ -797,11 +790,7 @@ fn labels_of(clips: &[&Clip]) -> Vec<u32> {
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let opt = |name: &str, default: &str| -> String {
-        args.iter()
-            .position(|a| a == name)
-            .and_then(|i| args.get(i + 1))
-            .cloned()
-            .unwrap_or_else(|| default.to_string())
+        arg_value(name).unwrap_or_else(|| default.to_string())
     };
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let data = PathBuf::from(opt("--data", root.join("../shared/data").to_str().unwrap()));
