@@ -365,15 +365,28 @@ fn forest_size() -> u64 {
 
 /// How a forest of trees would score a pair: accepted when most of its trees accept it, then
 /// ranked by the first tree's weighted trajectory distance (as `<~>` ranks, `t / (1 + t)`);
-/// rejected pairs after every accepted one, by how few trees accepted them. A prototype for
-/// measuring, not a method of the extension.
+/// rejected pairs after every accepted one, by how few trees accepted them. Each joint's distance
+/// is computed once for all the trees (the walk's comparison, `d_j <= threshold`), as a forest in
+/// the extension would. A prototype for measuring, not a method of the extension.
 fn forest_score(forest: &[Model], q: &FeaturesView, g: &FeaturesView) -> f64 {
+    use pg_motion::method::distance::joint::joint_distance;
     use pg_motion::method::distance::trajectory::trajectory_distance_weighted;
     use pg_motion::method::value::trajectory::QUANTUM;
-    let votes = forest
-        .iter()
-        .filter(|m| walk(m, q, g).unwrap().accepted)
-        .count();
+    let mut distances = [None; 16];
+    let mut votes = 0;
+    for model in forest {
+        let mut at = 0;
+        while let Some(joint) = model.nodes[at].joint {
+            let d = *distances[joint].get_or_insert_with(|| joint_distance(q, g, joint));
+            let node = &model.nodes[at];
+            at = if d <= node.threshold {
+                node.similar
+            } else {
+                node.dissimilar
+            } as usize;
+        }
+        votes += usize::from(model.nodes[at].accepted);
+    }
     if 2 * votes > forest.len() {
         let t = trajectory_distance_weighted(
             q.trajectory(),
