@@ -136,8 +136,9 @@ fn joint_dtws(ta: &[i8], ca: &[u8], tb: &[i8], cb: &[u8], slot: usize) -> (u32, 
     joint_dtws_portable(ta, ca, tb, cb, slot)
 }
 
-/// The same code compiled for AVX2, whose eight 32-bit lanes and multiplies cost the band in
-/// a quarter of baseline x86-64's instructions.
+/// The same code compiled for AVX2, whose eight 32-bit lanes and 32-bit multiplies cost the
+/// band faster than baseline x86-64's four lanes can (265 -> 197 ns a joint,
+/// bench/results/tuning.md).
 ///
 /// # Safety
 /// The CPU must have AVX2 (`is_x86_feature_detected!("avx2")`).
