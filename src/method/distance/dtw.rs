@@ -1,5 +1,6 @@
-//! Banded dynamic time warping, the engine of every sequence distance of the method: one DTW, or
-//! two at once over the same band (the per-joint distance's codes and trajectory).
+//! Banded dynamic time warping, the engine of the method's sequence distances (the per-joint
+//! distance runs its two over a band it costs first, `joint::dtws_over_diagonals`, to the same
+//! sums).
 
 /// What `banded_dtw` holds in the cells outside the band: every sum it compares must stay below.
 pub const OUTSIDE_BAND: u32 = u32::MAX / 4;
@@ -50,44 +51,4 @@ pub fn banded_dtw(
         }
     }
     rows[(n - 1) % 2][n]
-}
-
-/// Two banded DTWs over the same `n x n` band at once, `cost(i, j)` giving both local costs:
-/// the two serial chains interleave, so the pair costs about as much as one.
-#[inline(always)]
-pub fn banded_dtw_pair(
-    n: usize,
-    w: usize,
-    mut cost: impl FnMut(usize, usize) -> (u32, u32),
-) -> (u32, u32) {
-    const INF: u32 = u32::MAX / 4;
-    debug_assert!((1..=64).contains(&n));
-    let mut rows = [[[INF; 66]; 2]; 2]; // [chain][row parity][column + 1]
-    rows[0][1][0] = 0;
-    rows[1][1][0] = 0;
-    for i in 0..n {
-        let lo = i.saturating_sub(w);
-        let hi = (i + w).min(n - 1);
-        let (p, c) = (1 - i % 2, i % 2);
-        rows[0][c][lo] = INF;
-        rows[1][c][lo] = INF;
-        let (mut left0, mut left1) = (INF, INF);
-        for j in lo..=hi {
-            let (c0, c1) = cost(i, j);
-            let v0 = rows[0][p][j + 1].min(left0).min(rows[0][p][j]) + c0;
-            let v1 = rows[1][p][j + 1].min(left1).min(rows[1][p][j]) + c1;
-            rows[0][c][j + 1] = v0;
-            rows[1][c][j + 1] = v1;
-            left0 = v0;
-            left1 = v1;
-        }
-        rows[0][c][hi + 2] = INF;
-        rows[1][c][hi + 2] = INF;
-        if i == 0 {
-            rows[0][p][0] = INF;
-            rows[1][p][0] = INF;
-        }
-    }
-    let last = (n - 1) % 2;
-    (rows[0][last][n], rows[1][last][n])
 }

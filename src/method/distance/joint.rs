@@ -12,7 +12,7 @@
 //!
 //! The measurements behind the constants are in bench/results/tuning.md.
 
-use super::dtw::{banded_dtw, banded_dtw_pair};
+use super::dtw::{banded_dtw, OUTSIDE_BAND};
 use crate::method::coding::relations::CODE_BITS;
 use crate::method::coding::skeleton::CODED_JOINT_COUNT;
 use crate::method::value::format::CODE_SAMPLES;
@@ -123,9 +123,9 @@ const DIAGONALS: usize = 2 * JOINT_BAND + 1;
 /// distance (body scales). Each side's coordinates and codes are gathered once into a column
 /// each (the second side's padded by the band on both ends), every cell of the band is costed
 /// along its diagonal in passes the compiler makes vector operations, and the two DTWs then run
-/// together over the costed band: the same integer sums as costing each cell in the DTW, so the
-/// same values, in half the time (a third with AVX2; bench/results/tuning.md, "Per-joint
-/// distance").
+/// together over the costed band (`dtws_over_diagonals`): the same integer sums as costing each
+/// cell in the DTW, so the same values, in a fifth of the time (bench/results/tuning.md,
+/// "Per-joint distance").
 #[inline]
 fn joint_dtws(ta: &[i8], ca: &[u8], tb: &[i8], cb: &[u8], slot: usize) -> (u32, f64) {
     #[cfg(target_arch = "x86_64")]
@@ -137,8 +137,8 @@ fn joint_dtws(ta: &[i8], ca: &[u8], tb: &[i8], cb: &[u8], slot: usize) -> (u32, 
 }
 
 /// The same code compiled for AVX2, whose eight 32-bit lanes and 32-bit multiplies cost the
-/// band faster than baseline x86-64's four lanes can (265 -> 197 ns a joint,
-/// bench/results/tuning.md).
+/// band faster than baseline x86-64's four lanes can (265 -> 197 ns a joint before the DTWs ran
+/// in band coordinates, bench/results/tuning.md).
 ///
 /// # Safety
 /// The CPU must have AVX2 (`is_x86_feature_detected!("avx2")`).
@@ -181,12 +181,45 @@ fn joint_dtws_portable(ta: &[i8], ca: &[u8], tb: &[i8], cb: &[u8], slot: usize) 
                 (x & 1) + ((x >> 1) & 1) + ((x >> 2) & 1) + ((x >> 3) & 1) + ((x >> 4) & 1);
         }
     }
-    let (codes_sum, track_sum) =
-        banded_dtw_pair(N, W, |i, j| (codes[j + W - i][i], track[j + W - i][i]));
+    let (codes_sum, track_sum) = dtws_over_diagonals(&codes, &track);
     (
         codes_sum,
         (track_sum as f64 / N as f64).sqrt() * QUANTUM as f64,
     )
+}
+
+/// The two unpenalised DTWs over a band costed by diagonals (`joint_dtws_portable`'s `codes`
+/// and `track`), in the band's own coordinates: row `i` holds the cells `k = j - i + W`, so a
+/// cell's neighbours above, on the diagonal and to the left are the previous row's `k + 1` and
+/// `k` and this row's `k - 1`, and every loop runs a fixed count the compiler unrolls, without
+/// the band's ends worked out per row. Cells beyond the sequences' ends hold `OUTSIDE_BAND`, as
+/// `banded_dtw`'s outside cells do, so the sums are `banded_dtw`'s.
+#[inline(always)]
+fn dtws_over_diagonals(
+    codes: &[[u32; CODE_SAMPLES]; DIAGONALS],
+    track: &[[u32; CODE_SAMPLES]; DIAGONALS],
+) -> (u32, u32) {
+    const N: usize = CODE_SAMPLES;
+    const W: usize = JOINT_BAND;
+    const INF: u32 = OUTSIDE_BAND;
+    // rows[chain][k + 1] is the cell k of the row last computed; 0 and DIAGONALS + 1 stay
+    // outside. Before row 0 stands row -1, where only D(-1, -1) (its k = W) is a path's start.
+    let mut prev = [[INF; DIAGONALS + 2]; 2];
+    prev[0][W + 1] = 0;
+    prev[1][W + 1] = 0;
+    for i in 0..N {
+        let mut curr = [[INF; DIAGONALS + 2]; 2];
+        for k in 0..DIAGONALS {
+            // Column j = i + k - W, inside the sequences when W <= i + k < N + W.
+            let inside = i + k >= W && i + k < N + W;
+            let c0 = prev[0][k + 2].min(prev[0][k + 1]).min(curr[0][k]) + codes[k][i];
+            let c1 = prev[1][k + 2].min(prev[1][k + 1]).min(curr[1][k]) + track[k][i];
+            curr[0][k + 1] = if inside { c0 } else { INF };
+            curr[1][k + 1] = if inside { c1 } else { INF };
+        }
+        prev = curr;
+    }
+    (prev[0][W + 1], prev[1][W + 1])
 }
 
 /// `d_j(a, b)` for a coded joint slot, in [0, 1]: half the codes' part (docs/method.md,
