@@ -878,12 +878,17 @@ fn main() {
             let trained = train(&views, &labels_of(&spec.training), &params).unwrap();
             let train_seconds = t.elapsed().as_secs_f64();
             let weights = trained.model.joint_weights();
-            // Both sets, as the installed default is trained, but this fold's queries.
-            let rest: Vec<&Clip> = loaded
-                .iter()
-                .flat_map(|(_, cs)| cs.iter())
-                .filter(|c| !spec.held_back.iter().any(|q| std::ptr::eq(*q, *c)))
-                .collect();
+            // Both sets, as the installed default is trained, but this fold's queries (gathered
+            // only where a default-like model is asked for).
+            let rest: Vec<&Clip> = if default_model_wanted() {
+                loaded
+                    .iter()
+                    .flat_map(|(_, cs)| cs.iter())
+                    .filter(|c| !spec.held_back.iter().any(|q| std::ptr::eq(*q, *c)))
+                    .collect()
+            } else {
+                Vec::new()
+            };
             let rest_views: Vec<FeaturesView> = rest.iter().map(|c| c.view.clone()).collect();
             let default_like = |seed: u64| {
                 let mut p = params;
