@@ -61,6 +61,11 @@ const _: () = assert!(255 * MAX_COORDINATE_WEIGHT as i32 <= i16::MAX as i32);
 pub struct CoordinateWeights {
     /// The weights widened to `LANES` lanes, the padding lanes zero.
     lanes: WideSample,
+    /// The lanes the weights use: `width` lanes (16, 32, 48 or 64) from `start`, every lane
+    /// outside them weighing 0 (`window`), so the DTWs cost those alone. A part's joints lie in
+    /// few neighbouring rows: the legs' and the head and hands' in 32 lanes, an arm's in 16.
+    start: u8,
+    width: u8,
 }
 
 impl CoordinateWeights {
@@ -72,7 +77,11 @@ impl CoordinateWeights {
             lanes[k] = MEAN_COORDINATE_WEIGHT as i16;
             k += 1;
         }
-        CoordinateWeights { lanes }
+        CoordinateWeights {
+            lanes,
+            start: 0,
+            width: LANES as u8,
+        }
     };
 
     /// Checked weights: 51 of them, each in `0..=MAX_COORDINATE_WEIGHT`, summing to at least 1
@@ -102,7 +111,12 @@ impl CoordinateWeights {
         for (lane, &w) in lanes.iter_mut().zip(weights) {
             *lane = w as i16;
         }
-        Ok(CoordinateWeights { lanes })
+        let (start, width) = window(&lanes);
+        Ok(CoordinateWeights {
+            lanes,
+            start: start as u8,
+            width: width as u8,
+        })
     }
 
     /// Equal weights on the coordinates `inside` sets (at least one), zero elsewhere, as near the
@@ -128,13 +142,35 @@ impl CoordinateWeights {
     }
 }
 
-/// Weighted squared distance between two widened samples, in `MEAN_COORDINATE_WEIGHT`ths: each
-/// lane's difference times its weighted difference, which the compiler makes a 16-bit multiply
-/// and a multiply-add.
+/// The fewest lanes, a whole number of 16-lane vectors, that hold every weight that is not 0:
+/// `(start, width)`, starting at the first such weight (earlier where the window would end past
+/// the last lane).
+fn window(weights: &WideSample) -> (usize, usize) {
+    let Some(first) = weights.iter().position(|&w| w != 0) else {
+        return (0, LANES);
+    };
+    let last = weights.iter().rposition(|&w| w != 0).unwrap_or(first);
+    let width = (last + 1 - first).next_multiple_of(16);
+    (first.min(LANES - width), width)
+}
+
+/// Weighted squared distance between two widened samples over `L` lanes from `start` (every
+/// other lane weighing 0), in `MEAN_COORDINATE_WEIGHT`ths: each lane's difference times its
+/// weighted difference, which the compiler makes a 16-bit multiply and a multiply-add.
 #[inline(always)]
-fn sample_cost(a: &WideSample, b: &WideSample, w: &WideSample) -> u32 {
+fn sample_cost<const L: usize>(
+    a: &WideSample,
+    b: &WideSample,
+    w: &WideSample,
+    start: usize,
+) -> u32 {
+    let (a, b, w) = (
+        &a[start..start + L],
+        &b[start..start + L],
+        &w[start..start + L],
+    );
     let mut sum = 0i32;
-    for k in 0..LANES {
+    for k in 0..L {
         let d = a[k] - b[k];
         sum += d as i32 * d.wrapping_mul(w[k]) as i32;
     }
@@ -184,7 +220,14 @@ pub fn trajectory_distance_weighted(
     quantum: f32,
     weights: &CoordinateWeights,
 ) -> f64 {
-    trajectory_distance_widened(&widen(a), b, quantum, weights)
+    // The first trajectory widened on the stack too: no allocation per pair.
+    let n = a.len() / SAMPLE_WIDTH;
+    assert!(n <= TRAJECTORY_SAMPLES, "trajectories of a value's samples");
+    let mut wa = [[0i16; LANES]; TRAJECTORY_SAMPLES];
+    for (row, sample) in wa.iter_mut().zip(a.chunks_exact(SAMPLE_WIDTH)) {
+        *row = widen_sample(sample);
+    }
+    trajectory_distance_widened(&wa[..n], b, quantum, weights)
 }
 
 /// `trajectory_distance_weighted` with the first trajectory already widened (`widen`): the same
@@ -236,14 +279,23 @@ fn trajectory_distance_portable(
     for (row, sample) in wb.iter_mut().zip(b.chunks_exact(SAMPLE_WIDTH)) {
         *row = widen_sample(sample);
     }
-    let w = &weights.lanes;
-    let sum = banded_dtw(
-        n,
-        trajectory_band(n),
-        warp_step_penalty(quantum) * MEAN_COORDINATE_WEIGHT as u32,
-        u32::MAX,
-        |i, j| sample_cost(&a[i], &wb[j], w),
-    );
+    let (w, start) = (&weights.lanes, weights.start as usize);
+    let step = warp_step_penalty(quantum) * MEAN_COORDINATE_WEIGHT as u32;
+    let (band, cut) = (trajectory_band(n), u32::MAX);
+    let sum = match weights.width {
+        16 => banded_dtw(n, band, step, cut, |i, j| {
+            sample_cost::<16>(&a[i], &wb[j], w, start)
+        }),
+        32 => banded_dtw(n, band, step, cut, |i, j| {
+            sample_cost::<32>(&a[i], &wb[j], w, start)
+        }),
+        48 => banded_dtw(n, band, step, cut, |i, j| {
+            sample_cost::<48>(&a[i], &wb[j], w, start)
+        }),
+        _ => banded_dtw(n, band, step, cut, |i, j| {
+            sample_cost::<64>(&a[i], &wb[j], w, 0)
+        }),
+    };
     root_mean(sum, n, quantum)
 }
 
@@ -297,23 +349,46 @@ fn box_distance_portable(
         n <= TRAJECTORY_SAMPLES && min.len() == n && max.len() == n,
         "boxes of a value's samples"
     );
-    let w = &weights.lanes;
-    let sum = banded_dtw(
-        n,
-        trajectory_band(n),
-        warp_step_penalty(quantum) * MEAN_COORDINATE_WEIGHT as u32,
-        u32::MAX,
-        |i, j| box_cost(&query[i], &min[j], &max[j], w),
-    );
+    let (w, start) = (&weights.lanes, weights.start as usize);
+    let step = warp_step_penalty(quantum) * MEAN_COORDINATE_WEIGHT as u32;
+    let (band, cut) = (trajectory_band(n), u32::MAX);
+    let (q, lo, hi) = (query, min, max);
+    let sum = match weights.width {
+        16 => banded_dtw(n, band, step, cut, |i, j| {
+            box_cost::<16>(&q[i], &lo[j], &hi[j], w, start)
+        }),
+        32 => banded_dtw(n, band, step, cut, |i, j| {
+            box_cost::<32>(&q[i], &lo[j], &hi[j], w, start)
+        }),
+        48 => banded_dtw(n, band, step, cut, |i, j| {
+            box_cost::<48>(&q[i], &lo[j], &hi[j], w, start)
+        }),
+        _ => banded_dtw(n, band, step, cut, |i, j| {
+            box_cost::<64>(&q[i], &lo[j], &hi[j], w, 0)
+        }),
+    };
     root_mean(sum, n, quantum)
 }
 
 /// Weighted squared distance from a widened sample to a widened box (0 on the padding lanes), in
-/// the units of `sample_cost`.
+/// the units of `sample_cost`, over the same lanes.
 #[inline(always)]
-fn box_cost(q: &WideSample, min: &WideSample, max: &WideSample, w: &WideSample) -> u32 {
+fn box_cost<const L: usize>(
+    q: &WideSample,
+    min: &WideSample,
+    max: &WideSample,
+    w: &WideSample,
+    start: usize,
+) -> u32 {
+    let lanes = start..start + L;
+    let (q, min, max, w) = (
+        &q[lanes.clone()],
+        &min[lanes.clone()],
+        &max[lanes.clone()],
+        &w[lanes],
+    );
     let mut sum = 0i32;
-    for k in 0..LANES {
+    for k in 0..L {
         let gap = (min[k] - q[k]).max(q[k] - max[k]).max(0);
         sum += gap as i32 * gap.wrapping_mul(w[k]) as i32;
     }
@@ -383,9 +458,34 @@ mod tests {
         // 0, 8, 16, 8, ...: a mean of 8 over the 51, some coordinates left out.
         let skewed: Vec<i64> = (0..SAMPLE_WIDTH).map(|k| [0, 8, 16, 8][k % 4]).collect();
         let skewed = CoordinateWeights::new(&skewed).unwrap();
+        // Weights on a few neighbouring lanes, which the DTWs cost alone: every named part's,
+        // and a single coordinate at either end.
+        let mut sets = vec![CoordinateWeights::UNIFORM, skewed];
+        for (name, _) in crate::method::parts::NAMED {
+            let part = crate::method::parts::Part::named(name).unwrap();
+            sets.push(CoordinateWeights::within(&part.coordinates()));
+        }
+        for k in [0, SAMPLE_WIDTH - 1] {
+            let mut one = [false; SAMPLE_WIDTH];
+            one[k] = true;
+            sets.push(CoordinateWeights::within(&one));
+        }
+        // They do use fewer lanes (an arm 16, the legs 32), and hold every weight.
+        let widths: Vec<u8> = sets.iter().map(|w| w.width).collect();
+        assert_eq!(&widths[..4], &[64, 64, 32, 32], "{widths:?}");
+        assert!(widths.contains(&16), "{widths:?}");
+        for w in &sets {
+            let (start, width) = (w.start as usize, w.width as usize);
+            assert!(start + width <= LANES);
+            assert!(w
+                .lanes
+                .iter()
+                .enumerate()
+                .all(|(k, &v)| v == 0 || (start..start + width).contains(&k)));
+        }
         for _ in 0..20 {
             let (a, b) = (trajectory(&mut rng), trajectory(&mut rng));
-            for w in [CoordinateWeights::UNIFORM, skewed] {
+            for &w in &sets {
                 let got = trajectory_distance_weighted(&a, &b, QUANTUM, &w);
                 let want = reference(&a, &b, &w.weights());
                 assert!(
