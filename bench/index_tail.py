@@ -63,6 +63,31 @@ def one(c, sql, qid):
             "index_buffers": buffers(scan), "tenth_score": rows[-1][1] if rows else None}
 
 
+# Margins above the tenth answer's score within which `--density` counts rows.
+MARGINS = (0.02, 0.05, 0.1, 0.2)
+
+
+def crowd(c, source, per, n):
+    """How crowded the neighbourhood of the `n` slowest and the `n` median queries is: for each, the
+    rows (by a sequential scan) whose score lies within each of MARGINS of its tenth answer's. Every
+    exact index must tell those rows from the answers, so what an index scan bounds can shrink
+    towards these counts, not below them."""
+    by_ms = sorted(per, key=lambda p: p["ms"])
+    middle = len(by_ms) // 2
+    chosen = by_ms[-n:] + by_ms[max(0, middle - n // 2):middle - n // 2 + n]
+    c.execute("SET enable_indexscan = off")
+    c.execute("SET enable_bitmapscan = off")
+    try:
+        for p in chosen:
+            counts = ", ".join(f"count(*) FILTER (WHERE d < %(tenth)s + {m})" for m in MARGINS)
+            row = c.execute(f"SELECT {counts} FROM (SELECT features <~> (SELECT features FROM {source} WHERE id = %(q)s)"
+                            " AS d FROM bench_library) s", {"q": p["query"], "tenth": p["tenth_score"]}).fetchone()
+            p["within"] = dict(zip(map(str, MARGINS), row))
+    finally:
+        c.execute("RESET enable_indexscan")
+        c.execute("RESET enable_bitmapscan")
+
+
 def summary(values):
     return {"p50": index.percentile(values, 50), "p95": index.percentile(values, 95), "max": max(values)}
 
@@ -74,6 +99,9 @@ def main():
     ap.add_argument("--source", default="motions")
     ap.add_argument("--out", default="index_tail_1m")
     ap.add_argument("--keep", action="store_true", help="reuse bench_library and its index if they hold --rows rows")
+    ap.add_argument("--density", type=int, default=0, metavar="N",
+                    help="for the N slowest queries and the N nearest the median latency, count by a sequential"
+                         " scan the rows whose score lies within 0.02, 0.05, 0.1 and 0.2 of the tenth answer's")
     ap.add_argument("--by-inserts-too", action="store_true",
                     help="also build the index by inserts (WITH (buffering = on)) and run the same queries through it first")
     args = ap.parse_args()
@@ -103,13 +131,16 @@ def main():
                 r = one(c, sql, qid)
                 r.update({"query": qid, "label": label, "source": source})
                 per.append(r)
+            if how == "sorted" and args.density:
+                crowd(c, args.source, per, args.density)
             runs[how] = {"index_build_seconds": build,
                          "index_mb": c.execute("SELECT pg_relation_size('bench_library_features')").fetchone()[0] / 2**20,
                          "per": per}
     build, index_mb, per = runs["sorted"]["index_build_seconds"], runs["sorted"]["index_mb"], runs["sorted"]["per"]
     ms = [p["ms"] for p in per]
     command = (f"python bench/index_tail.py --rows {args.rows} --queries {args.queries}"
-               + (" --by-inserts-too" if args.by_inserts_too else "") + f" --out {args.out}")
+               + (" --by-inserts-too" if args.by_inserts_too else "")
+               + (f" --density {args.density}" if args.density else "") + f" --out {args.out}")
     out = {"command": command,
            "rows": rows, "fill_seconds": fill, "index_build_seconds": build, "index_mb": round(index_mb, 1),
            "queries": len(per), "latency_ms": summary(ms), "entries": summary([p["entries"] for p in per]),
@@ -166,6 +197,17 @@ def main():
     for p in sorted(per, key=lambda p: -p["ms"])[:10]:
         lines.append(f"| {p['query']} | {p['source']} | {p['label']} | {p['ms']:.1f} | {p['entries']:,} | {p['evaluations']} |"
                      f" {p['index_buffers']:,} | {p['tenth_score']:.3f} |")
+    crowded = [p for p in per if "within" in p]
+    if crowded:
+        lines += ["", "## How crowded the slow and the median queries' neighbourhoods are", "",
+                  "Rows of the library (a sequential scan) whose score lies within a margin of the query's tenth answer:"
+                  " an exact index must tell each of them from the answers, so the entries a scan bounds can shrink"
+                  " towards these counts, not below them.", "",
+                  "| query | source | class | ms | entries | tenth score | "
+                  + " | ".join(f"rows within {m}" for m in MARGINS) + " |", "|---|---|---|---|---|---|" + "---|" * len(MARGINS)]
+        for p in sorted(crowded, key=lambda p: -p["ms"]):
+            lines.append(f"| {p['query']} | {p['source']} | {p['label']} | {p['ms']:.1f} | {p['entries']:,} |"
+                         f" {p['tenth_score']:.3f} | " + " | ".join(f"{p['within'][str(m)]:,}" for m in MARGINS) + " |")
     (ROOT / "bench" / "results" / f"{args.out}.md").write_text("\n".join(lines) + "\n")
     print(f"wrote bench/results/{args.out}.md")
 
