@@ -154,24 +154,17 @@ fn window(weights: &WideSample) -> (usize, usize) {
     (first.min(LANES - width), width)
 }
 
-/// Weighted squared distance between two widened samples over `L` lanes from `start` (every
-/// other lane weighing 0), in `MEAN_COORDINATE_WEIGHT`ths: each lane's difference times its
-/// weighted difference, which the compiler makes a 16-bit multiply and a multiply-add.
+/// Weighted squared distance between a widened sample `a` and a sample `b` read as stored, over
+/// `L` lanes from `start` (`b` holding at least `L` coordinates from there; every other lane
+/// weighs 0, whatever it reads), in `MEAN_COORDINATE_WEIGHT`ths: each lane's difference times its
+/// weighted difference, which the compiler makes a widening load, a 16-bit multiply and a
+/// multiply-add.
 #[inline(always)]
-fn sample_cost<const L: usize>(
-    a: &WideSample,
-    b: &WideSample,
-    w: &WideSample,
-    start: usize,
-) -> u32 {
-    let (a, b, w) = (
-        &a[start..start + L],
-        &b[start..start + L],
-        &w[start..start + L],
-    );
+fn sample_cost<const L: usize>(a: &WideSample, b: &[i8], w: &WideSample, start: usize) -> u32 {
+    let (a, b, w) = (&a[start..start + L], &b[..L], &w[start..start + L]);
     let mut sum = 0i32;
     for k in 0..L {
-        let d = a[k] - b[k];
+        let d = a[k] - b[k] as i16;
         sum += d as i32 * d.wrapping_mul(w[k]) as i32;
     }
     sum as u32
@@ -274,26 +267,27 @@ fn trajectory_distance_portable(
         n <= TRAJECTORY_SAMPLES && n * SAMPLE_WIDTH == b.len(),
         "trajectories of a value's samples"
     );
-    // The second trajectory widened on the stack: no allocation per comparison.
-    let mut wb = [[0i16; LANES]; TRAJECTORY_SAMPLES];
-    for (row, sample) in wb.iter_mut().zip(b.chunks_exact(SAMPLE_WIDTH)) {
-        *row = widen_sample(sample);
-    }
+    // The second trajectory read as it is, each sample's lanes from its first coordinate, with
+    // room after its last sample for the lanes past its 51 coordinates (which weigh 0, so what
+    // they read, the next sample's coordinates or 0, costs nothing): no copy widened to i16.
+    let mut rows = [0i8; TRAJECTORY_SAMPLES * SAMPLE_WIDTH + LANES];
+    rows[..b.len()].copy_from_slice(b);
     let (w, start) = (&weights.lanes, weights.start as usize);
+    let at = |j: usize| &rows[j * SAMPLE_WIDTH + start..];
     let step = warp_step_penalty(quantum) * MEAN_COORDINATE_WEIGHT as u32;
     let (band, cut) = (trajectory_band(n), u32::MAX);
     let sum = match weights.width {
         16 => banded_dtw(n, band, step, cut, |i, j| {
-            sample_cost::<16>(&a[i], &wb[j], w, start)
+            sample_cost::<16>(&a[i], at(j), w, start)
         }),
         32 => banded_dtw(n, band, step, cut, |i, j| {
-            sample_cost::<32>(&a[i], &wb[j], w, start)
+            sample_cost::<32>(&a[i], at(j), w, start)
         }),
         48 => banded_dtw(n, band, step, cut, |i, j| {
-            sample_cost::<48>(&a[i], &wb[j], w, start)
+            sample_cost::<48>(&a[i], at(j), w, start)
         }),
         _ => banded_dtw(n, band, step, cut, |i, j| {
-            sample_cost::<64>(&a[i], &wb[j], w, 0)
+            sample_cost::<64>(&a[i], at(j), w, 0)
         }),
     };
     root_mean(sum, n, quantum)
