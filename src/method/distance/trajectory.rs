@@ -154,6 +154,32 @@ fn window(weights: &WideSample) -> (usize, usize) {
     (first.min(LANES - width), width)
 }
 
+/// `$body` with `$L` a constant of the window's width `$width` (16, 32, 48 or 64 lanes, as
+/// `window` gives it), so that the lane loops inside have fixed counts the compiler unrolls into
+/// vector operations.
+macro_rules! with_window {
+    ($width:expr, $L:ident => $body:expr) => {
+        match $width {
+            16 => {
+                const $L: usize = 16;
+                $body
+            }
+            32 => {
+                const $L: usize = 32;
+                $body
+            }
+            48 => {
+                const $L: usize = 48;
+                $body
+            }
+            _ => {
+                const $L: usize = LANES;
+                $body
+            }
+        }
+    };
+}
+
 /// Weighted squared distance between a widened sample `a` and a sample `b` read as stored, over
 /// `L` lanes from `start` (`b` holding at least `L` coordinates from there; every other lane
 /// weighs 0, whatever it reads), in `MEAN_COORDINATE_WEIGHT`ths: each lane's difference times its
@@ -276,20 +302,9 @@ fn trajectory_distance_portable(
     let at = |j: usize| &rows[j * SAMPLE_WIDTH + start..];
     let step = warp_step_penalty(quantum) * MEAN_COORDINATE_WEIGHT as u32;
     let (band, cut) = (trajectory_band(n), u32::MAX);
-    let sum = match weights.width {
-        16 => banded_dtw(n, band, step, cut, |i, j| {
-            sample_cost::<16>(&a[i], at(j), w, start)
-        }),
-        32 => banded_dtw(n, band, step, cut, |i, j| {
-            sample_cost::<32>(&a[i], at(j), w, start)
-        }),
-        48 => banded_dtw(n, band, step, cut, |i, j| {
-            sample_cost::<48>(&a[i], at(j), w, start)
-        }),
-        _ => banded_dtw(n, band, step, cut, |i, j| {
-            sample_cost::<64>(&a[i], at(j), w, 0)
-        }),
-    };
+    let sum = with_window!(weights.width, L => banded_dtw(n, band, step, cut, |i, j| {
+        sample_cost::<L>(&a[i], at(j), w, start)
+    }));
     root_mean(sum, n, quantum)
 }
 
@@ -347,20 +362,9 @@ fn box_distance_portable(
     let step = warp_step_penalty(quantum) * MEAN_COORDINATE_WEIGHT as u32;
     let (band, cut) = (trajectory_band(n), u32::MAX);
     let (q, lo, hi) = (query, min, max);
-    let sum = match weights.width {
-        16 => banded_dtw(n, band, step, cut, |i, j| {
-            box_cost::<16>(&q[i], &lo[j], &hi[j], w, start)
-        }),
-        32 => banded_dtw(n, band, step, cut, |i, j| {
-            box_cost::<32>(&q[i], &lo[j], &hi[j], w, start)
-        }),
-        48 => banded_dtw(n, band, step, cut, |i, j| {
-            box_cost::<48>(&q[i], &lo[j], &hi[j], w, start)
-        }),
-        _ => banded_dtw(n, band, step, cut, |i, j| {
-            box_cost::<64>(&q[i], &lo[j], &hi[j], w, 0)
-        }),
-    };
+    let sum = with_window!(weights.width, L => banded_dtw(n, band, step, cut, |i, j| {
+        box_cost::<L>(&q[i], &lo[j], &hi[j], w, start)
+    }));
     root_mean(sum, n, quantum)
 }
 
