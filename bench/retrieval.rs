@@ -636,27 +636,28 @@ fn timing(fold: &Fold, n: usize, queries: usize) -> BTreeMap<String, f64> {
     out
 }
 
-/// Nanoseconds per call of each building block, over every pair of the first 60 clips.
+/// Nanoseconds per call of each building block, over every pair of the first 60 clips: passes
+/// over all the pairs repeat for half a second at least (a shorter measurement drifts by a
+/// quarter on this machine), and the fastest pass counts.
 fn micro(clips: &[Clip]) {
     use pg_motion::method::distance::joint::*;
     use pg_motion::method::distance::trajectory::trajectory_distance;
     let c: Vec<&Clip> = clips.iter().take(60).collect();
     let pairs = (c.len() * c.len()) as f64;
     let time = |name: &str, f: &dyn Fn(&Clip, &Clip) -> f64| {
-        let start = Instant::now();
-        let mut sink = 0.0;
-        for _ in 0..5 {
+        let started = Instant::now();
+        let (mut sink, mut fastest) = (0.0, f64::INFINITY);
+        while started.elapsed().as_secs_f64() < 0.5 {
+            let pass = Instant::now();
             for a in &c {
                 for b in &c {
                     sink += f(a, b);
                 }
             }
+            fastest = fastest.min(pass.elapsed().as_secs_f64());
         }
         std::hint::black_box(sink);
-        eprintln!(
-            "{name}: {:.0} ns",
-            start.elapsed().as_secs_f64() * 1e9 / pairs / 5.0
-        );
+        eprintln!("{name}: {:.0} ns", fastest * 1e9 / pairs);
     };
     time("code_dtw (1 joint)", &|a, b| {
         code_dtw(

@@ -113,6 +113,17 @@ fn blend(dtw: u32, samples: usize, speed: f64, t: f64) -> f64 {
         + TRAJECTORY_WEIGHT * trajectory_part(t)
 }
 
+/// The first `L` items of `items` as an array, so that loops over a joint's samples index within
+/// lengths the compiler knows (one check here instead of one an item); panics (an internal
+/// error, never a crash) when `items` is shorter.
+#[inline(always)]
+fn fixed<T, const L: usize>(items: &[T]) -> &[T; L] {
+    items[..L].try_into().expect("a joint's samples")
+}
+
+/// A value's trajectory, every sample of it, as `fixed` gives it.
+type Samples = [i8; CODE_SAMPLES * SAMPLE_WIDTH];
+
 /// The band of the per-joint DTWs: `band(CODE_SAMPLES)`, every value having that many samples.
 const JOINT_BAND: usize = band(CODE_SAMPLES);
 /// The band's diagonals, `j - i` from `-JOINT_BAND` to `JOINT_BAND`.
@@ -157,6 +168,10 @@ fn joint_dtws_portable(ta: &[i8], ca: &[u8], tb: &[i8], cb: &[u8], slot: usize) 
     // Columns x, y, z, code; b's sample j at j + W.
     let mut a = [[0i32; N]; 4];
     let mut b = [[0i32; N + 2 * W]; 4];
+    // Fixed lengths and a slot known to be in range, so the loop below indexes unchecked.
+    let (ta, tb): (&Samples, &Samples) = (fixed(ta), fixed(tb));
+    let (ca, cb): (&[u8; N], &[u8; N]) = (fixed(ca), fixed(cb));
+    assert!(slot < CODED_JOINT_COUNT);
     for i in 0..N {
         let o = i * SAMPLE_WIDTH + 3 * slot;
         for k in 0..3 {
@@ -193,7 +208,9 @@ fn joint_dtws_portable(ta: &[i8], ca: &[u8], tb: &[i8], cb: &[u8], slot: usize) 
 /// cell's neighbours above, on the diagonal and to the left are the previous row's `k + 1` and
 /// `k` and this row's `k - 1`, and every loop runs a fixed count the compiler unrolls, without
 /// the band's ends worked out per row. Cells beyond the sequences' ends hold `OUTSIDE_BAND`, as
-/// `banded_dtw`'s outside cells do, so the sums are `banded_dtw`'s.
+/// `banded_dtw`'s outside cells do, so the sums are `banded_dtw`'s; only the first and last `W`
+/// rows have such cells, and only they check for them (the other rows' checks, a select on
+/// every cell's chain, cost a sixth of the per-joint distance: bench/results/tuning.md).
 #[inline(always)]
 fn dtws_over_diagonals(
     codes: &[[u32; CODE_SAMPLES]; DIAGONALS],
@@ -207,19 +224,39 @@ fn dtws_over_diagonals(
     let mut prev = [[INF; DIAGONALS + 2]; 2];
     prev[0][W + 1] = 0;
     prev[1][W + 1] = 0;
-    for i in 0..N {
-        let mut curr = [[INF; DIAGONALS + 2]; 2];
-        for k in 0..DIAGONALS {
-            // Column j = i + k - W, inside the sequences when W <= i + k < N + W.
-            let inside = i + k >= W && i + k < N + W;
-            let c0 = prev[0][k + 2].min(prev[0][k + 1]).min(curr[0][k]) + codes[k][i];
-            let c1 = prev[1][k + 2].min(prev[1][k + 1]).min(curr[1][k]) + track[k][i];
-            curr[0][k + 1] = if inside { c0 } else { INF };
-            curr[1][k + 1] = if inside { c1 } else { INF };
-        }
-        prev = curr;
+    for i in 0..W {
+        prev = band_row::<true>(i, &prev, codes, track);
+    }
+    for i in W..N - W {
+        prev = band_row::<false>(i, &prev, codes, track);
+    }
+    for i in N - W..N {
+        prev = band_row::<true>(i, &prev, codes, track);
     }
     (prev[0][W + 1], prev[1][W + 1])
+}
+
+/// Row `i` of `dtws_over_diagonals`' two DTWs from the row before; `ENDS` when some of the row's
+/// cells may lie beyond a sequence's end (those hold `OUTSIDE_BAND`).
+#[inline(always)]
+fn band_row<const ENDS: bool>(
+    i: usize,
+    prev: &[[u32; DIAGONALS + 2]; 2],
+    codes: &[[u32; CODE_SAMPLES]; DIAGONALS],
+    track: &[[u32; CODE_SAMPLES]; DIAGONALS],
+) -> [[u32; DIAGONALS + 2]; 2] {
+    const N: usize = CODE_SAMPLES;
+    const W: usize = JOINT_BAND;
+    let mut curr = [[OUTSIDE_BAND; DIAGONALS + 2]; 2];
+    for k in 0..DIAGONALS {
+        let c0 = prev[0][k + 2].min(prev[0][k + 1]).min(curr[0][k]) + codes[k][i];
+        let c1 = prev[1][k + 2].min(prev[1][k + 1]).min(curr[1][k]) + track[k][i];
+        // Column j = i + k - W, inside the sequences when W <= i + k < N + W.
+        let inside = !ENDS || (i + k >= W && i + k < N + W);
+        curr[0][k + 1] = if inside { c0 } else { OUTSIDE_BAND };
+        curr[1][k + 1] = if inside { c1 } else { OUTSIDE_BAND };
+    }
+    curr
 }
 
 /// `d_j(a, b)` for a coded joint slot, in [0, 1]: half the codes' part (docs/method.md,
@@ -286,7 +323,9 @@ impl QueryJoints {
     /// every sample of the row is matched to at least one of the query's within the band, which
     /// costs at least the distance to their envelope (`code_lower_bound`'s argument, for the
     /// trajectory too).
-    fn envelope_bounds(&self, row: &[i8], codes: &[u8], slot: usize) -> (u32, f64) {
+    fn envelope_bounds(&self, row: &[i8], codes: &[u8; CODE_SAMPLES], slot: usize) -> (u32, f64) {
+        let row: &Samples = fixed(row);
+        assert!(slot < CODED_JOINT_COUNT);
         let (mut code_sum, mut track) = (0u32, 0u32);
         for (i, &c) in codes.iter().enumerate() {
             let (any, all) = (self.any[slot][i], self.all[slot][i]);
@@ -375,6 +414,9 @@ impl<'a, C: FnMut(usize) -> [u8; CODE_SAMPLES]> JointRanges<'a, C> {
 /// `joint_dtws` along the diagonal path alone (sample `i` against sample `i`): at least what
 /// each DTW finds, the diagonal being one of the paths it chooses from.
 fn joint_diagonal(ta: &[i8], ca: &[u8], tb: &[i8], cb: &[u8], slot: usize) -> (u32, f64) {
+    let (ta, tb): (&Samples, &Samples) = (fixed(ta), fixed(tb));
+    let (ca, cb): (&[u8; CODE_SAMPLES], &[u8; CODE_SAMPLES]) = (fixed(ca), fixed(cb));
+    assert!(slot < CODED_JOINT_COUNT);
     let n = ca.len();
     let (mut codes, mut track) = (0u32, 0u32);
     for i in 0..n {
