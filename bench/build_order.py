@@ -8,7 +8,8 @@ A sorted build (CREATE INDEX with the class's sort support) packs the rows into 
 order of src/method/index/order.rs and builds each level from the boxes of the one below, so an
 order is as good as the boxes of consecutive rows are tight. For each candidate order this sums,
 over every group of 8, 64 and 512 consecutive rows, the widths of the group's box (max - min per
-trajectory cell, in quanta) and prints the mean per group: lower is tighter. The rows are the
+trajectory cell, in quanta) and prints the mean per group: lower is tighter; then the same over
+the cells of the legs and of the arms alone, the boxes a part query's bound reads. The rows are the
 source's trajectories (the development library's real clips) and `--variations` noisy copies of
 each (a cell moved by -1, 0 or 1 quanta), as a library of takes or variations holds near
 neighbours. The orders: random, the first principal component, Morton codes of the top principal
@@ -27,6 +28,12 @@ SAMPLES, WIDTH = 16, 51
 POSTURE = [15 * 3 + 1, 14 * 3 + 1, 13 * 3 + 1, 12 * 3 + 1, 6 * 3 + 1, 7 * 3 + 1]
 ROOT_FRONT = 16 * 3 + 2
 WRISTS = [14 * 3 + 1, 15 * 3 + 1]
+# The toes' heights and the ankles' front coordinates (a candidate's leg motion).
+TOES = [6 * 3 + 1, 7 * 3 + 1]
+ANKLES_FRONT = [4 * 3 + 2, 5 * 3 + 2]
+# The cells of a sample a part's bound reads: the legs' joint slots 0-7, the arms' 10-15
+# (src/method/parts.rs).
+PARTS = {"legs": range(0, 8), "arms": range(10, 16)}
 
 
 def morton(q, bits):
@@ -53,6 +60,22 @@ def scaled(cols, bits):
 def shipped(t, shift=3):
     sums = t.sum(1)
     numbers = [np.clip((sums[:, c] >> shift) + 128, 0, 255) for c in POSTURE]
+    front = t[:, :, ROOT_FRONT]
+    wrists = t[:, :, WRISTS].sum(2)
+    numbers.append(np.clip(front.max(1) - front.min(1), 0, 255))
+    numbers.append(np.clip(wrists.max(1) - wrists.min(1), 0, 255))
+    return morton(np.array(numbers).T, 8)
+
+
+def shipped_with_leg_motion(t, shift=3):
+    """The shipped order with the elbows' mean heights replaced by the ranges of the toes' summed
+    height and of the ankles' front-to-back spread (how far the feet lift and stride)."""
+    sums = t.sum(1)
+    numbers = [np.clip((sums[:, c] >> shift) + 128, 0, 255) for c in POSTURE]
+    toes = t[:, :, TOES].sum(2)
+    stride = t[:, :, ANKLES_FRONT[0]] - t[:, :, ANKLES_FRONT[1]]
+    numbers[2] = np.clip(toes.max(1) - toes.min(1), 0, 255)
+    numbers[3] = np.clip(stride.max(1) - stride.min(1), 0, 255)
     front = t[:, :, ROOT_FRONT]
     wrists = t[:, :, WRISTS].sum(2)
     numbers.append(np.clip(front.max(1) - front.min(1), 0, 255))
@@ -91,11 +114,16 @@ def main():
         "shipped (mean heights at 1/2 quantum)": shipped(rows),
         "shipped, mean heights at 1/4 quantum": shipped(rows, 2),
         "shipped, mean heights at 1 quantum": shipped(rows, 4),
+        "shipped, the elbows' heights replaced by the feet's lift and stride": shipped_with_leg_motion(rows),
     }
+    cells = {name: [s * WIDTH + slot * 3 + k for s in range(SAMPLES) for slot in slots for k in range(3)]
+             for name, slots in PARTS.items()}
     print(f"{len(flat):,} rows ({len(t):,} of {args.source} and {args.variations} noisy copies of each)\n")
-    print("| order | box width, 8 rows | 64 rows | 512 rows |\n|---|---|---|---|")
+    print("| order | box width, 8 / 64 / 512 rows | the legs' cells | the arms' cells |\n|---|---|---|---|")
     for name, o in orders.items():
-        print(f"| {name} | " + " | ".join(f"{spread(flat, o, g):,.0f}" for g in (8, 64, 512)) + " |")
+        widths = [" / ".join(f"{spread(x, o, g):,.0f}" for g in (8, 64, 512))
+                  for x in [flat] + [flat[:, c] for c in cells.values()]]
+        print(f"| {name} | " + " | ".join(widths) + " |")
 
 
 if __name__ == "__main__":
