@@ -368,6 +368,104 @@ fn box_distance_portable(
     root_mean(sum, n, quantum)
 }
 
+/// `box_distance_widened` of a box as an index key stores it: `lows` and `highs` hold its rows
+/// (`SAMPLE_WIDTH` coordinates each, as many as the query's samples over `stride`), the query's
+/// sample `j` bounded by row `j / stride`. The rows are read as they are, as the re-ranking DTW
+/// reads its second trajectory, instead of widened into copies (which cost an index scan a
+/// twelfth of its time: bench/results/index_tuning.md); the same sums in the same order, so the
+/// same value to the last bit.
+pub fn box_distance_stored(
+    query: &[WideSample],
+    lows: &[i8],
+    highs: &[i8],
+    stride: usize,
+    quantum: f32,
+    weights: &CoordinateWeights,
+) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        return unsafe { box_distance_stored_avx2(query, lows, highs, stride, quantum, weights) };
+    }
+    box_distance_stored_portable(query, lows, highs, stride, quantum, weights)
+}
+
+/// The same code compiled for AVX2, as `box_distance_avx2`.
+///
+/// # Safety
+/// The CPU must have AVX2 (`is_x86_feature_detected!("avx2")`).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn box_distance_stored_avx2(
+    query: &[WideSample],
+    lows: &[i8],
+    highs: &[i8],
+    stride: usize,
+    quantum: f32,
+    weights: &CoordinateWeights,
+) -> f64 {
+    box_distance_stored_portable(query, lows, highs, stride, quantum, weights)
+}
+
+#[inline(always)]
+fn box_distance_stored_portable(
+    query: &[WideSample],
+    lows: &[i8],
+    highs: &[i8],
+    stride: usize,
+    quantum: f32,
+    weights: &CoordinateWeights,
+) -> f64 {
+    let n = query.len();
+    assert!(
+        n <= TRAJECTORY_SAMPLES
+            && stride >= 1
+            && n.is_multiple_of(stride)
+            && lows.len() == n / stride * SAMPLE_WIDTH
+            && highs.len() == lows.len(),
+        "boxes of a value's samples"
+    );
+    // Each row's lanes from its first coordinate, with room after the last row for the lanes
+    // past its 51 coordinates (which weigh 0, so what they read costs nothing).
+    let mut low = [0i8; TRAJECTORY_SAMPLES * SAMPLE_WIDTH + LANES];
+    let mut high = [0i8; TRAJECTORY_SAMPLES * SAMPLE_WIDTH + LANES];
+    low[..lows.len()].copy_from_slice(lows);
+    high[..highs.len()].copy_from_slice(highs);
+    let (w, start) = (&weights.lanes, weights.start as usize);
+    let row = |j: usize| j / stride * SAMPLE_WIDTH + start;
+    let step = warp_step_penalty(quantum) * MEAN_COORDINATE_WEIGHT as u32;
+    let (band, cut) = (trajectory_band(n), u32::MAX);
+    let sum = with_window!(weights.width, L => banded_dtw(n, band, step, cut, |i, j| {
+        let at = row(j);
+        stored_box_cost::<L>(&query[i], &low[at..], &high[at..], w, start)
+    }));
+    root_mean(sum, n, quantum)
+}
+
+/// `box_cost` of a box row read as stored (`min` and `max` holding at least `L` coordinates
+/// from the window's start; the lanes that weigh 0 cost nothing whatever they read).
+#[inline(always)]
+fn stored_box_cost<const L: usize>(
+    q: &WideSample,
+    min: &[i8],
+    max: &[i8],
+    w: &WideSample,
+    start: usize,
+) -> u32 {
+    let (q, min, max, w) = (
+        &q[start..start + L],
+        &min[..L],
+        &max[..L],
+        &w[start..start + L],
+    );
+    let mut sum = 0i32;
+    for k in 0..L {
+        let gap = (min[k] as i16 - q[k]).max(q[k] - max[k] as i16).max(0);
+        sum += gap as i32 * gap.wrapping_mul(w[k]) as i32;
+    }
+    sum as u32
+}
+
 /// Weighted squared distance from a widened sample to a widened box (0 on the padding lanes), in
 /// the units of `sample_cost`, over the same lanes.
 #[inline(always)]
@@ -495,6 +593,44 @@ mod tests {
                 trajectory_distance(&a, &b, QUANTUM),
                 trajectory_distance_weighted(&a, &b, QUANTUM, &CoordinateWeights::UNIFORM)
             );
+        }
+    }
+
+    #[test]
+    fn a_box_read_as_stored_bounds_as_the_widened_box_does() {
+        let mut rng = crate::rng::Rng::new(9);
+        let mut byte = move || (rng.unit() * 255.0 - 127.0).round().clamp(-127.0, 127.0) as i8;
+        let mut sets = vec![CoordinateWeights::UNIFORM];
+        for (name, _) in crate::method::parts::NAMED {
+            let part = crate::method::parts::Part::named(name).unwrap();
+            sets.push(CoordinateWeights::within(&part.coordinates()));
+        }
+        for round in 0..40 {
+            let query: Vec<i8> = (0..16 * SAMPLE_WIDTH).map(|_| byte()).collect();
+            let q = widen(&query);
+            // A box a sample (stride 1) and one a pair of samples (stride 2), any coordinates.
+            for stride in [1, 2] {
+                let rows = 16 / stride;
+                let (mut lows, mut highs) = (Vec::new(), Vec::new());
+                for _ in 0..rows * SAMPLE_WIDTH {
+                    let (a, b) = (byte(), byte());
+                    lows.push(a.min(b));
+                    highs.push(if round % 5 == 0 { a.min(b) } else { a.max(b) });
+                }
+                let widened = |rows: &[i8]| -> Vec<WideSample> {
+                    (0..16)
+                        .map(|j| widen_sample(&rows[j / stride * SAMPLE_WIDTH..][..SAMPLE_WIDTH]))
+                        .collect()
+                };
+                let (min, max) = (widened(&lows), widened(&highs));
+                for w in &sets {
+                    assert_eq!(
+                        box_distance_stored(&q, &lows, &highs, stride, QUANTUM, w),
+                        box_distance_widened(&q, &min, &max, QUANTUM, w),
+                        "stride {stride}"
+                    );
+                }
+            }
         }
     }
 

@@ -8,8 +8,8 @@ use super::keys::{
 use crate::method::distance::cascade::{may_accept, REJECTED_FLOOR};
 use crate::method::distance::joint::{JointRanges, QueryJoints};
 use crate::method::distance::trajectory::{
-    box_distance_widened, trajectory_distance_widened, widen, widen_sample, CoordinateWeights,
-    WideSample, LANES,
+    box_distance_stored, box_distance_widened, trajectory_distance_widened, widen, widen_sample,
+    CoordinateWeights, WideSample, LANES,
 };
 use crate::method::tree::Model;
 use crate::method::value::format::TRAJECTORY_SAMPLES;
@@ -165,9 +165,14 @@ impl PreparedQuery {
         let body = as_i8(&key[HEADER..]);
         // Sample j reads row j / stride.
         let stride = if h.kind == PAIRS { STRIDE } else { 1 };
+        let (lows, highs) = body.split_at(n / stride * SAMPLE_WIDTH);
+        if !self.tracked {
+            let bound =
+                box_distance_stored(&self.samples, lows, highs, stride, QUANTUM, &self.weights);
+            return (bound, None);
+        }
         let mut min = [[0i16; LANES]; TRAJECTORY_SAMPLES];
         let mut max = [[0i16; LANES]; TRAJECTORY_SAMPLES];
-        let (lows, highs) = body.split_at(n / stride * SAMPLE_WIDTH);
         for (row, (lo, hi)) in lows
             .chunks_exact(SAMPLE_WIDTH)
             .zip(highs.chunks_exact(SAMPLE_WIDTH))
@@ -179,12 +184,7 @@ impl PreparedQuery {
                 max[j] = hi;
             }
         }
-        if self.tracked {
-            return (self.tracked_box_bound(&mut min[..n], &mut max[..n]), None);
-        }
-        let bound =
-            box_distance_widened(&self.samples, &min[..n], &max[..n], QUANTUM, &self.weights);
-        (bound, None)
+        (self.tracked_box_bound(&mut min[..n], &mut max[..n]), None)
     }
 
     /// A lower bound of a tracked query's distance to any row of a box (`min`, `max` per sample,
