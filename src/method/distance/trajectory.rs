@@ -314,19 +314,26 @@ fn trajectory_distance_portable(
 /// box could pay there, the weighted squared distance from the query's sample to the box (each
 /// coordinate's gap is at most its difference to any value in the box, and the weights are never
 /// negative). Every path costs at least as much for `c` as for the box, so the best path does too.
-pub fn box_distance_widened(
+///
+/// The box as an index key stores it: `lows` and `highs` hold its rows (`SAMPLE_WIDTH`
+/// coordinates each, as many as the query's samples over `stride`), sample `j` bounded by row
+/// `j / stride`. They are read as they are, as the re-ranking DTW reads its second trajectory;
+/// widening them into copies first cost an index scan a twelfth of its time
+/// (bench/results/index_tuning.md, "Reading the boxes as stored").
+pub fn box_distance(
     query: &[WideSample],
-    min: &[WideSample],
-    max: &[WideSample],
+    lows: &[i8],
+    highs: &[i8],
+    stride: usize,
     quantum: f32,
     weights: &CoordinateWeights,
 ) -> f64 {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2, checked just above.
-        return unsafe { box_distance_avx2(query, min, max, quantum, weights) };
+        return unsafe { box_distance_avx2(query, lows, highs, stride, quantum, weights) };
     }
-    box_distance_portable(query, min, max, quantum, weights)
+    box_distance_portable(query, lows, highs, stride, quantum, weights)
 }
 
 /// The same code compiled for AVX2 (the box bound is what an index scan computes most).
@@ -337,78 +344,17 @@ pub fn box_distance_widened(
 #[target_feature(enable = "avx2")]
 unsafe fn box_distance_avx2(
     query: &[WideSample],
-    min: &[WideSample],
-    max: &[WideSample],
+    lows: &[i8],
+    highs: &[i8],
+    stride: usize,
     quantum: f32,
     weights: &CoordinateWeights,
 ) -> f64 {
-    box_distance_portable(query, min, max, quantum, weights)
+    box_distance_portable(query, lows, highs, stride, quantum, weights)
 }
 
 #[inline(always)]
 fn box_distance_portable(
-    query: &[WideSample],
-    min: &[WideSample],
-    max: &[WideSample],
-    quantum: f32,
-    weights: &CoordinateWeights,
-) -> f64 {
-    let n = query.len();
-    assert!(
-        n <= TRAJECTORY_SAMPLES && min.len() == n && max.len() == n,
-        "boxes of a value's samples"
-    );
-    let (w, start) = (&weights.lanes, weights.start as usize);
-    let step = warp_step_penalty(quantum) * MEAN_COORDINATE_WEIGHT as u32;
-    let (band, cut) = (trajectory_band(n), u32::MAX);
-    let (q, lo, hi) = (query, min, max);
-    let sum = with_window!(weights.width, L => banded_dtw(n, band, step, cut, |i, j| {
-        box_cost::<L>(&q[i], &lo[j], &hi[j], w, start)
-    }));
-    root_mean(sum, n, quantum)
-}
-
-/// `box_distance_widened` of a box as an index key stores it: `lows` and `highs` hold its rows
-/// (`SAMPLE_WIDTH` coordinates each, as many as the query's samples over `stride`), the query's
-/// sample `j` bounded by row `j / stride`. The rows are read as they are, as the re-ranking DTW
-/// reads its second trajectory, instead of widened into copies (which cost an index scan a
-/// twelfth of its time: bench/results/index_tuning.md); the same sums in the same order, so the
-/// same value to the last bit.
-pub fn box_distance_stored(
-    query: &[WideSample],
-    lows: &[i8],
-    highs: &[i8],
-    stride: usize,
-    quantum: f32,
-    weights: &CoordinateWeights,
-) -> f64 {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2, checked just above.
-        return unsafe { box_distance_stored_avx2(query, lows, highs, stride, quantum, weights) };
-    }
-    box_distance_stored_portable(query, lows, highs, stride, quantum, weights)
-}
-
-/// The same code compiled for AVX2, as `box_distance_avx2`.
-///
-/// # Safety
-/// The CPU must have AVX2 (`is_x86_feature_detected!("avx2")`).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn box_distance_stored_avx2(
-    query: &[WideSample],
-    lows: &[i8],
-    highs: &[i8],
-    stride: usize,
-    quantum: f32,
-    weights: &CoordinateWeights,
-) -> f64 {
-    box_distance_stored_portable(query, lows, highs, stride, quantum, weights)
-}
-
-#[inline(always)]
-fn box_distance_stored_portable(
     query: &[WideSample],
     lows: &[i8],
     highs: &[i8],
@@ -437,15 +383,16 @@ fn box_distance_stored_portable(
     let (band, cut) = (trajectory_band(n), u32::MAX);
     let sum = with_window!(weights.width, L => banded_dtw(n, band, step, cut, |i, j| {
         let at = row(j);
-        stored_box_cost::<L>(&query[i], &low[at..], &high[at..], w, start)
+        box_cost::<L>(&query[i], &low[at..], &high[at..], w, start)
     }));
     root_mean(sum, n, quantum)
 }
 
-/// `box_cost` of a box row read as stored (`min` and `max` holding at least `L` coordinates
-/// from the window's start; the lanes that weigh 0 cost nothing whatever they read).
+/// Weighted squared distance from a widened sample to a box row read as stored (`min` and `max`
+/// holding at least `L` coordinates from the window's start; the lanes that weigh 0 cost nothing
+/// whatever they read), in the units of `sample_cost`, over the same lanes.
 #[inline(always)]
-fn stored_box_cost<const L: usize>(
+fn box_cost<const L: usize>(
     q: &WideSample,
     min: &[i8],
     max: &[i8],
@@ -466,31 +413,6 @@ fn stored_box_cost<const L: usize>(
     sum as u32
 }
 
-/// Weighted squared distance from a widened sample to a widened box (0 on the padding lanes), in
-/// the units of `sample_cost`, over the same lanes.
-#[inline(always)]
-fn box_cost<const L: usize>(
-    q: &WideSample,
-    min: &WideSample,
-    max: &WideSample,
-    w: &WideSample,
-    start: usize,
-) -> u32 {
-    let lanes = start..start + L;
-    let (q, min, max, w) = (
-        &q[lanes.clone()],
-        &min[lanes.clone()],
-        &max[lanes.clone()],
-        &w[lanes],
-    );
-    let mut sum = 0i32;
-    for k in 0..L {
-        let gap = (min[k] - q[k]).max(q[k] - max[k]).max(0);
-        sum += gap as i32 * gap.wrapping_mul(w[k]) as i32;
-    }
-    sum as u32
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -498,7 +420,24 @@ mod tests {
 
     /// The re-ranking DTW written plainly, in f64: band, penalty and weights by their definitions.
     fn reference(a: &[i8], b: &[i8], w: &[i64]) -> f64 {
-        let n = a.len() / SAMPLE_WIDTH;
+        reference_dtw(a.len() / SAMPLE_WIDTH, w, |i, j, k| {
+            a[i * SAMPLE_WIDTH + k] as f64 - b[j * SAMPLE_WIDTH + k] as f64
+        })
+    }
+
+    /// The box bound written plainly: the same DTW, a coordinate's difference its gap to the box
+    /// row that bounds sample `j` (row `j / stride`).
+    fn box_reference(q: &[i8], lows: &[i8], highs: &[i8], stride: usize, w: &[i64]) -> f64 {
+        reference_dtw(q.len() / SAMPLE_WIDTH, w, |i, j, k| {
+            let at = j / stride * SAMPLE_WIDTH + k;
+            let v = q[i * SAMPLE_WIDTH + k] as f64;
+            (lows[at] as f64 - v).max(v - highs[at] as f64).max(0.0)
+        })
+    }
+
+    /// Penalised banded DTW over `n` samples a side whose cell `(i, j)` costs the weighted sum of
+    /// `difference(i, j, k)` squared over the coordinates `k`, in f64.
+    fn reference_dtw(n: usize, w: &[i64], difference: impl Fn(usize, usize, usize) -> f64) -> f64 {
         let band = trajectory_band(n) as isize;
         // In quantum steps squared, as the stored values are; the penalty is 0.25 body scales
         // squared in those units.
@@ -506,7 +445,7 @@ mod tests {
         let cost = |i: usize, j: usize| -> f64 {
             (0..SAMPLE_WIDTH)
                 .map(|k| {
-                    let d = a[i * SAMPLE_WIDTH + k] as f64 - b[j * SAMPLE_WIDTH + k] as f64;
+                    let d = difference(i, j, k);
                     w[k] as f64 / MEAN_COORDINATE_WEIGHT as f64 * d * d
                 })
                 .sum()
@@ -597,9 +536,9 @@ mod tests {
     }
 
     #[test]
-    fn a_box_read_as_stored_bounds_as_the_widened_box_does() {
+    fn the_box_bound_is_its_definition_and_bounds_every_trajectory_inside() {
         let mut rng = crate::rng::Rng::new(9);
-        let mut byte = move || (rng.unit() * 255.0 - 127.0).round().clamp(-127.0, 127.0) as i8;
+        let mut byte = move || (rng.unit() * 255.0 - 127.5).round().clamp(-128.0, 127.0) as i8;
         let mut sets = vec![CoordinateWeights::UNIFORM];
         for (name, _) in crate::method::parts::NAMED {
             let part = crate::method::parts::Part::named(name).unwrap();
@@ -608,7 +547,8 @@ mod tests {
         for round in 0..40 {
             let query: Vec<i8> = (0..16 * SAMPLE_WIDTH).map(|_| byte()).collect();
             let q = widen(&query);
-            // A box a sample (stride 1) and one a pair of samples (stride 2), any coordinates.
+            // A box a sample (stride 1) and one a pair of samples (stride 2), any coordinates,
+            // some of them a single trajectory (each minimum its maximum).
             for stride in [1, 2] {
                 let rows = 16 / stride;
                 let (mut lows, mut highs) = (Vec::new(), Vec::new());
@@ -617,18 +557,26 @@ mod tests {
                     lows.push(a.min(b));
                     highs.push(if round % 5 == 0 { a.min(b) } else { a.max(b) });
                 }
-                let widened = |rows: &[i8]| -> Vec<WideSample> {
-                    (0..16)
-                        .map(|j| widen_sample(&rows[j / stride * SAMPLE_WIDTH..][..SAMPLE_WIDTH]))
-                        .collect()
-                };
-                let (min, max) = (widened(&lows), widened(&highs));
+                // A trajectory inside the box: each coordinate its row's minimum or maximum.
+                let inside: Vec<i8> = (0..16 * SAMPLE_WIDTH)
+                    .map(|c| {
+                        let at = c / SAMPLE_WIDTH / stride * SAMPLE_WIDTH + c % SAMPLE_WIDTH;
+                        if c % 3 == 0 {
+                            lows[at]
+                        } else {
+                            highs[at]
+                        }
+                    })
+                    .collect();
                 for w in &sets {
-                    assert_eq!(
-                        box_distance_stored(&q, &lows, &highs, stride, QUANTUM, w),
-                        box_distance_widened(&q, &min, &max, QUANTUM, w),
-                        "stride {stride}"
+                    let got = box_distance(&q, &lows, &highs, stride, QUANTUM, w);
+                    let want = box_reference(&query, &lows, &highs, stride, &w.weights());
+                    assert!(
+                        (got - want).abs() <= 1e-9 * want.max(1.0),
+                        "stride {stride}: {got} against {want}"
                     );
+                    let t = trajectory_distance_weighted(&query, &inside, QUANTUM, w);
+                    assert!(got <= t + 1e-12, "{got} above {t}");
                 }
             }
         }

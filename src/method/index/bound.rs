@@ -8,8 +8,7 @@ use super::keys::{
 use crate::method::distance::cascade::{may_accept, REJECTED_FLOOR};
 use crate::method::distance::joint::{JointRanges, QueryJoints};
 use crate::method::distance::trajectory::{
-    box_distance_stored, box_distance_widened, trajectory_distance_widened, widen, widen_sample,
-    CoordinateWeights, WideSample, LANES,
+    box_distance, trajectory_distance_widened, widen, CoordinateWeights, WideSample,
 };
 use crate::method::tree::Model;
 use crate::method::value::format::TRAJECTORY_SAMPLES;
@@ -166,62 +165,59 @@ impl PreparedQuery {
         // Sample j reads row j / stride.
         let stride = if h.kind == PAIRS { STRIDE } else { 1 };
         let (lows, highs) = body.split_at(n / stride * SAMPLE_WIDTH);
-        if !self.tracked {
-            let bound =
-                box_distance_stored(&self.samples, lows, highs, stride, QUANTUM, &self.weights);
-            return (bound, None);
-        }
-        let mut min = [[0i16; LANES]; TRAJECTORY_SAMPLES];
-        let mut max = [[0i16; LANES]; TRAJECTORY_SAMPLES];
-        for (row, (lo, hi)) in lows
-            .chunks_exact(SAMPLE_WIDTH)
-            .zip(highs.chunks_exact(SAMPLE_WIDTH))
-            .enumerate()
-        {
-            let (lo, hi) = (widen_sample(lo), widen_sample(hi));
-            for j in row * stride..(row + 1) * stride {
-                min[j] = lo;
-                max[j] = hi;
-            }
-        }
-        (self.tracked_box_bound(&mut min[..n], &mut max[..n]), None)
+        let bound = if self.tracked {
+            self.tracked_box_bound(lows, highs, stride)
+        } else {
+            box_distance(&self.samples, lows, highs, stride, QUANTUM, &self.weights)
+        };
+        (bound, None)
     }
 
-    /// A lower bound of a tracked query's distance to any row of a box (`min`, `max` per sample,
-    /// in quanta): the same DTW over the heights alone. Each row's tracked frame turns its
-    /// points about the vertical and shifts them by its own head's mean position, which a box
-    /// cannot follow across and along the ground; but a point's height in that frame is its
-    /// height in the row's (relative to the root, plus the root's) less the head's mean height,
-    /// which the box bounds by interval sums. The other coordinates are left unbounded (their
-    /// gaps are zero), so the bound is the height terms of the distance, never more.
-    fn tracked_box_bound(&self, min: &mut [WideSample], max: &mut [WideSample]) -> f64 {
+    /// A lower bound of a tracked query's distance to any row of a box (its rows `lows` and
+    /// `highs` as the key stores them, sample `j` in row `j / stride`, in quanta): the same DTW
+    /// over the heights alone. Each row's tracked frame turns its points about the vertical and
+    /// shifts them by its own head's mean position, which a box cannot follow across and along
+    /// the ground; but a point's height in that frame is its height in the row's (relative to the
+    /// root, plus the root's) less the head's mean height, which the box bounds by interval sums.
+    /// The other coordinates are left open (i8's least and most, which hold every quantised
+    /// coordinate, so their gaps are zero), so the bound is the height terms of the distance,
+    /// never more.
+    fn tracked_box_bound(&self, lows: &[i8], highs: &[i8], stride: usize) -> f64 {
         use crate::method::coding::skeleton::{coded_slot, HEAD};
         use crate::method::tracked::TRACKED;
         let up = |row: usize| row * 3 + 1;
         let (root, head) = (up(ROOT_ROW), up(coded_slot(HEAD)));
-        let height = |s: &WideSample, lane: usize| s[lane] as f64 + s[root] as f64;
-        let n = min.len() as f64;
-        let head_low = min.iter().map(|s| height(s, head)).sum::<f64>() / n;
-        let head_high = max.iter().map(|s| height(s, head)).sum::<f64>() / n;
-        // Wider than any quantised coordinate (+-127) on either side: no gap, whatever the query.
-        const OPEN: i16 = 512;
-        // The box's samples become the heights' intervals in place (the padding lanes stay 0).
-        for (low, high) in min.iter_mut().zip(max.iter_mut()) {
-            let (box_low, box_high) = (*low, *high);
-            low[..SAMPLE_WIDTH].fill(-OPEN);
-            high[..SAMPLE_WIDTH].fill(OPEN);
+        let height = |s: &[i8], lane: usize| s[lane] as f64 + s[root] as f64;
+        let n = self.samples.len();
+        let mean_head = |rows: &[i8]| {
+            let at = |j: usize| &rows[j / stride * SAMPLE_WIDTH..];
+            (0..n).map(|j| height(at(j), head)).sum::<f64>() / n as f64
+        };
+        let (head_low, head_high) = (mean_head(lows), mean_head(highs));
+        let mut low = [i8::MIN; TRAJECTORY_SAMPLES * SAMPLE_WIDTH];
+        let mut high = [i8::MAX; TRAJECTORY_SAMPLES * SAMPLE_WIDTH];
+        for at in (0..lows.len()).step_by(SAMPLE_WIDTH) {
+            let (box_low, box_high) = (&lows[at..], &highs[at..]);
             for joint in TRACKED {
                 let lane = up(coded_slot(joint));
                 // The row's tracked height is this rounded and clamped as its quantisation does.
-                low[lane] = (height(&box_low, lane) - head_high)
+                low[at + lane] = (height(box_low, lane) - head_high)
                     .floor()
-                    .clamp(-127.0, 127.0) as i16;
-                high[lane] = (height(&box_high, lane) - head_low)
+                    .clamp(-127.0, 127.0) as i8;
+                high[at + lane] = (height(box_high, lane) - head_low)
                     .ceil()
-                    .clamp(-127.0, 127.0) as i16;
+                    .clamp(-127.0, 127.0) as i8;
             }
         }
-        box_distance_widened(&self.samples, min, max, QUANTUM, &self.weights)
+        let rows = lows.len();
+        box_distance(
+            &self.samples,
+            &low[..rows],
+            &high[..rows],
+            stride,
+            QUANTUM,
+            &self.weights,
+        )
     }
 
     /// A lower bound of `query <~> v` for every value `v` below the key, under any model with

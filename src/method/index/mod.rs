@@ -3,7 +3,7 @@
 //! A leaf entry keeps its value's own trajectory, so its bound is the exact trajectory DTW `T`
 //! the score would pay. An inner entry keeps a box around the trajectories below it, per
 //! trajectory sample and coordinate (min and max), and its bound is the same DTW with each cell's
-//! cost the least any value in the box could pay (`distance::trajectory::box_distance_stored`,
+//! cost the least any value in the box could pay (`distance::trajectory::box_distance`,
 //! which reads the box's rows as the key stores them).
 //!
 //! A leaf also keeps its value's codes and duration (a coded leaf). Its codes and trajectory give
