@@ -57,29 +57,31 @@ def scaled(cols, bits):
     return out
 
 
+def span(x):
+    """Each row's range over its samples, clipped to a byte."""
+    return np.clip(x.max(1) - x.min(1), 0, 255)
+
+
+def shipped_numbers(t, shift=3):
+    """The eight numbers of order.rs: six mean heights, the root's front travel, the wrists' rise."""
+    sums = t.sum(1)
+    numbers = [np.clip((sums[:, c] >> shift) + 128, 0, 255) for c in POSTURE]
+    numbers.append(span(t[:, :, ROOT_FRONT]))
+    numbers.append(span(t[:, :, WRISTS].sum(2)))
+    return numbers
+
+
 def shipped(t, shift=3):
-    sums = t.sum(1)
-    numbers = [np.clip((sums[:, c] >> shift) + 128, 0, 255) for c in POSTURE]
-    front = t[:, :, ROOT_FRONT]
-    wrists = t[:, :, WRISTS].sum(2)
-    numbers.append(np.clip(front.max(1) - front.min(1), 0, 255))
-    numbers.append(np.clip(wrists.max(1) - wrists.min(1), 0, 255))
-    return morton(np.array(numbers).T, 8)
+    return morton(np.array(shipped_numbers(t, shift)).T, 8)
 
 
-def shipped_with_leg_motion(t, shift=3):
-    """The shipped order with the elbows' mean heights replaced by the ranges of the toes' summed
-    height and of the ankles' front-to-back spread (how far the feet lift and stride)."""
-    sums = t.sum(1)
-    numbers = [np.clip((sums[:, c] >> shift) + 128, 0, 255) for c in POSTURE]
-    toes = t[:, :, TOES].sum(2)
-    stride = t[:, :, ANKLES_FRONT[0]] - t[:, :, ANKLES_FRONT[1]]
-    numbers[2] = np.clip(toes.max(1) - toes.min(1), 0, 255)
-    numbers[3] = np.clip(stride.max(1) - stride.min(1), 0, 255)
-    front = t[:, :, ROOT_FRONT]
-    wrists = t[:, :, WRISTS].sum(2)
-    numbers.append(np.clip(front.max(1) - front.min(1), 0, 255))
-    numbers.append(np.clip(wrists.max(1) - wrists.min(1), 0, 255))
+def shipped_with_leg_motion(t):
+    """The shipped order with the elbows' mean heights (its third and fourth numbers) replaced by
+    the ranges of the toes' summed height and of the ankles' front-to-back spread (how far the
+    feet lift and stride)."""
+    numbers = shipped_numbers(t)
+    numbers[2] = span(t[:, :, TOES].sum(2))
+    numbers[3] = span(t[:, :, ANKLES_FRONT[0]] - t[:, :, ANKLES_FRONT[1]])
     return morton(np.array(numbers).T, 8)
 
 
