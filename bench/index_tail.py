@@ -3,12 +3,13 @@
 size, one at a time, with what each one cost.
 
     eval "$(bash tools/cluster.sh env)"
-    .venv/bin/python bench/index_tail.py [--rows 1000000] [--queries 200] [--by-inserts-too] [--out index_tail_1m]
+    .venv/bin/python bench/index_tail.py [--rows 1000000] [--queries 200] [--repeat 1] [--by-inserts-too] [--out index_tail_1m]
 
 The library is bench/index.py's (the real clips but the held-out group, and variations of them);
 the queries are clips of the held-out group (Bandai-2 style `normal`, HDM05 actor `dg`): neither
 they nor variations of them are in the library. For each query, on one backend, warm: its
-latency through the index, the index entries whose bound was computed and the exact `<~>`
+latency through the index (timed apart from the rest, every query in turn back to back; with
+--repeat N, its median over N such rounds), the index entries whose bound was computed and the exact `<~>`
 evaluations (motion_similarity_counters()), the shared buffers the scan touched (EXPLAIN
 (ANALYZE, BUFFERS)), the tenth answer's score (the radius the scan must prove), and the query's
 class and source. Writes bench/results/OUT.json and OUT.md: the percentiles, the slowest queries,
@@ -41,12 +42,10 @@ def queries_of(c, source, n):
         " ORDER BY md5(id::text) LIMIT %s)", (half, n // 2)).fetchall()
 
 
-def one(c, sql, qid):
-    """Latency, counters and buffers of one query through the index."""
+def work(c, sql, qid):
+    """What one query through the index costs: its counters and buffers (untimed)."""
     before = index.counters(c)
-    start = time.perf_counter()
     rows = c.execute(sql, (qid,)).fetchall()
-    seconds = time.perf_counter() - start
     after = index.counters(c)
     plan = c.execute("EXPLAIN (ANALYZE, BUFFERS, FORMAT JSON) " + sql, (qid,)).fetchone()[0][0]["Plan"]
 
@@ -59,8 +58,15 @@ def one(c, sql, qid):
         return next((f for f in map(find, node.get("Plans", [])) if f), None)
 
     scan = find(plan)
-    return {"ms": seconds * 1e3, "evaluations": after[0] - before[0], "entries": after[1] - before[1],
+    return {"evaluations": after[0] - before[0], "entries": after[1] - before[1],
             "index_buffers": buffers(scan), "tenth_score": rows[-1][1] if rows else None}
+
+
+def latency(c, sql, qid):
+    """Milliseconds one query through the index takes, nothing else run in between."""
+    start = time.perf_counter()
+    c.execute(sql, (qid,)).fetchall()
+    return (time.perf_counter() - start) * 1e3
 
 
 # Margins above the tenth answer's score within which `--density` counts rows.
@@ -98,6 +104,7 @@ def main():
     ap.add_argument("--queries", type=int, default=200)
     ap.add_argument("--source", default="motions")
     ap.add_argument("--out", default="index_tail_1m")
+    ap.add_argument("--repeat", type=int, default=1, help="rounds of every query; each query's median counts")
     ap.add_argument("--keep", action="store_true", help="reuse bench_library and its index if they hold --rows rows")
     ap.add_argument("--density", type=int, default=0, metavar="N",
                     help="for the N slowest queries and the N nearest the median latency, count by a sequential"
@@ -125,12 +132,12 @@ def main():
                 c.execute("CREATE INDEX bench_library_features ON bench_library USING gist (features)"
                           + (" WITH (buffering = on)" if how == "inserts" else ""))
                 build = time.monotonic() - start
-            one(c, sql, qs[0][0])  # warm
-            per = []
-            for qid, label, source in qs:
-                r = one(c, sql, qid)
-                r.update({"query": qid, "label": label, "source": source})
-                per.append(r)
+            per = [dict(work(c, sql, qid), query=qid, label=label, source=source) for qid, label, source in qs]
+            # Then the latencies, every query in turn back to back, --repeat rounds (the pass above
+            # warmed the caches); each query's median counts.
+            rounds = [[latency(c, sql, qid) for qid, _, _ in qs] for _ in range(args.repeat)]
+            for k, p in enumerate(per):
+                p["ms"] = statistics.median(rd[k] for rd in rounds)
             if how == "sorted" and args.density:
                 crowd(c, args.source, per, args.density)
             runs[how] = {"index_build_seconds": build,
@@ -140,7 +147,8 @@ def main():
     ms = [p["ms"] for p in per]
     command = (f"python bench/index_tail.py --rows {args.rows} --queries {args.queries}"
                + (" --by-inserts-too" if args.by_inserts_too else "")
-               + (f" --density {args.density}" if args.density else "") + f" --out {args.out}")
+               + (f" --density {args.density}" if args.density else "")
+               + (f" --repeat {args.repeat}" if args.repeat > 1 else "") + f" --out {args.out}")
     out = {"command": command,
            "rows": rows, "fill_seconds": fill, "index_build_seconds": build, "index_mb": round(index_mb, 1),
            "queries": len(per), "latency_ms": summary(ms), "entries": summary([p["entries"] for p in per]),

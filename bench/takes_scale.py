@@ -3,7 +3,7 @@
 through the index on one backend.
 
     eval "$(bash tools/cluster.sh env)"
-    .venv/bin/python bench/takes_scale.py [--hours 10] [--queries 40] [--repeat 3] [--reuse]
+    .venv/bin/python bench/takes_scale.py [--hours 10] [--queries 40] [--repeat 3] [--reuse] [--out takes_scale]
 
 The takes are the real clips of the `motions` table but a held-out group (Bandai-2 style `normal`,
 HDM05 actor `dg`), joined as bench/takes.py joins them (20 clips a take), and then documented
@@ -13,7 +13,7 @@ takes are cut by the segments trigger into a table without an index (timed: segm
 inserting), then the GiST index is built (timed), then each query runs motion_search with k = 10
 (timed, and its exact <~> evaluations counted). Segmenting alone is timed again as
 `SELECT count(*) FROM takes, motion_segments(...)`, on one backend and on two at once (one a
-core). Writes bench/results/takes_scale.json and takes_scale.md.
+core). Writes bench/results/takes_scale.json and takes_scale.md (or `--out`'s name).
 """
 
 import argparse
@@ -143,7 +143,8 @@ def main():
     ap.add_argument("--queries", type=int, default=40)
     ap.add_argument("--repeat", type=int, default=3, help="rounds of every query; each query's median counts")
     ap.add_argument("--reuse", action="store_true",
-                    help="keep the tables and build figures of the last run; time segmenting and the queries again")
+                    help="keep the tables and build figures of the last run (takes_scale.json); time segmenting and the queries again")
+    ap.add_argument("--out", default="takes_scale", help="write bench/results/OUT.json and OUT.md")
     args = ap.parse_args()
     rng = random.Random(11)
     out = ROOT / "bench" / "results"
@@ -175,8 +176,10 @@ def main():
                       for q, t, e, n, s in zip(queries, latencies, evaluations, entries, tenth)],
     }
     slowest = sorted(result["per_query"], key=lambda r: -r["ms"])[:5]
-    (out / "takes_scale.json").write_text(json.dumps(result, indent=1) + "\n")
-    md = f"""# Ten hours of takes (`bench/takes_scale.py --hours {args.hours:g} --queries {args.queries} --repeat {args.repeat}`)
+    (out / f"{args.out}.json").write_text(json.dumps(result, indent=1) + "\n")
+    command = (f"bench/takes_scale.py --hours {args.hours:g} --queries {args.queries} --repeat {args.repeat}"
+               + (" --reuse" if args.reuse else "") + (f" --out {args.out}" if args.out != "takes_scale" else ""))
+    md = f"""# Ten hours of takes (`{command}`)
 
 | measure | value |
 |---|---|
@@ -199,7 +202,7 @@ in the JSON):
 |---|---|---|---|---|---|
 """ + "".join(f"| {r['query']} | {r['label']} | {r['ms']:.0f} | {r['evaluations']:,} | {r['index_entries']:,} | {r['tenth_score']:.3f} |\n"
               for r in slowest)
-    (out / "takes_scale.md").write_text(md)
+    (out / f"{args.out}.md").write_text(md)
     print(md)
 
 

@@ -34,6 +34,48 @@ unsafe fn key_bytes<'a>(datum: pg_sys::Datum) -> &'a [u8] {
     unsafe { <&[u8]>::from_datum(datum, false) }.unwrap_or(&[])
 }
 
+/// The key of the entry GiST asks a scan's support function about (consistent or distance), with
+/// the entry after it on the page fetched into the cache meanwhile (`prefetch_next_entry`).
+///
+/// # Safety
+/// As for `entry` and `key_bytes`.
+unsafe fn scanned_key<'a>(entry_in: &Internal) -> &'a [u8] {
+    // SAFETY: the caller's contract.
+    let key = unsafe { key_bytes(entry(entry_in).key) };
+    prefetch_next_entry(key);
+    key
+}
+
+/// Asks the processor to bring into its caches the bytes just below `key`, as many as `key`
+/// and a tuple's header take. A scan asks consistent or distance about a page's entries in
+/// offset order, and a page stores its tuples from its end down, so the next entry is most
+/// often just below this one and about as long (a page holds one kind of key). The first touch
+/// of each key otherwise stalls on memory: prefetching it while this one is bounded made the
+/// new-clip top ten through an index of 100,000 rows a sixth faster
+/// (bench/results/index_tuning.md, "Fetching the next entry ahead"). A hint only: it reads
+/// nothing, cannot fault, and where the guess is wrong costs a few cache lines.
+#[inline]
+fn prefetch_next_entry(key: &[u8]) {
+    /// A cache line of the processors pg_motion is built for.
+    const LINE: usize = 64;
+    /// An index tuple's header and alignment, in front of its key.
+    const TUPLE_HEADER: usize = 16;
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let lines = (key.len() + TUPLE_HEADER).div_ceil(LINE);
+        for k in 1..=lines {
+            // wrapping_sub: the address is only a hint, never dereferenced.
+            let line = key.as_ptr().wrapping_sub(k * LINE) as *const i8;
+            // SAFETY: prefetching is a hint that never faults and reads nothing into the
+            // program, whatever the address; SSE, which it needs, is part of x86_64.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(line) };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = key;
+}
+
 /// The box of an index entry's key (a leaf key reads as its value's box); a key that does not
 /// decode covers everything (so a damaged key can cost time, never answers).
 ///
@@ -274,7 +316,7 @@ fn motion_gist_consistent(
                 query
                     .unwrap()
                     .and_then(|d| Array::<f64>::from_datum(d, false)),
-                key_bytes(entry(&entry_in).key),
+                scanned_key(&entry_in),
             )
         };
         // The operator's own checks of its durations (and their errors) are the recheck's.
@@ -302,7 +344,7 @@ fn motion_gist_consistent(
     unsafe {
         let (features, radius) =
             super::radius::radius_query(query.unwrap().expect("a radius query"));
-        let key = key_bytes(entry(&entry_in).key);
+        let key = scanned_key(&entry_in);
         prepared_query(fcinfo, &features).score_lower_bound(key) < radius
     }
 }
@@ -325,7 +367,7 @@ fn motion_gist_distance(
     // call's.
     unsafe {
         set(&mut recheck, true);
-        let key = key_bytes(entry(&entry_in).key);
+        let key = scanned_key(&entry_in);
         prepared_query(fcinfo, query).score_lower_bound(key)
     }
 }
