@@ -3,7 +3,7 @@
 through the index on one backend.
 
     eval "$(bash tools/cluster.sh env)"
-    .venv/bin/python bench/takes_scale.py [--hours 10] [--queries 40] [--repeat 3] [--reuse] [--out takes_scale]
+    .venv/bin/python bench/takes_scale.py [--hours 10] [--queries 40] [--repeat 3] [--reuse] [--census N] [--out takes_scale]
 
 The takes are the real clips of the `motions` table but a held-out group (Bandai-2 style `normal`,
 HDM05 actor `dg`), joined as bench/takes.py joins them (20 clips a take), and then documented
@@ -137,6 +137,52 @@ def run_queries(c, args):
             [hits[q] for q in queries], [tenth[q] for q in queries])
 
 
+def census(c, per_query, n):
+    """For the `n` slowest queries and the `n` nearest the median latency, by a sequential scan: the
+    windows of a length motion_search considers (half to twice the query's duration), those the
+    tree accepts (a score below 1) and those scoring below the tenth hit; and the index's leaf
+    pages holding such windows, those whose such windows the tree all rejects, and the entries on
+    the rest. An exact search must
+    bound every window whose bound lies below the tenth hit's score; a window the tree rejects
+    scores at least 1, so what the rejected share is tells how much of that work a bound that
+    knew the tree's decision could spare."""
+    by_ms = sorted(per_query, key=lambda r: r["ms"])
+    middle = len(by_ms) // 2
+    chosen = by_ms[-n:][::-1] + by_ms[max(0, middle - n // 2):middle - n // 2 + n]
+    # Which leaf page of the index holds each window (pageinspect, a superuser's), to count the
+    # pages whose windows of a fitting length the tree all rejects: those a bound one level up
+    # could spare if it knew the tree's decision as a leaf's does.
+    c.execute("CREATE EXTENSION IF NOT EXISTS pageinspect")
+    c.execute("CREATE TEMP TABLE leaf_items AS SELECT blk, (gist_page_items_bytea(p)).ctid AS c"
+              " FROM (SELECT blk, get_raw_page('bench_scale_segments_features', blk) AS p FROM generate_series(1,"
+              " (pg_relation_size('bench_scale_segments_features') / current_setting('block_size')::int)::int - 1) blk) x"
+              " WHERE 'leaf' = ANY ((gist_page_opaque_info(p)).flags)")
+    c.execute("SET enable_indexscan = off")
+    c.execute("SET enable_bitmapscan = off")
+    try:
+        for r in chosen:
+            row = c.execute(
+                "WITH q AS (SELECT features AS f, motion_frame_count(features)::float8 / motion_fps(features) AS seconds"
+                " FROM motions WHERE id = %(q)s),"
+                " s AS (SELECT s.ctid AS c, s.features <~> q.f AS d,"
+                " (s.end_frame - s.start_frame)::float8 / motion_fps(s.features) BETWEEN q.seconds / 2 AND q.seconds * 2 AS fits"
+                " FROM bench_scale_segments s, q),"
+                " pages AS (SELECT blk, count(*) AS items, count(*) FILTER (WHERE fits) AS fitting,"
+                " count(*) FILTER (WHERE fits AND d < 1) AS accepted FROM leaf_items JOIN s USING (c) GROUP BY blk)"
+                " SELECT (SELECT count(*) FILTER (WHERE fits) FROM s), (SELECT count(*) FILTER (WHERE fits AND d < 1) FROM s),"
+                " (SELECT count(*) FILTER (WHERE fits AND d < %(tenth)s) FROM s),"
+                " count(*) FILTER (WHERE fitting > 0), count(*) FILTER (WHERE fitting > 0 AND accepted = 0),"
+                " coalesce(sum(items) FILTER (WHERE accepted > 0), 0)::int8 FROM pages",
+                {"q": r["query"], "tenth": r["tenth_score"]}).fetchone()
+            r["census"] = dict(zip(("fitting", "accepted", "below_tenth", "leaf_pages_fitting", "leaf_pages_all_rejected",
+                                    "items_in_pages_with_accepted"), row))
+    finally:
+        c.execute("RESET enable_indexscan")
+        c.execute("RESET enable_bitmapscan")
+        c.execute("DROP TABLE IF EXISTS leaf_items")
+    return chosen
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--hours", type=float, default=10.0)
@@ -145,6 +191,9 @@ def main():
     ap.add_argument("--reuse", action="store_true",
                     help="keep the tables and build figures of the last run (takes_scale.json); time segmenting and the queries again")
     ap.add_argument("--out", default="takes_scale", help="write bench/results/OUT.json and OUT.md")
+    ap.add_argument("--census", type=int, default=0, metavar="N",
+                    help="for the N slowest queries and the N nearest the median, count by a sequential scan the"
+                         " windows of a fitting length, those the tree accepts and those below the tenth hit")
     args = ap.parse_args()
     rng = random.Random(11)
     out = ROOT / "bench" / "results"
@@ -163,6 +212,10 @@ def main():
              index_bytes) = build(c, args, rng)
         queries, latencies, evaluations, entries, hits, tenth = run_queries(c, args)
         labels = dict(c.execute("SELECT id, label FROM motions WHERE id = ANY(%s)", (queries,)).fetchall())
+        per_query = [{"query": q, "label": labels[q], "ms": 1000 * t, "evaluations": e, "index_entries": n,
+                      "tenth_score": s}
+                     for q, t, e, n, s in zip(queries, latencies, evaluations, entries, tenth)]
+        counted = census(c, per_query, args.census) if args.census else []
     result = {
         "takes": takes, "frames": frames, "hours": frames / FPS / 3600, "segments": segments,
         "segmenting_frames_per_second_one_backend": rate_one, "segmenting_frames_per_second_two_backends": rate_two,
@@ -171,14 +224,13 @@ def main():
         "queries": len(queries), "p50_ms": 1000 * statistics.median(latencies), "p95_ms": 1000 * percentile(latencies, 95),
         "evaluations_mean": statistics.mean(evaluations), "index_entries_mean": statistics.mean(entries),
         "hits_mean": statistics.mean(hits), "repeat": args.repeat,
-        "per_query": [{"query": q, "label": labels[q], "ms": 1000 * t, "evaluations": e, "index_entries": n,
-                       "tenth_score": s}
-                      for q, t, e, n, s in zip(queries, latencies, evaluations, entries, tenth)],
+        "per_query": per_query,
     }
     slowest = sorted(result["per_query"], key=lambda r: -r["ms"])[:5]
     (out / f"{args.out}.json").write_text(json.dumps(result, indent=1) + "\n")
     command = (f"bench/takes_scale.py --hours {args.hours:g} --queries {args.queries} --repeat {args.repeat}"
-               + (" --reuse" if args.reuse else "") + (f" --out {args.out}" if args.out != "takes_scale" else ""))
+               + (" --reuse" if args.reuse else "") + (f" --census {args.census}" if args.census else "")
+               + (f" --out {args.out}" if args.out != "takes_scale" else ""))
     md = f"""# Ten hours of takes (`{command}`)
 
 | measure | value |
@@ -202,6 +254,18 @@ in the JSON):
 |---|---|---|---|---|---|
 """ + "".join(f"| {r['query']} | {r['label']} | {r['ms']:.0f} | {r['evaluations']:,} | {r['index_entries']:,} | {r['tenth_score']:.3f} |\n"
               for r in slowest)
+    if counted:
+        md += (f"\nWhat the tree decides, for the {args.census} slowest queries and the {args.census} nearest the median"
+               " (by a sequential scan; windows of a length the search considers, half to twice the query's; a window"
+               " the tree rejects scores at least 1, above every tenth hit here):\n\n"
+               "| query | class | ms | index entries | windows of a fitting length | the tree accepts | rejects |"
+               " below the tenth hit | leaf pages with such windows | of which the tree rejects all | entries on the others |\n"
+               "|---|---|---|---|---|---|---|---|---|---|---|\n")
+        md += "".join(f"| {r['query']} | {r['label']} | {r['ms']:.0f} | {r['index_entries']:,} | {k['fitting']:,} |"
+                      f" {k['accepted']:,} | {k['fitting'] - k['accepted']:,} ({1 - k['accepted'] / max(k['fitting'], 1):.0%}) |"
+                      f" {k['below_tenth']:,} | {k['leaf_pages_fitting']:,} | {k['leaf_pages_all_rejected']:,} |"
+                      f" {k['items_in_pages_with_accepted']:,} |\n"
+                      for r, k in ((r, r["census"]) for r in counted))
     (out / f"{args.out}.md").write_text(md)
     print(md)
 
