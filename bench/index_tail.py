@@ -9,10 +9,10 @@ The library is bench/index.py's (the real clips but the held-out group, and vari
 the queries are clips of the held-out group (Bandai-2 style `normal`, HDM05 actor `dg`): neither
 they nor variations of them are in the library. For each query, on one backend, warm: its
 latency through the index (timed apart from the rest, every query in turn back to back; with
---repeat N, its median over N such rounds), the index entries whose bound was computed and the exact `<~>`
-evaluations (motion_similarity_counters()), the shared buffers the scan touched (EXPLAIN
-(ANALYZE, BUFFERS)), the tenth answer's score (the radius the scan must prove), and the query's
-class and source. Writes bench/results/OUT.json and OUT.md: the percentiles, the slowest queries,
+--repeat N, its median over N such rounds), the index entries whose bound was computed and the
+exact `<~>` evaluations (motion_similarity_counters()), the shared buffers the scan touched
+(EXPLAIN (ANALYZE, BUFFERS)), the tenth answer's score (the radius the scan must prove), and the
+query's class and source. Writes bench/results/OUT.json and OUT.md: the percentiles, the slowest queries,
 the work by class and by the tenth score, and how latency follows the entries bounded. With
 --by-inserts-too the same queries run first through the index built by inserts (buffering = on:
 through penalty and picksplit, as Postgres builds a class without sort support), then through the

@@ -142,10 +142,9 @@ def census(c, per_query, n):
     windows of a length motion_search considers (half to twice the query's duration), those the
     tree accepts (a score below 1) and those scoring below the tenth hit; and the index's leaf
     pages holding such windows, those whose such windows the tree all rejects, and the entries on
-    the rest. An exact search must
-    bound every window whose bound lies below the tenth hit's score; a window the tree rejects
-    scores at least 1, so what the rejected share is tells how much of that work a bound that
-    knew the tree's decision could spare."""
+    the rest. An exact search must bound every window whose bound lies below the tenth hit's
+    score; a window the tree rejects scores at least 1, so the rejected share tells how much of
+    that work a bound that knew the tree's decision could spare."""
     by_ms = sorted(per_query, key=lambda r: r["ms"])
     middle = len(by_ms) // 2
     chosen = by_ms[-n:][::-1] + by_ms[max(0, middle - n // 2):middle - n // 2 + n]
@@ -193,7 +192,8 @@ def main():
     ap.add_argument("--out", default="takes_scale", help="write bench/results/OUT.json and OUT.md")
     ap.add_argument("--census", type=int, default=0, metavar="N",
                     help="for the N slowest queries and the N nearest the median, count by a sequential scan the"
-                         " windows of a fitting length, those the tree accepts and those below the tenth hit")
+                         " windows of a fitting length, those the tree accepts and those below the tenth hit, and"
+                         " the index's leaf pages whose such windows the tree all rejects (needs pageinspect)")
     args = ap.parse_args()
     rng = random.Random(11)
     out = ROOT / "bench" / "results"

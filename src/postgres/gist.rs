@@ -50,10 +50,10 @@ unsafe fn scanned_key<'a>(entry_in: &Internal) -> &'a [u8] {
 /// and a tuple's header take. A scan asks consistent or distance about a page's entries in
 /// offset order, and a page stores its tuples from its end down, so the next entry is most
 /// often just below this one and about as long (a page holds one kind of key). The first touch
-/// of each key otherwise stalls on memory: prefetching it while this one is bounded made the
-/// new-clip top ten through an index of 100,000 rows a sixth faster
-/// (bench/results/index_tuning.md, "Fetching the next entry ahead"). A hint only: it reads
-/// nothing, cannot fault, and where the guess is wrong costs a few cache lines.
+/// of each key otherwise stalls on memory; fetching it while this one is bounded made the
+/// new-clip top ten faster at every library size measured (bench/results/index_tuning.md,
+/// "Fetching the next entry ahead"). A hint only: it reads nothing, cannot fault, and where
+/// the guess is wrong costs a few cache lines.
 #[inline]
 fn prefetch_next_entry(key: &[u8]) {
     /// A cache line of the processors pg_motion is built for.
