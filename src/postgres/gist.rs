@@ -38,10 +38,10 @@ unsafe fn key_bytes<'a>(datum: pg_sys::Datum) -> &'a [u8] {
 /// the entry after it on the page fetched into the cache meanwhile (`prefetch_next_entry`).
 ///
 /// # Safety
-/// As for `entry` and `key_bytes`.
-unsafe fn scanned_key<'a>(entry_in: &Internal) -> &'a [u8] {
+/// As for `key_bytes`, of the entry's key.
+unsafe fn scanned_key<'a>(entry: &pg_sys::GISTENTRY) -> &'a [u8] {
     // SAFETY: the caller's contract.
-    let key = unsafe { key_bytes(entry(entry_in).key) };
+    let key = unsafe { key_bytes(entry.key) };
     prefetch_next_entry(key);
     key
 }
@@ -292,33 +292,71 @@ fn motion_gist_same(a: &[u8], b: &[u8], mut result: Internal) -> Internal {
     result
 }
 
+/// consistent and distance are the two functions GiST calls for every entry a scan looks at, so
+/// they take the V1 calling convention as it is: reading their arguments through pgrx's
+/// argument handling cost about a twelfth of an index scan's time
+/// (bench/results/index_tuning.md, "The scan's calls without pgrx's argument handling").
+static V1_CALL: pg_sys::Pg_finfo_record = pg_sys::Pg_finfo_record { api_version: 1 };
+
+/// Argument `n` of a call of one of the five-argument support functions below.
+///
+/// # Safety
+/// `fcinfo` must be the call's, as GiST makes it: five arguments, none null.
+unsafe fn argument(fcinfo: pg_sys::FunctionCallInfo, n: usize) -> pg_sys::Datum {
+    // SAFETY: the caller's contract.
+    unsafe { (*fcinfo).args.as_slice(5)[n].value }
+}
+
+/// The calling convention of `motion_gist_consistent_wrapper`.
+#[no_mangle]
+pub extern "C" fn pg_finfo_motion_gist_consistent_wrapper() -> &'static pg_sys::Pg_finfo_record {
+    &V1_CALL
+}
+
 /// consistent(GISTENTRY *entry, query, strategy, subtype, bool *recheck) -> bool: false only when
 /// no value below the entry can match. For `<~|` (within a radius) that is when the entry's bound
 /// of `<~>` is at least the radius; every match is rechecked on the heap row. For `~@` (how long
 /// a motion lasts) a coded leaf knows its value's duration and answers exactly, without a
 /// recheck; any other entry may hold values of any duration.
-#[pg_extern(sql = false)]
-fn motion_gist_consistent(
-    entry_in: Internal,
-    query: Internal,
+///
+/// # Safety
+/// `fcinfo` must be GiST's call of the class's consistent function: a GISTENTRY holding a key of
+/// this class, the operator's right argument, the strategy, the subtype and a bool *.
+#[no_mangle]
+#[pg_guard]
+pub unsafe extern "C-unwind" fn motion_gist_consistent_wrapper(
+    fcinfo: pg_sys::FunctionCallInfo,
+) -> pg_sys::Datum {
+    // SAFETY: the caller's contract; a smallint argument is its value's low 16 bits.
+    let (entry, query, strategy, recheck) = unsafe {
+        (
+            &*argument(fcinfo, 0).cast_mut_ptr::<pg_sys::GISTENTRY>(),
+            argument(fcinfo, 1),
+            argument(fcinfo, 2).value() as i16,
+            &mut *argument(fcinfo, 4).cast_mut_ptr::<bool>(),
+        )
+    };
+    *recheck = true;
+    // SAFETY: the caller's contract, for what each strategy's query is.
+    pg_sys::Datum::from(unsafe { consistent(entry, query, strategy, recheck, fcinfo) })
+}
+
+/// The body of consistent.
+///
+/// # Safety
+/// As for `motion_gist_consistent_wrapper`, whose arguments these are.
+unsafe fn consistent(
+    entry: &pg_sys::GISTENTRY,
+    query: pg_sys::Datum,
     strategy: i16,
-    _subtype: pg_sys::Oid,
-    mut recheck: Internal,
+    recheck: &mut bool,
     fcinfo: pg_sys::FunctionCallInfo,
 ) -> bool {
-    // SAFETY: GiST passes a bool * for the recheck flag.
-    unsafe { set(&mut recheck, true) };
     if strategy == LASTS_BETWEEN {
         // SAFETY: for strategy 3 the query is the operator's right argument, a float8[]; the
-        // entry is a GISTENTRY holding a key of this class.
-        let (seconds, key) = unsafe {
-            (
-                query
-                    .unwrap()
-                    .and_then(|d| Array::<f64>::from_datum(d, false)),
-                scanned_key(&entry_in),
-            )
-        };
+        // entry holds a key of this class.
+        let (seconds, key) =
+            unsafe { (Array::<f64>::from_datum(query, false), scanned_key(entry)) };
         // The operator's own checks of its durations (and their errors) are the recheck's.
         let Some(seconds) = seconds.filter(|s| s.len() == 2 && !s.contains_nulls()) else {
             return true;
@@ -328,8 +366,7 @@ fn motion_gist_consistent(
         };
         return match PreparedQuery::lasts_between(key, shortest, longest) {
             Some(lasts) => {
-                // SAFETY: as above.
-                unsafe { set(&mut recheck, false) };
+                *recheck = false;
                 lasts
             }
             None => true,
@@ -340,36 +377,43 @@ fn motion_gist_consistent(
     }
     super::similarity::count_index_entry();
     // SAFETY: for strategy 2 the query is the operator's right argument, a non-null
-    // motion_radius; the entry is a GISTENTRY holding a key of this class; fcinfo is the call's.
+    // motion_radius; the entry holds a key of this class; fcinfo is the call's.
     unsafe {
-        let (features, radius) =
-            super::radius::radius_query(query.unwrap().expect("a radius query"));
-        let key = scanned_key(&entry_in);
+        let (features, radius) = super::radius::radius_query(query);
+        let key = scanned_key(entry);
         prepared_query(fcinfo, &features).score_lower_bound(key) < radius
     }
+}
+
+/// The calling convention of `motion_gist_distance_wrapper`.
+#[no_mangle]
+pub extern "C" fn pg_finfo_motion_gist_distance_wrapper() -> &'static pg_sys::Pg_finfo_record {
+    &V1_CALL
 }
 
 /// distance(GISTENTRY *entry, query, strategy, subtype, bool *recheck) -> float8: a lower bound of
 /// `value <~> query` for every value below the entry, under the statement's model (keys hold no
 /// model, so a retrain never invalidates an index). Leaf distances are rechecked: the executor
 /// computes the real `<~>` on the heap row and reorders.
-#[pg_extern(sql = false)]
-fn motion_gist_distance(
-    entry_in: Internal,
-    query: &[u8],
-    _strategy: i16,
-    _subtype: pg_sys::Oid,
-    mut recheck: Internal,
+///
+/// # Safety
+/// `fcinfo` must be GiST's call of the class's distance function: a GISTENTRY holding a key of
+/// this class, a non-null motion_features query, the strategy, the subtype and a bool *.
+#[no_mangle]
+#[pg_guard]
+pub unsafe extern "C-unwind" fn motion_gist_distance_wrapper(
     fcinfo: pg_sys::FunctionCallInfo,
-) -> f64 {
+) -> pg_sys::Datum {
     super::similarity::count_index_entry();
-    // SAFETY: GiST passes a GISTENTRY holding a key of this class, and a bool *; fcinfo is the
-    // call's.
-    unsafe {
-        set(&mut recheck, true);
-        let key = scanned_key(&entry_in);
+    // SAFETY: the caller's contract; the query is a varlena, as a key is (`key_bytes`).
+    let bound = unsafe {
+        let entry = &*argument(fcinfo, 0).cast_mut_ptr::<pg_sys::GISTENTRY>();
+        let query = key_bytes(argument(fcinfo, 1));
+        *argument(fcinfo, 4).cast_mut_ptr::<bool>() = true;
+        let key = scanned_key(entry);
         prepared_query(fcinfo, query).score_lower_bound(key)
-    }
+    };
+    bound.into_datum().expect("a float8 is a datum")
 }
 
 /// sortsupport(SortSupport ssup): how a sorted build (`CREATE INDEX`, `REINDEX`; PostgreSQL
