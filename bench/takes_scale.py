@@ -193,7 +193,8 @@ def main():
     ap.add_argument("--census", type=int, default=0, metavar="N",
                     help="for the N slowest queries and the N nearest the median, count by a sequential scan the"
                          " windows of a fitting length, those the tree accepts and those below the tenth hit, and"
-                         " the index's leaf pages whose such windows the tree all rejects (needs pageinspect)")
+                         " the index's leaf pages whose such windows the tree all rejects (installs pageinspect"
+                         " in the database if it is missing, and leaves it there)")
     args = ap.parse_args()
     rng = random.Random(11)
     out = ROOT / "bench" / "results"

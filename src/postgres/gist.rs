@@ -6,7 +6,8 @@
 //!
 //! Each function opens with the contract GiST holds it to (src/backend/access/gist/README and
 //! gist.h of PostgreSQL 15). Pointers arrive as `internal`; the helpers below are the only places
-//! that turn them into references.
+//! that turn them into references, and `argument` reads the arguments of the two functions a scan
+//! calls for every entry, which take the V1 calling convention directly.
 
 use pgrx::prelude::*;
 use pgrx::{FromDatum, Internal, IntoDatum, PgMemoryContexts};
@@ -24,11 +25,13 @@ const WITHIN_RADIUS: i16 = 2;
 /// The strategy of `~@`, how long a motion lasts.
 const LASTS_BETWEEN: i16 = 3;
 
-/// The bytes of an index entry's key.
+/// The bytes of an index entry's key (or of distance's query, a motion_features value: any
+/// varlena reads so).
 ///
 /// # Safety
-/// `datum` must be a non-null varlena datum of the index's storage type (`motion_index_key`),
-/// valid for `'a`: short, compressed or toasted forms are fine, `from_datum` detoasts.
+/// `datum` must be a non-null varlena datum (a key of the index's storage type,
+/// `motion_index_key`, or a motion_features value), valid for `'a`: short, compressed or toasted
+/// forms are fine, `from_datum` detoasts.
 unsafe fn key_bytes<'a>(datum: pg_sys::Datum) -> &'a [u8] {
     // SAFETY: the caller's contract.
     unsafe { <&[u8]>::from_datum(datum, false) }.unwrap_or(&[])
@@ -293,9 +296,9 @@ fn motion_gist_same(a: &[u8], b: &[u8], mut result: Internal) -> Internal {
 }
 
 /// consistent and distance are the two functions GiST calls for every entry a scan looks at, so
-/// they take the V1 calling convention as it is: reading their arguments through pgrx's
-/// argument handling cost about a twelfth of an index scan's time
-/// (bench/results/index_tuning.md, "The scan's calls without pgrx's argument handling").
+/// they take the V1 calling convention as it is: pgrx's argument handling, once per entry, was a
+/// measurable share of an index scan's time (bench/results/index_tuning.md, "The scan's calls
+/// without pgrx's argument handling").
 static V1_CALL: pg_sys::Pg_finfo_record = pg_sys::Pg_finfo_record { api_version: 1 };
 
 /// Argument `n` of a call of one of the five-argument support functions below.
@@ -341,7 +344,8 @@ pub unsafe extern "C-unwind" fn motion_gist_consistent_wrapper(
     pg_sys::Datum::from(unsafe { consistent(entry, query, strategy, recheck, fcinfo) })
 }
 
-/// The body of consistent.
+/// What consistent answers for `entry` (its recheck flag already set, cleared here where a
+/// leaf answers `~@` exactly).
 ///
 /// # Safety
 /// As for `motion_gist_consistent_wrapper`, whose arguments these are.
@@ -405,7 +409,7 @@ pub unsafe extern "C-unwind" fn motion_gist_distance_wrapper(
     fcinfo: pg_sys::FunctionCallInfo,
 ) -> pg_sys::Datum {
     super::similarity::count_index_entry();
-    // SAFETY: the caller's contract; the query is a varlena, as a key is (`key_bytes`).
+    // SAFETY: the caller's contract; the query is a motion_features varlena (`key_bytes`).
     let bound = unsafe {
         let entry = &*argument(fcinfo, 0).cast_mut_ptr::<pg_sys::GISTENTRY>();
         let query = key_bytes(argument(fcinfo, 1));
