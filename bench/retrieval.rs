@@ -24,7 +24,8 @@
 //! `--forest N` (with `--default-model`) adds N such trees grown from consecutive seeds, deciding
 //! by majority (`forest_score`): a prototype the extension does not have, for measuring whether
 //! several trees would rank better than one. `--weight-power P` learns every model's coordinate
-//! weights with power P instead of `ranking::WEIGHT_POWER`.
+//! weights with power P instead of `ranking::WEIGHT_POWER`, `--voters N` grows every model's tree
+//! on the votes of N trees instead of `tree::VOTERS` (1: on the labels).
 //!
 //! `--part NAME` (a name of `motion_part_names()`, or joints joined by `+`) restricts every method
 //! to a part of the body: the cascade's models are trained for the part (`motion_retrain(...,
@@ -838,6 +839,9 @@ fn main() {
     .expect("training options in range");
     if let Some(power) = number("--weight-power") {
         params.weight_power = power;
+    }
+    if let Some(voters) = number("--voters") {
+        params.voters = voters as usize;
     }
     if !data.is_dir() {
         eprintln!("skipped: {} is absent", data.display());

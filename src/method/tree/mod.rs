@@ -33,7 +33,20 @@ pub struct TrainParams {
     /// How sharply the coordinate weights follow their ratio (`ranking::WEIGHT_POWER`; the
     /// benchmark varies it, SQL does not).
     pub weight_power: f64,
+    /// Trees that vote on the pairs the model's tree is then grown on (`VOTERS`; 1: the tree
+    /// is grown on the labels themselves; the benchmark varies it, SQL does not).
+    pub voters: usize,
 }
+
+/// Trees that vote on the pairs a retrain's tree is grown on (`learn_from_committee`); 1, no
+/// committee: a committee of five ranked HDM05's new clips better (the model trained on both
+/// development sets 0.923 -> 0.935 across actors), and with flatter weights up to DTW with
+/// velocities, but those weights made the index bound 43% more entries and cost Bandai-2 0.03 mAP
+/// (bench/results/coordinate_weights.md, "One tree learnt from a committee").
+pub const VOTERS: usize = 1;
+/// A committee labels this many pairs for each of `pairs`, so that the tree grown on its votes
+/// sees more of the boundary it draws than any member did; three, the one count measured.
+const VOTED_PAIRS_PER_PAIR: usize = 3;
 
 impl Default for TrainParams {
     fn default() -> Self {
@@ -44,6 +57,7 @@ impl Default for TrainParams {
             held_out_share: 0.2,
             part: None,
             weight_power: ranking::WEIGHT_POWER,
+            voters: VOTERS,
         }
     }
 }
@@ -113,6 +127,7 @@ impl TrainParams {
             held_out_share: d.held_out_share,
             part: o.part,
             weight_power: d.weight_power,
+            voters: d.voters,
         })
     }
 
@@ -187,6 +202,54 @@ pub fn split_by_class(
     (held_out, training)
 }
 
+/// Mixed into the seeds of the committee's pairs and of the pairs it labels.
+const COMMITTEE_STREAM: u64 = 0xc0_3317_7ee5;
+
+/// The tree grown on pairs of the `training` motions labelled by the majority of a committee of
+/// `params.voters` trees: `first` (grown on the labels, as without a committee) and trees grown
+/// as it was from pairs and seeds of their own.
+fn learn_from_committee(
+    motions: &[crate::method::value::view::FeaturesView],
+    labels: &[u32],
+    training: &[usize],
+    params: &TrainParams,
+    attrs: u32,
+    first: Model,
+) -> Model {
+    let mut committee = vec![first];
+    for k in 1..params.voters as u64 {
+        let seed = params.grow.seed.wrapping_add(k);
+        let mut rng = crate::rng::Rng::new(seed ^ COMMITTEE_STREAM);
+        let examples = pairs::balanced_pairs(motions, labels, training, params.pairs, &mut rng);
+        let grow = GrowParams {
+            seed,
+            ..params.grow
+        };
+        committee.push(learn_on(&examples, &grow, attrs));
+    }
+    let mut rng = crate::rng::Rng::new(params.grow.seed ^ COMMITTEE_STREAM);
+    let count = params
+        .pairs
+        .saturating_mul(VOTED_PAIRS_PER_PAIR)
+        .min(crate::limits::MAX_PAIRS as usize);
+    let mut examples = pairs::balanced_pairs(motions, labels, training, count, &mut rng);
+    label_by_majority(&committee, &mut examples);
+    learn_on(&examples, &params.grow, attrs)
+}
+
+/// Labels each example similar where more than half of `committee` accept it, dissimilar
+/// otherwise, whatever its classes were.
+fn label_by_majority(committee: &[Model], examples: &mut [Example]) {
+    for e in examples.iter_mut() {
+        crate::interrupt::check();
+        let votes = committee
+            .iter()
+            .filter(|m| m.nodes[m.leaf_of(&e.distances)].accepted)
+            .count();
+        e.same = 2 * votes > committee.len();
+    }
+}
+
 /// Mixed into the seed for the coordinate weights' pairs.
 const RANKING_STREAM: u64 = 0x5eed_0fc0_0d5e;
 
@@ -222,6 +285,9 @@ pub fn train(
         .part
         .map_or(crate::method::parts::ALL_CODED, |p| p.coded_bits());
     let mut model = learn_on(&train_examples, &params.grow, attrs);
+    if params.voters > 1 {
+        model = learn_from_committee(motions, labels, training, params, attrs, model);
+    }
     model.part = params.part;
     // From a stream of its own, so that the tree is the one the seed always gave.
     let mut ranking_rng = crate::rng::Rng::new(params.grow.seed ^ RANKING_STREAM);
@@ -248,4 +314,53 @@ pub fn train(
         held_out_pairs: test_examples.len(),
         model,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A tree of one split on joint 0 at `threshold`, accepting the pairs at or below it.
+    fn stump(threshold: f64) -> Model {
+        let node = |joint: Option<usize>, similar: u32, dissimilar: u32, accepted: bool| Node {
+            joint,
+            threshold: if joint.is_some() { threshold } else { 0.0 },
+            similar,
+            dissimilar,
+            pairs: 1,
+            same_pairs: 0,
+            accepted,
+            gain: 0.0,
+        };
+        Model::new(vec![
+            node(Some(0), 1, 2, false),
+            node(None, 0, 0, true),
+            node(None, 0, 0, false),
+        ])
+    }
+
+    #[test]
+    fn the_committee_labels_a_pair_similar_where_most_of_its_trees_accept_it() {
+        let committee = [stump(0.2), stump(0.5), stump(0.8)];
+        let mut examples: Vec<Example> = [0.1f32, 0.3, 0.6, 0.9]
+            .iter()
+            .map(|&d| {
+                let mut distances = [1.0f32; crate::method::coding::skeleton::CODED_JOINT_COUNT];
+                distances[0] = d;
+                // The labels the pairs came with are the opposite of what the votes say below.
+                Example {
+                    distances,
+                    same: d > 0.4,
+                }
+            })
+            .collect();
+        label_by_majority(&committee, &mut examples);
+        let labels: Vec<bool> = examples.iter().map(|e| e.same).collect();
+        // 0.1: all three accept; 0.3: two of three; 0.6: one; 0.9: none.
+        assert_eq!(labels, [true, true, false, false]);
+        // A tie is not a majority.
+        let mut tied = examples[2..3].to_vec();
+        label_by_majority(&committee[1..], &mut tied);
+        assert!(!tied[0].same);
+    }
 }
