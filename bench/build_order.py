@@ -7,14 +7,16 @@
 A sorted build (CREATE INDEX with the class's sort support) packs the rows into pages in the
 order of src/method/index/order.rs and builds each level from the boxes of the one below, so an
 order is as good as the boxes of consecutive rows are tight. For each candidate order this sums,
-over every group of 8, 64 and 512 consecutive rows, the widths of the group's box (max - min per
-trajectory cell, in quanta) and prints the mean per group: lower is tighter; then the same over
+over every group of 8, 14 (a packed leaf page), 64 and 512 consecutive rows, the widths of the
+group's box (max - min per trajectory cell, in quanta) and prints the mean per group: lower is
+tighter; then the same over
 the cells of the legs and of the arms alone, the boxes a part query's bound reads. The rows are the
 source's trajectories (the development library's real clips) and `--variations` noisy copies of
 each (a cell moved by -1, 0 or 1 quanta), as a library of takes or variations holds near
 neighbours. The orders: random, the first principal component, Morton codes of the top principal
 components (the reference a data-independent order is measured against), and the shipped order
-(its eight numbers restated here from order.rs to compare).
+(its eight numbers restated here from order.rs to compare); the principal components and the
+shipped numbers also in Hilbert order.
 """
 
 import argparse
@@ -48,6 +50,34 @@ def morton(q, bits):
     return np.argsort(np.array(codes, dtype=object), kind="stable")
 
 
+def hilbert(q, bits):
+    """Row indices in Hilbert order of the integer matrix q (rows x numbers, each < 2**bits):
+    Skilling's transform of the numbers into the curve's transposed index, then its bits
+    interleaved as Morton's are."""
+    n = q.shape[1]
+    x = q.astype(np.int64).T.copy()
+    top = 1 << (bits - 1)
+    b = top
+    while b > 1:
+        low = b - 1
+        for i in range(n):
+            on = (x[i] & b) != 0
+            x[0] = np.where(on, x[0] ^ low, x[0])
+            t = np.where(on, 0, (x[0] ^ x[i]) & low)
+            x[0] ^= t
+            x[i] ^= t
+        b >>= 1
+    for i in range(1, n):
+        x[i] ^= x[i - 1]
+    t = np.zeros_like(x[0])
+    b = top
+    while b > 1:
+        t = np.where((x[n - 1] & b) != 0, t ^ (b - 1), t)
+        b >>= 1
+    x ^= t
+    return morton(x.T, bits)
+
+
 def scaled(cols, bits):
     """Each column linearly onto 0 .. 2**bits - 1 between its 1st and 99th percentiles."""
     out = np.zeros(cols.shape, dtype=np.int64)
@@ -73,6 +103,10 @@ def shipped_numbers(t, shift=3):
 
 def shipped(t, shift=3):
     return morton(np.array(shipped_numbers(t, shift)).T, 8)
+
+
+def shipped_hilbert(t):
+    return hilbert(np.array(shipped_numbers(t)).T, 8)
 
 
 def shipped_with_leg_motion(t):
@@ -116,14 +150,16 @@ def main():
         "shipped (mean heights at 1/2 quantum)": shipped(rows),
         "shipped, mean heights at 1/4 quantum": shipped(rows, 2),
         "shipped, mean heights at 1 quantum": shipped(rows, 4),
+        "Hilbert, 8 principal components": hilbert(scaled(pcs[:, :8], 8), 8),
+        "shipped numbers in Hilbert order": shipped_hilbert(rows),
         "shipped, the elbows' heights replaced by the feet's lift and stride": shipped_with_leg_motion(rows),
     }
     cells = {name: [s * WIDTH + slot * 3 + k for s in range(SAMPLES) for slot in slots for k in range(3)]
              for name, slots in PARTS.items()}
     print(f"{len(flat):,} rows ({len(t):,} of {args.source} and {args.variations} noisy copies of each)\n")
-    print("| order | box width, 8 / 64 / 512 rows | the legs' cells | the arms' cells |\n|---|---|---|---|")
+    print("| order | box width, 8 / 14 / 64 / 512 rows | the legs' cells | the arms' cells |\n|---|---|---|---|")
     for name, o in orders.items():
-        widths = [" / ".join(f"{spread(x, o, g):,.0f}" for g in (8, 64, 512))
+        widths = [" / ".join(f"{spread(x, o, g):,.0f}" for g in (8, 14, 64, 512))
                   for x in [flat] + [flat[:, c] for c in cells.values()]]
         print(f"| {name} | " + " | ".join(widths) + " |")
 
