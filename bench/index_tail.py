@@ -12,8 +12,9 @@ latency through the index (timed apart from the rest, every query in turn back t
 --repeat N, its median over N such rounds), the index entries whose bound was computed and the
 exact `<~>` evaluations (motion_similarity_counters()), the shared buffers the scan touched
 (EXPLAIN (ANALYZE, BUFFERS)), the tenth answer's score (the radius the scan must prove), and the
-query's class and source. Writes bench/results/OUT.json and OUT.md: the percentiles, the slowest queries,
-the work by class and by the tenth score, and how latency follows the entries bounded. With
+query's class and source. Writes bench/results/OUT.json and OUT.md: the percentiles, of all queries and of each
+source's, the slowest queries, the work by class and by the tenth score, and how latency follows
+the entries bounded. With
 --by-inserts-too the same queries run first through the index built by inserts (buffering = on:
 through penalty and picksplit, as Postgres builds a class without sort support), then through the
 sorted build, side by side.
@@ -149,9 +150,13 @@ def main():
                + (" --by-inserts-too" if args.by_inserts_too else "")
                + (f" --density {args.density}" if args.density else "")
                + (f" --repeat {args.repeat}" if args.repeat > 1 else "") + f" --out {args.out}")
+    sources = sorted({p["source"] for p in per})
     out = {"command": command,
            "rows": rows, "fill_seconds": fill, "index_build_seconds": build, "index_mb": round(index_mb, 1),
            "queries": len(per), "latency_ms": summary(ms), "entries": summary([p["entries"] for p in per]),
+           "by_source": {s: {"queries": sum(p["source"] == s for p in per),
+                             "latency_ms": summary([p["ms"] for p in per if p["source"] == s]),
+                             "entries": summary([p["entries"] for p in per if p["source"] == s])} for s in sources},
            "per_query": per}
     if "inserts" in runs:
         r = runs["inserts"]
@@ -178,6 +183,15 @@ def main():
             lines.append(f"| {name} | {r['index_mb']:,.0f} | {r['index_build_seconds']:.1f} | {lat['p50']:.2f} |"
                          f" {lat['p95']:.2f} | {lat['p95'] / lat['p50']:.1f} | {ent['p50']:,.0f} | {ent['p95']:,.0f} |")
         lines.append("")
+    lines += ["## By source", "",
+              "The queries of each source alone: the percentiles of the mix above also measure how the two"
+              " sources' medians differ.", "",
+              "| source | queries | p50 ms | p95 ms | p95 / p50 | entries p50 | entries p95 |", "|---|---|---|---|---|---|---|"]
+    for name, r in out["by_source"].items():
+        lat, ent = r["latency_ms"], r["entries"]
+        lines.append(f"| {name} | {r['queries']} | {lat['p50']:.2f} | {lat['p95']:.2f} | {lat['p95'] / lat['p50']:.1f} |"
+                     f" {ent['p50']:,.0f} | {ent['p95']:,.0f} |")
+    lines.append("")
     lines += [f"## How latency follows the work ({len(slow)} queries over 3 x p50)", "",
              f"Pearson correlation over the queries: latency and entries bounded"
              f" {statistics.correlation(ms, [p['entries'] for p in per]):.3f}, latency and index buffers"
