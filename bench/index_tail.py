@@ -12,12 +12,11 @@ latency through the index (timed apart from the rest, every query in turn back t
 --repeat N, its median over N such rounds), the index entries whose bound was computed and the
 exact `<~>` evaluations (motion_similarity_counters()), the shared buffers the scan touched
 (EXPLAIN (ANALYZE, BUFFERS)), the tenth answer's score (the radius the scan must prove), and the
-query's class and source. Writes bench/results/OUT.json and OUT.md: the percentiles, of all queries and of each
-source's, the slowest queries, the work by class and by the tenth score, and how latency follows
-the entries bounded. With
---by-inserts-too the same queries run first through the index built by inserts (buffering = on:
-through penalty and picksplit, as Postgres builds a class without sort support), then through the
-sorted build, side by side.
+query's class and source. Writes bench/results/OUT.json and OUT.md: the percentiles, of all
+queries and of each source's, the slowest queries, the work by class and by the tenth score, and
+how latency follows the entries bounded. With --by-inserts-too the same queries run first through
+the index built by inserts (buffering = on: through penalty and picksplit, as Postgres builds a
+class without sort support), then through the sorted build, side by side.
 """
 
 import argparse
@@ -150,13 +149,14 @@ def main():
                + (" --by-inserts-too" if args.by_inserts_too else "")
                + (f" --density {args.density}" if args.density else "")
                + (f" --repeat {args.repeat}" if args.repeat > 1 else "") + f" --out {args.out}")
-    sources = sorted({p["source"] for p in per})
+    by_source = {}
+    for p in per:
+        by_source.setdefault(p["source"], []).append(p)
     out = {"command": command,
            "rows": rows, "fill_seconds": fill, "index_build_seconds": build, "index_mb": round(index_mb, 1),
            "queries": len(per), "latency_ms": summary(ms), "entries": summary([p["entries"] for p in per]),
-           "by_source": {s: {"queries": sum(p["source"] == s for p in per),
-                             "latency_ms": summary([p["ms"] for p in per if p["source"] == s]),
-                             "entries": summary([p["entries"] for p in per if p["source"] == s])} for s in sources},
+           "by_source": {s: {"queries": len(g), "latency_ms": summary([p["ms"] for p in g]),
+                             "entries": summary([p["entries"] for p in g])} for s, g in sorted(by_source.items())},
            "per_query": per}
     if "inserts" in runs:
         r = runs["inserts"]
