@@ -169,15 +169,41 @@ fn judge_lower() -> bool {
     }
 }
 
-/// A clip of `upper`'s upper body carried onto `lower`'s root, with `lower`'s root and legs, as
-/// long as the shorter; labelled by the half `judge_lower` names. In each frame the upper body is
-/// turned about the vertical through the root so that its hips would face as `lower`'s do: it
-/// moves relative to the legs as it moved relative to its own.
+/// `values` (frames of `VALUES_PER_FRAME`) resampled to `frames` frames over the same extent, each
+/// position linearly between the two nearest source frames: a half slowed or sped up whole.
+fn resampled(values: &[f32], frames: usize) -> Vec<f32> {
+    let source = values.len() / VALUES_PER_FRAME;
+    let mut out = Vec::with_capacity(frames * VALUES_PER_FRAME);
+    for f in 0..frames {
+        let t = if frames > 1 {
+            f as f64 * (source - 1) as f64 / (frames - 1) as f64
+        } else {
+            0.0
+        };
+        let (i, w) = (t.floor() as usize, (t - t.floor()) as f32);
+        let j = (i + 1).min(source - 1);
+        let (a, b) = (
+            &values[i * VALUES_PER_FRAME..],
+            &values[j * VALUES_PER_FRAME..],
+        );
+        out.extend((0..VALUES_PER_FRAME).map(|k| a[k] + w * (b[k] - a[k])));
+    }
+    out
+}
+
+/// A clip of `upper`'s upper body carried onto `lower`'s root, with `lower`'s root and legs,
+/// labelled by the half `judge_lower` names. It lasts as long as the longer of the two and the
+/// shorter is resampled to that length, so both halves are whole actions of their classes, and the
+/// gallery is the same whichever half judges it. In each frame the upper body is turned about the
+/// vertical through the root so that its hips would face as `lower`'s do: it moves relative to the
+/// legs as it moved relative to its own.
 fn stitched(upper: &Clip, lower: &Clip) -> Clip {
     use pg_motion::method::coding::skeleton::{LHIP, RHIP};
     let top = Part::named("upper_body").unwrap();
-    let frames = (upper.values.len().min(lower.values.len())) / VALUES_PER_FRAME;
-    let mut values = lower.values[..frames * VALUES_PER_FRAME].to_vec();
+    let frames = upper.values.len().max(lower.values.len()) / VALUES_PER_FRAME;
+    let upper_values = resampled(&upper.values, frames);
+    let lower_values = resampled(&lower.values, frames);
+    let mut values = lower_values.clone();
     // The heading of a frame's hips: the angle of lhip - rhip in the ground plane (x, z).
     let heading = |v: &[f32]| {
         let (x, z) = (v[3 * LHIP] - v[3 * RHIP], v[3 * LHIP + 2] - v[3 * RHIP + 2]);
@@ -186,8 +212,8 @@ fn stitched(upper: &Clip, lower: &Clip) -> Clip {
     for f in 0..frames {
         let at = f * VALUES_PER_FRAME;
         let (u, l) = (
-            &upper.values[at..at + VALUES_PER_FRAME],
-            &lower.values[at..at + VALUES_PER_FRAME],
+            &upper_values[at..at + VALUES_PER_FRAME],
+            &lower_values[at..at + VALUES_PER_FRAME],
         );
         let (sin, cos) = (heading(l) - heading(u)).sin_cos();
         for j in (0..JOINT_COUNT).filter(|&j| top.has(j)) {

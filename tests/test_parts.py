@@ -17,12 +17,23 @@ UPPER = list(range(9, 17))
 LHIP, RHIP = 1, 2
 
 
+def resampled(clip, frames):
+    """`clip` ((frames, 17, 3)) resampled to `frames` frames over the same extent, each position
+    linearly between the two nearest source frames."""
+    t = np.linspace(0, len(clip) - 1, frames)
+    i = np.floor(t).astype(int)
+    j = np.minimum(i + 1, len(clip) - 1)
+    w = (t - i)[:, None, None]
+    return clip[i] + w * (clip[j] - clip[i])
+
+
 def stitched(upper, lower):
     """A clip with `upper`'s upper body on `lower`'s root and legs (both (frames, 17, 3)), as
-    long as the shorter, turned in each frame about the vertical so that its hips would face as
-    `lower`'s do (bench/retrieval.rs stitches its `halves` the same way)."""
-    n = min(len(upper), len(lower))
-    upper, lower = upper[:n], lower[:n]
+    long as the longer (the shorter resampled to it), turned in each frame about the vertical so
+    that its hips would face as `lower`'s do (bench/retrieval.rs stitches its `halves` the same
+    way)."""
+    n = max(len(upper), len(lower))
+    upper, lower = resampled(upper, n), resampled(lower, n)
     heading = lambda c: np.arctan2(*(c[:, LHIP] - c[:, RHIP])[:, [2, 0]].T)  # noqa: E731
     turn = heading(lower) - heading(upper)
     sin, cos = np.sin(turn)[:, None], np.cos(turn)[:, None]
