@@ -3,7 +3,8 @@
 size, one at a time, with what each one cost.
 
     eval "$(bash tools/cluster.sh env)"
-    .venv/bin/python bench/index_tail.py [--rows 1000000] [--queries 200] [--repeat 1] [--by-inserts-too] [--out index_tail_1m]
+    .venv/bin/python bench/index_tail.py [--rows 1000000] [--queries 200] [--repeat 1] [--by-inserts-too]
+        [--part legs] [--density 5] [--out index_tail_1m]
 
 The library is bench/index.py's (the real clips but the held-out group, and variations of them);
 the queries are clips of the held-out group (Bandai-2 style `normal`, HDM05 actor `dg`): neither
@@ -16,7 +17,10 @@ query's class and source. Writes bench/results/OUT.json and OUT.md: the percenti
 queries and of each source's, the slowest queries, the work by class and by the tenth score, and
 how latency follows the entries bounded. With --by-inserts-too the same queries run first through
 the index built by inserts (buffering = on: through penalty and picksplit, as Postgres builds a
-class without sort support), then through the sorted build, side by side.
+class without sort support), then through the sorted build, side by side. With --part NAME the
+queries are of that part of the body (`motion_part(q, NAME)`), and the same clips as whole-body
+queries are timed in the same rounds, alternating with them, for the part's p50 over the whole
+body's.
 """
 
 import argparse
@@ -73,7 +77,18 @@ def latency(c, sql, qid):
 MARGINS = (0.02, 0.05, 0.1, 0.2)
 
 
-def crowd(c, source, per, n):
+def query_value(source, part, param="%s"):
+    """The query value of the held-out clip whose id is `param`: of the whole body, or of `part`."""
+    q = f"(SELECT features FROM {source} WHERE id = {param})"
+    return f"motion_part({q}, '{part}')" if part else q
+
+
+def query_sql(source, part):
+    """The top-ten statement of a held-out clip (its id the one parameter)."""
+    return f"SELECT id, features <~> {query_value(source, part)} AS d FROM bench_library ORDER BY d LIMIT 10"
+
+
+def crowd(c, source, part, per, n):
     """How crowded the neighbourhood of the `n` slowest and the `n` median queries is: for each, the
     rows (by a sequential scan) whose score lies within each of MARGINS of its tenth answer's. Every
     exact index must tell those rows from the answers, so what an index scan bounds can shrink
@@ -86,8 +101,9 @@ def crowd(c, source, per, n):
     try:
         for p in chosen:
             counts = ", ".join(f"count(*) FILTER (WHERE d < %(tenth)s + {m})" for m in MARGINS)
-            row = c.execute(f"SELECT {counts} FROM (SELECT features <~> (SELECT features FROM {source} WHERE id = %(q)s)"
-                            " AS d FROM bench_library) s", {"q": p["query"], "tenth": p["tenth_score"]}).fetchone()
+            q = query_value(source, part, "%(q)s")
+            row = c.execute(f"SELECT {counts} FROM (SELECT features <~> {q} AS d FROM bench_library) s",
+                            {"q": p["query"], "tenth": p["tenth_score"]}).fetchone()
             p["within"] = dict(zip(map(str, MARGINS), row))
     finally:
         c.execute("RESET enable_indexscan")
@@ -109,6 +125,8 @@ def main():
     ap.add_argument("--density", type=int, default=0, metavar="N",
                     help="for the N slowest queries and the N nearest the median latency, count by a sequential"
                          " scan the rows whose score lies within 0.02, 0.05, 0.1 and 0.2 of the tenth answer's")
+    ap.add_argument("--part", default=None, help="queries of this part of the body (motion_part_names()), beside the"
+                    " same clips as whole-body queries in the same rounds")
     ap.add_argument("--by-inserts-too", action="store_true",
                     help="also build the index by inserts (WITH (buffering = on)) and run the same queries through it first")
     args = ap.parse_args()
@@ -117,8 +135,7 @@ def main():
                          ).fetchone()[0]
         fresh = not (args.keep and have and c.execute("SELECT count(*) FROM bench_library").fetchone()[0] == args.rows)
         rows, fill = index.build(args.rows, args.source) if fresh else (args.rows, None)
-        sql = (f"SELECT id, features <~> (SELECT features FROM {args.source} WHERE id = %s) AS d"
-               " FROM bench_library ORDER BY d LIMIT 10")
+        sql, whole_sql = query_sql(args.source, args.part), query_sql(args.source, None)
         c.execute("SET max_parallel_workers_per_gather = 0")
         qs = queries_of(c, args.source, args.queries)
         # The index built by inserts first (when asked), then the sorted build the tables keep.
@@ -133,20 +150,31 @@ def main():
                           + (" WITH (buffering = on)" if how == "inserts" else ""))
                 build = time.monotonic() - start
             per = [dict(work(c, sql, qid), query=qid, label=label, source=source) for qid, label, source in qs]
+            whole = ([dict(work(c, whole_sql, qid), query=qid, label=label, source=source) for qid, label, source in qs]
+                     if args.part else [])
             # Then the latencies, every query in turn back to back, --repeat rounds (the pass above
-            # warmed the caches); each query's median counts.
-            rounds = [[latency(c, sql, qid) for qid, _, _ in qs] for _ in range(args.repeat)]
-            for k, p in enumerate(per):
-                p["ms"] = statistics.median(rd[k] for rd in rounds)
+            # warmed the caches); each query's median counts. With --part, each round times the part's
+            # queries and the whole body's, which goes first alternating from round to round.
+            rounds, whole_rounds = [], []
+            for r in range(args.repeat):
+                if whole and r % 2 == 0:
+                    whole_rounds.append([latency(c, whole_sql, qid) for qid, _, _ in qs])
+                rounds.append([latency(c, sql, qid) for qid, _, _ in qs])
+                if whole and r % 2 == 1:
+                    whole_rounds.append([latency(c, whole_sql, qid) for qid, _, _ in qs])
+            for group, group_rounds in ((per, rounds), (whole, whole_rounds)):
+                for k, p in enumerate(group):
+                    p["ms"] = statistics.median(rd[k] for rd in group_rounds)
             if how == "sorted" and args.density:
-                crowd(c, args.source, per, args.density)
+                crowd(c, args.source, args.part, per, args.density)
             runs[how] = {"index_build_seconds": build,
                          "index_mb": c.execute("SELECT pg_relation_size('bench_library_features')").fetchone()[0] / 2**20,
-                         "per": per}
+                         "per": per, "whole": whole}
     build, index_mb, per = runs["sorted"]["index_build_seconds"], runs["sorted"]["index_mb"], runs["sorted"]["per"]
     ms = [p["ms"] for p in per]
     command = (f"python bench/index_tail.py --rows {args.rows} --queries {args.queries}"
                + (" --by-inserts-too" if args.by_inserts_too else "")
+               + (f" --part {args.part}" if args.part else "")
                + (f" --density {args.density}" if args.density else "")
                + (f" --repeat {args.repeat}" if args.repeat > 1 else "") + f" --out {args.out}")
     by_source = {}
@@ -158,6 +186,15 @@ def main():
            "by_source": {s: {"queries": len(g), "latency_ms": summary([p["ms"] for p in g]),
                              "entries": summary([p["entries"] for p in g])} for s, g in sorted(by_source.items())},
            "per_query": per}
+    whole = runs["sorted"]["whole"]
+    if whole:
+        out["part"] = args.part
+        out["whole_body"] = {"latency_ms": summary([p["ms"] for p in whole]),
+                             "entries": summary([p["entries"] for p in whole]),
+                             "by_source": {s: {"latency_ms": summary([p["ms"] for p in whole if p["source"] == s]),
+                                               "entries": summary([p["entries"] for p in whole if p["source"] == s])}
+                                           for s in sorted(by_source)},
+                             "per_query": whole}
     if "inserts" in runs:
         r = runs["inserts"]
         out["by_inserts"] = {"index_build_seconds": r["index_build_seconds"], "index_mb": round(r["index_mb"], 1),
@@ -167,13 +204,27 @@ def main():
 
     p50 = out["latency_ms"]["p50"]
     slow = [p for p in per if p["ms"] > 3 * p50]
-    lines = [f"# Where the index's slow queries go ({rows:,} rows)", "",
+    asked = f"`ORDER BY features <~> motion_part(q, '{args.part}') LIMIT 10`" if args.part else "`ORDER BY features <~> q LIMIT 10`"
+    lines = [f"# Where the index's slow queries go ({rows:,} rows" + (f", queries of the {args.part}" if args.part else "") + ")", "",
              f"Command: `{out['command']}` (library and held-out group as `bench/index.py`'s; one backend, warm,"
-             " `ORDER BY features <~> q LIMIT 10` through the GiST index, every query a new clip).", "",
+             f" {asked} through the GiST index, every query a new clip).", "",
              f"Index {index_mb:,.0f} MB" + (f", built in {build:.1f} s" if build else "") + f". {len(per)} queries:"
              f" p50 {p50:.2f} ms, p95 {out['latency_ms']['p95']:.2f} ms, max {out['latency_ms']['max']:.1f} ms"
              f" (p95 / p50 {out['latency_ms']['p95'] / p50:.1f}); index entries bounded p50"
              f" {out['entries']['p50']:,.0f}, p95 {out['entries']['p95']:,.0f}.", ""]
+    if whole:
+        w = out["whole_body"]
+        lines += [f"## The {args.part} against the whole body (the same clips, the same rounds)", "",
+                  "| queries | p50 ms | p95 ms | entries p50 | entries p95 |", "|---|---|---|---|---|"]
+        rows_of = [(f"{args.part}, all", out), ("whole body, all", w)]
+        for s in sorted(by_source):
+            rows_of += [(f"{args.part}, {s}", out["by_source"][s]), (f"whole body, {s}", w["by_source"][s])]
+        for name, r in rows_of:
+            lat, ent = r["latency_ms"], r["entries"]
+            lines.append(f"| {name} | {lat['p50']:.2f} | {lat['p95']:.2f} | {ent['p50']:,.0f} | {ent['p95']:,.0f} |")
+        lines += ["", f"p50 of the {args.part} over the whole body's: {p50 / w['latency_ms']['p50']:.2f}"
+                  + "".join(f"; {s} alone {out['by_source'][s]['latency_ms']['p50'] / w['by_source'][s]['latency_ms']['p50']:.2f}"
+                            for s in sorted(by_source)) + ".", ""]
     if "by_inserts" in out:
         lines += ["## The sorted build against a build by inserts (same run, same queries)", "",
                   "| build | index MB | build s | p50 ms | p95 ms | p95 / p50 | entries p50 | entries p95 |",

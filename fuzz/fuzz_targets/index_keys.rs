@@ -8,6 +8,7 @@
 use libfuzzer_sys::fuzz_target;
 use pg_motion::method::distance::trajectory::CoordinateWeights;
 use pg_motion::method::index::{build_order, growth_of, leaf_key, union_of, IndexKey, PreparedQuery};
+use pg_motion::method::parts::Part;
 use pg_motion::method::value::view::FeaturesView;
 
 #[path = "common.rs"]
@@ -33,15 +34,19 @@ fuzz_target!(|data: &[u8]| {
     }
     let model = common::one_decision_model();
     let uniform = CoordinateWeights::UNIFORM;
+    // The whole body's weights, and a part's, which read a packed leaf in the part's lanes alone.
+    let legs = CoordinateWeights::within(&Part::named("legs").unwrap().coordinates());
     for query in [&a, &b] {
-        let plain = PreparedQuery::new(query, &uniform);
-        let with_tree = PreparedQuery::new(query, &uniform).with_tree(query, &model);
-        for bound in [
-            plain.trajectory_lower_bound(&key),
-            plain.score_lower_bound(&key),
-            with_tree.score_lower_bound(&key),
-        ] {
-            assert!(bound >= 0.0, "a bound of {bound}");
+        for weights in [&uniform, &legs] {
+            let plain = PreparedQuery::new(query, weights);
+            let with_tree = PreparedQuery::new(query, weights).with_tree(query, &model);
+            for bound in [
+                plain.trajectory_lower_bound(&key),
+                plain.score_lower_bound(&key),
+                with_tree.score_lower_bound(&key),
+            ] {
+                assert!(bound >= 0.0, "a bound of {bound}");
+            }
         }
     }
     let _ = PreparedQuery::lasts_between(&key, 0.5, 2.0);

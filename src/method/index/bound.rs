@@ -3,7 +3,8 @@
 //! the room's notes in `mod.rs`).
 
 use super::keys::{
-    as_i8, leaf_trajectory, Header, LeafBuffer, LeafCodes, HEADER, LEAF_BUFFER, PAIRS, STRIDE,
+    as_i8, leaf_trajectory, Header, Lanes, LeafBuffer, LeafCodes, HEADER, LEAF_BUFFER, PAIRS,
+    STRIDE,
 };
 use crate::method::distance::cascade::{may_accept, REJECTED_FLOOR};
 use crate::method::distance::joint::{JointRanges, QueryJoints};
@@ -22,6 +23,10 @@ use crate::method::value::view::FeaturesView;
 pub struct PreparedQuery {
     samples: Vec<WideSample>,
     weights: CoordinateWeights,
+    /// The lanes of a packed leaf's samples this query reads: the coordinates its weights count
+    /// and its tree's joints (every lane for a query of tracked points, whose frame a leaf's
+    /// other rows give).
+    lanes: Lanes,
     /// A query of three tracked points (`method::tracked`), whose frame each row gives anew:
     /// bounded exactly at a leaf, and by its points' heights above one.
     tracked: bool,
@@ -85,12 +90,20 @@ impl QueryTree {
 
 impl PreparedQuery {
     pub fn new(query: &FeaturesView, weights: &CoordinateWeights) -> Self {
+        let tracked = query
+            .part
+            .is_some_and(crate::method::parts::Part::is_tracked);
+        let weighed = weights.weights();
+        let lanes = if tracked {
+            Lanes::ALL
+        } else {
+            Lanes::covering(&std::array::from_fn(|k| weighed[k] != 0))
+        };
         PreparedQuery {
             samples: widen(query.trajectory()),
             weights: *weights,
-            tracked: query
-                .part
-                .is_some_and(crate::method::parts::Part::is_tracked),
+            lanes,
+            tracked,
             tree: None,
             best_leaf: std::cell::Cell::new(f64::INFINITY),
         }
@@ -107,6 +120,13 @@ impl PreparedQuery {
         if self.tracked || !speeds_known {
             return self;
         }
+        // The leaves the tree follows are read in its joints' rows as well.
+        let weighed = self.weights.weights();
+        let mut needed: [bool; SAMPLE_WIDTH] = std::array::from_fn(|k| weighed[k] != 0);
+        for slot in model.nodes.iter().filter_map(|n| n.joint) {
+            needed[3 * slot..3 * slot + 3].fill(true);
+        }
+        self.lanes = Lanes::covering(&needed);
         self.tree = Some(Box::new(QueryTree {
             model: model.clone(),
             joints: QueryJoints::new(query),
@@ -114,6 +134,19 @@ impl PreparedQuery {
             rejected: Default::default(),
             passed: Default::default(),
         }));
+        self
+    }
+
+    /// The lanes of a packed leaf's samples this query reads.
+    #[cfg(test)]
+    pub(super) fn lanes(&self) -> Lanes {
+        self.lanes
+    }
+
+    /// The same query reading `lanes` of a packed leaf instead (every lane, to compare with).
+    #[cfg(test)]
+    pub(super) fn with_lanes(mut self, lanes: Lanes) -> Self {
+        self.lanes = lanes;
         self
     }
 
@@ -150,7 +183,7 @@ impl PreparedQuery {
     ) -> (f64, Option<&'a [i8]>) {
         let n = self.samples.len();
         if h.is_leaf() {
-            let Some(t) = leaf_trajectory(key, h, buffer) else {
+            let Some(t) = leaf_trajectory(key, h, buffer, self.lanes) else {
                 return (0.0, None);
             };
             let bound = if self.tracked {

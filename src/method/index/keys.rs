@@ -125,13 +125,49 @@ impl Header {
     }
 }
 
+/// The lanes of each trajectory sample a reader of a leaf needs: `width` lanes (16, 32, 48 or
+/// 64) from `start`, within the 64 a sample is unpacked in. A part query's bound reads only its
+/// joints' coordinates, and unpacking only those costs a packed leaf's scan less.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) struct Lanes {
+    pub start: usize,
+    pub width: usize,
+}
+
+impl Lanes {
+    /// Every coordinate.
+    pub const ALL: Lanes = Lanes {
+        start: 0,
+        width: UNPACK_LANES,
+    };
+
+    /// The fewest whole vectors of 16 lanes from a start that hold every coordinate `needed`
+    /// sets, as `CoordinateWeights` windows its weights (every coordinate where none is).
+    pub fn covering(needed: &[bool; SAMPLE_WIDTH]) -> Lanes {
+        let (Some(first), Some(last)) = (
+            needed.iter().position(|&n| n),
+            needed.iter().rposition(|&n| n),
+        ) else {
+            return Lanes::ALL;
+        };
+        let width = (last + 1 - first).next_multiple_of(16);
+        Lanes {
+            start: first.min(UNPACK_LANES - width),
+            width,
+        }
+    }
+}
+
 /// The trajectory of leaf key `key` (header `h`, read from it by `Header::read`): its bytes as
 /// they are, or a packed leaf's decoded into `buffer`; `None` for a packed leaf whose offsets
-/// reach past an i8 (a damaged key).
+/// reach past an i8 (a damaged key). A packed leaf of sixteen samples is decoded in `lanes`
+/// alone: each sample's other coordinates are then left as they were or zero, never read by a
+/// caller that asked for those lanes.
 pub(super) fn leaf_trajectory<'a>(
     key: &'a [u8],
     h: &Header,
     buffer: &'a mut LeafBuffer,
+    lanes: Lanes,
 ) -> Option<&'a [i8]> {
     debug_assert!(h.is_leaf());
     let (samples, n) = (h.samples, h.samples * SAMPLE_WIDTH);
@@ -146,7 +182,7 @@ pub(super) fn leaf_trajectory<'a>(
     // follow the offsets: eight bytes read from any offset stay within the key.
     const { assert!(PACKED_CODES + DURATION >= 8) };
     let unpacked = if samples == TRAJECTORY_SAMPLES {
-        unpack_sixteen(least, widths, offsets, buffer)
+        unpack_sixteen(least, widths, offsets, lanes, buffer)
     } else {
         unpack_any(least, widths, offsets, samples, buffer)
     };
@@ -179,21 +215,33 @@ pub(super) fn unpack_any(
     fits
 }
 
-/// `unpack_any` for sixteen samples: every coordinate's four quarters are read first, then each
-/// sample's row is made from them lane by lane, which compiles to vector shifts (the fields'
-/// widths differ from lane to lane). Needs eight readable bytes past the offsets (a packed
-/// leaf's codes and duration follow them).
+/// `unpack_any` for sixteen samples, in `lanes` of each sample alone: the lanes' coordinates'
+/// four quarters are read first, then each sample's row is made from them lane by lane, which
+/// compiles to vector shifts (the fields' widths differ from lane to lane). Needs eight readable
+/// bytes past the offsets (a packed leaf's codes and duration follow them). False where a value
+/// in the lanes reaches past 127.
 fn unpack_sixteen(
     least: &[u8; SAMPLE_WIDTH],
     widths: &[u8],
     offsets: &[u8],
+    lanes: Lanes,
     buffer: &mut LeafBuffer,
 ) -> bool {
     // SAFETY: `detected` gives a unit the processor has.
-    unsafe { unpack_sixteen_with(VectorUnit::detected(), least, widths, offsets, buffer) }
+    unsafe {
+        unpack_sixteen_with(
+            VectorUnit::detected(),
+            least,
+            widths,
+            offsets,
+            lanes,
+            buffer,
+        )
+    }
 }
 
-/// `unpack_sixteen` by the code compiled for `unit`.
+/// `unpack_sixteen` by the code compiled for `unit`, with the lane count a constant the
+/// compiler unrolls.
 ///
 /// # Safety
 /// The processor must have `unit` (`VectorUnit::available`).
@@ -202,16 +250,38 @@ pub(super) unsafe fn unpack_sixteen_with(
     least: &[u8; SAMPLE_WIDTH],
     widths: &[u8],
     offsets: &[u8],
+    lanes: Lanes,
     buffer: &mut LeafBuffer,
 ) -> bool {
-    match unit {
-        // SAFETY: the caller's contract: the processor has the unit.
-        #[cfg(target_arch = "x86_64")]
-        VectorUnit::Avx512 => unsafe { unpack_sixteen_avx512(least, widths, offsets, buffer) },
-        // SAFETY: as above.
-        #[cfg(target_arch = "x86_64")]
-        VectorUnit::Avx2 => unsafe { unpack_sixteen_avx2(least, widths, offsets, buffer) },
-        VectorUnit::Baseline => unpack_sixteen_portable(least, widths, offsets, buffer),
+    assert!(
+        lanes.width.is_multiple_of(16) && lanes.start + lanes.width <= UNPACK_LANES,
+        "whole vectors within a sample's lanes"
+    );
+    let start = lanes.start;
+    macro_rules! by_unit {
+        ($L:expr) => {
+            match unit {
+                // SAFETY: the caller's contract: the processor has the unit.
+                #[cfg(target_arch = "x86_64")]
+                VectorUnit::Avx512 => unsafe {
+                    unpack_sixteen_avx512::<$L>(least, widths, offsets, start, buffer)
+                },
+                // SAFETY: as above.
+                #[cfg(target_arch = "x86_64")]
+                VectorUnit::Avx2 => unsafe {
+                    unpack_sixteen_avx2::<$L>(least, widths, offsets, start, buffer)
+                },
+                VectorUnit::Baseline => {
+                    unpack_sixteen_portable::<$L>(least, widths, offsets, start, buffer)
+                }
+            }
+        };
+    }
+    match lanes.width {
+        16 => by_unit!(16),
+        32 => by_unit!(32),
+        48 => by_unit!(48),
+        _ => by_unit!(UNPACK_LANES),
     }
 }
 
@@ -222,13 +292,14 @@ pub(super) unsafe fn unpack_sixteen_with(
 /// The CPU must have the AVX-512 subsets `VectorUnit::Avx512` names.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512dq")]
-unsafe fn unpack_sixteen_avx512(
+unsafe fn unpack_sixteen_avx512<const L: usize>(
     least: &[u8; SAMPLE_WIDTH],
     widths: &[u8],
     offsets: &[u8],
+    start: usize,
     buffer: &mut LeafBuffer,
 ) -> bool {
-    unpack_sixteen_portable(least, widths, offsets, buffer)
+    unpack_sixteen_portable::<L>(least, widths, offsets, start, buffer)
 }
 
 /// The same code compiled for AVX2, whose shifts take a count per lane.
@@ -237,49 +308,54 @@ unsafe fn unpack_sixteen_avx512(
 /// The CPU must have AVX2 (`is_x86_feature_detected!("avx2")`).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn unpack_sixteen_avx2(
+unsafe fn unpack_sixteen_avx2<const L: usize>(
     least: &[u8; SAMPLE_WIDTH],
     widths: &[u8],
     offsets: &[u8],
+    start: usize,
     buffer: &mut LeafBuffer,
 ) -> bool {
-    unpack_sixteen_portable(least, widths, offsets, buffer)
+    unpack_sixteen_portable::<L>(least, widths, offsets, start, buffer)
 }
 
+/// The lanes `start..start + L` (within `UNPACK_LANES`) of each of the sixteen samples.
 #[inline(always)]
-fn unpack_sixteen_portable(
+fn unpack_sixteen_portable<const L: usize>(
     least: &[u8; SAMPLE_WIDTH],
     widths: &[u8],
     offsets: &[u8],
+    start: usize,
     buffer: &mut LeafBuffer,
 ) -> bool {
     // Four samples' fields make a quarter of a coordinate's offsets, at most 4 x 8 bits: each
     // quarter is a u32 lane (eight or sixteen to a vector).
     const QUARTER: usize = TRAJECTORY_SAMPLES / 4;
-    let mut quarters = [[0u32; UNPACK_LANES]; 4];
-    let mut width = [0u32; UNPACK_LANES];
-    let mut base = [0i32; UNPACK_LANES];
-    let mut at = 0;
-    for c in 0..SAMPLE_WIDTH {
+    let mut quarters = [[0u32; L]; 4];
+    let mut width = [0u32; L];
+    let mut base = [0i32; L];
+    // The coordinates before the lanes: their offsets' bytes are passed over.
+    let mut at: usize = (0..start).map(|c| 2 * width_of(widths, c)).sum();
+    for (lane, c) in (start..SAMPLE_WIDTH.min(start + L)).enumerate() {
         let w = width_of(widths, c);
         // Samples 0 to 7 take the coordinate's first w bytes, 8 to 15 the next w.
         let word = |o: usize| u64::from_le_bytes(offsets[o..o + 8].try_into().unwrap());
         let (first, second) = (word(at), word(at + w));
         let half = 4 * w as u32;
-        quarters[0][c] = first as u32;
-        quarters[1][c] = (first >> half) as u32;
-        quarters[2][c] = second as u32;
-        quarters[3][c] = (second >> half) as u32;
-        (width[c], base[c]) = (w as u32, least[c] as i8 as i32);
+        quarters[0][lane] = first as u32;
+        quarters[1][lane] = (first >> half) as u32;
+        quarters[2][lane] = second as u32;
+        quarters[3][lane] = (second >> half) as u32;
+        (width[lane], base[lane]) = (w as u32, least[c] as i8 as i32);
         at += 2 * w;
     }
-    let mut highest = [i32::MIN; UNPACK_LANES];
+    let mut highest = [i32::MIN; L];
     for (q, quarter) in quarters.iter().enumerate() {
         for k in 0..QUARTER {
-            // A row of all the lanes: the padding lanes run into the next sample's cells (or the
-            // buffer's spare room), which the next row then writes.
-            let out = &mut buffer[(q * QUARTER + k) * SAMPLE_WIDTH..][..UNPACK_LANES];
-            for c in 0..UNPACK_LANES {
+            // A row of the lanes: those past the coordinates (zero) run into the next sample's
+            // cells (or the buffer's spare room), which the next row then writes where they are
+            // its lanes too.
+            let out = &mut buffer[(q * QUARTER + k) * SAMPLE_WIDTH + start..][..L];
+            for c in 0..L {
                 let mask = (1u32 << width[c]) - 1;
                 let value = base[c] + ((quarter[c] >> (k as u32 * width[c])) & mask) as i32;
                 highest[c] = highest[c].max(value);
@@ -539,7 +615,7 @@ fn rows_of(bytes: &[u8]) -> Option<Rows> {
     if h.is_leaf() {
         // A leaf's box has no size: its trajectory is both its minima and its maxima.
         let mut buffer: LeafBuffer = [0; LEAF_BUFFER];
-        let t = leaf_trajectory(bytes, &h, &mut buffer)?;
+        let t = leaf_trajectory(bytes, &h, &mut buffer, Lanes::ALL)?;
         rows.min[..cells].copy_from_slice(t);
         rows.max[..cells].copy_from_slice(t);
     } else {

@@ -13,7 +13,7 @@
 //! rows, and match it at 512 (`bench/build_order.py`; bench/results/index_tuning.md, "The order
 //! of a sorted build").
 
-use super::keys::{leaf_trajectory, Header, LeafBuffer, LEAF_BUFFER};
+use super::keys::{leaf_trajectory, Header, Lanes, LeafBuffer, LEAF_BUFFER};
 use crate::method::coding::skeleton::{coded_slot, LELBOW, LTOE, LWRIST, RELBOW, RTOE, RWRIST};
 use crate::method::value::trajectory::{ROOT_ROW, SAMPLE_WIDTH};
 
@@ -36,7 +36,7 @@ pub fn build_order(key: &[u8]) -> u64 {
     let mut buffer: LeafBuffer = [0; LEAF_BUFFER];
     let Some(t) = Header::read(key)
         .filter(Header::is_leaf)
-        .and_then(|h| leaf_trajectory(key, &h, &mut buffer))
+        .and_then(|h| leaf_trajectory(key, &h, &mut buffer, Lanes::ALL))
     else {
         return 0;
     };

@@ -357,13 +357,13 @@ fn with_trajectory(seed: u64, trajectory: Vec<i8>) -> FeaturesView<'static> {
 #[test]
 fn a_packed_leaf_gives_back_its_trajectory_exactly() {
     use super::keys::{
-        leaf_trajectory, unpack_any, unpack_sixteen_with, Header, LeafBuffer, LEAF_BUFFER,
+        leaf_trajectory, unpack_any, unpack_sixteen_with, Header, Lanes, LeafBuffer, LEAF_BUFFER,
     };
     use crate::method::value::recording::VectorUnit;
     let decoded = |key: &[u8]| -> Option<Vec<i8>> {
         let h = Header::read(key)?;
         let mut buffer: LeafBuffer = [0; LEAF_BUFFER];
-        leaf_trajectory(key, &h, &mut buffer).map(|t| t.to_vec())
+        leaf_trajectory(key, &h, &mut buffer, Lanes::ALL).map(|t| t.to_vec())
     };
     let walk = view(3, 60);
     let mut extremes = walk.trajectory().to_vec();
@@ -392,8 +392,28 @@ fn a_packed_leaf_gives_back_its_trajectory_exactly() {
             for &unit in VectorUnit::ALL.iter().filter(|u| u.available()) {
                 let mut buffer: LeafBuffer = [0; LEAF_BUFFER];
                 // SAFETY: the processor has the unit, checked by the filter.
-                assert!(unsafe { unpack_sixteen_with(unit, least, widths, offsets, &mut buffer) });
+                assert!(unsafe {
+                    unpack_sixteen_with(unit, least, widths, offsets, Lanes::ALL, &mut buffer)
+                });
                 assert_eq!(&buffer[..16 * SAMPLE_WIDTH], v.trajectory(), "{unit:?}");
+                // Some lanes alone: those coordinates of every sample, whatever the buffer held.
+                for (start, width) in [(0, 16), (13, 16), (35, 16), (19, 32), (32, 32), (3, 48)] {
+                    let lanes = Lanes { start, width };
+                    let mut buffer: LeafBuffer = [99; LEAF_BUFFER];
+                    // SAFETY: as above.
+                    assert!(unsafe {
+                        unpack_sixteen_with(unit, least, widths, offsets, lanes, &mut buffer)
+                    });
+                    for sample in 0..16 {
+                        let cells = sample * SAMPLE_WIDTH + start
+                            ..sample * SAMPLE_WIDTH + (start + width).min(SAMPLE_WIDTH);
+                        assert_eq!(
+                            buffer[cells.clone()],
+                            v.trajectory()[cells],
+                            "{unit:?} {lanes:?}"
+                        );
+                    }
+                }
             }
         }
         assert_eq!(
@@ -425,4 +445,70 @@ fn a_packed_leaf_gives_back_its_trajectory_exactly() {
         assert!(IndexKey::decode(&damaged).covers_everything());
         assert_eq!(prepared.trajectory_lower_bound(&damaged), 0.0);
     }
+}
+
+/// A part query reads a packed leaf in its joints' lanes alone (and its tree's), and bounds it
+/// exactly as it would reading every lane: the leaf's trajectory distance to the bit, and the
+/// same verdict where it follows the tree, also down a joint outside the part.
+#[test]
+fn a_part_query_bounds_a_packed_leaf_as_from_every_lane() {
+    use super::keys::Lanes;
+    use crate::method::parts::{Part, NAMED};
+    use crate::method::tree::{Model, Node};
+    let node = |joint: Option<usize>, threshold: f64, children: (u32, u32), accepted: bool| Node {
+        joint,
+        threshold,
+        similar: children.0,
+        dissimilar: children.1,
+        pairs: 10,
+        same_pairs: 5,
+        accepted,
+        gain: 0.0,
+    };
+    let views: Vec<FeaturesView> = (0..8).map(|s| view(s, 30 + 11 * s as usize)).collect();
+    let leaves: Vec<Vec<u8>> = views.iter().map(leaf_key).collect();
+    let (mut checked, mut narrower) = (0, 0);
+    for (name, _) in NAMED {
+        let part = Part::named(name).unwrap();
+        let weights = CoordinateWeights::within(&part.coordinates());
+        // Trees down the part's first joint and down joints that may lie outside it.
+        let trees: Vec<Model> = [0usize, 5, 12]
+            .iter()
+            .map(|&slot| Model {
+                coordinates: weights,
+                ..Model::new(vec![
+                    node(Some(slot), 0.3, (1, 2), false),
+                    node(None, 0.0, (0, 0), true),
+                    node(None, 0.0, (0, 0), false),
+                ])
+            })
+            .collect();
+        for a in &views {
+            let q = a;
+            let prepared = PreparedQuery::new(q, &weights);
+            assert_eq!(
+                prepared.lanes(),
+                Lanes::covering(&part.coordinates()),
+                "{name}"
+            );
+            narrower += usize::from(prepared.lanes() != Lanes::ALL);
+            for (b, leaf) in views.iter().zip(&leaves) {
+                let t =
+                    trajectory_distance_weighted(q.trajectory(), b.trajectory(), QUANTUM, &weights);
+                assert_eq!(prepared.trajectory_lower_bound(leaf), t, "{name}");
+                for model in &trees {
+                    let windowed = prepared.clone().with_tree(q, model);
+                    let every = prepared.clone().with_tree(q, model).with_lanes(Lanes::ALL);
+                    assert_eq!(
+                        windowed.score_lower_bound(leaf),
+                        every.score_lower_bound(leaf),
+                        "{name}"
+                    );
+                    checked += 1;
+                }
+            }
+        }
+    }
+    // Every part but the lower body (whose root row lies past its legs') reads fewer lanes.
+    assert_eq!((checked, narrower), (9 * 8 * 8 * 3, 8 * 8));
 }
