@@ -133,6 +133,11 @@ impl CoordinateWeights {
         CoordinateWeights::new(&weights).expect("equal weights within range")
     }
 
+    /// Which of the 51 coordinates weigh anything.
+    pub fn weighed(&self) -> [bool; SAMPLE_WIDTH] {
+        std::array::from_fn(|k| self.lanes[k] != 0)
+    }
+
     /// The 51 weights.
     pub fn weights(&self) -> Vec<i64> {
         self.lanes[..SAMPLE_WIDTH]
@@ -146,10 +151,17 @@ impl CoordinateWeights {
 /// `(start, width)`, starting at the first such weight (earlier where the window would end past
 /// the last lane).
 fn window(weights: &WideSample) -> (usize, usize) {
-    let Some(first) = weights.iter().position(|&w| w != 0) else {
+    lanes_holding(&std::array::from_fn(|k| weights[k] != 0))
+}
+
+/// The fewest lanes, a whole number of 16-lane vectors, that hold every lane `needed` sets:
+/// `(start, width)`, starting at the first such lane (earlier where the window would end past the
+/// last lane); every lane where none is set.
+pub fn lanes_holding(needed: &[bool; LANES]) -> (usize, usize) {
+    let Some(first) = needed.iter().position(|&n| n) else {
         return (0, LANES);
     };
-    let last = weights.iter().rposition(|&w| w != 0).unwrap_or(first);
+    let last = needed.iter().rposition(|&n| n).unwrap_or(first);
     let width = (last + 1 - first).next_multiple_of(16);
     (first.min(LANES - width), width)
 }

@@ -93,11 +93,10 @@ impl PreparedQuery {
         let tracked = query
             .part
             .is_some_and(crate::method::parts::Part::is_tracked);
-        let weighed = weights.weights();
         let lanes = if tracked {
             Lanes::ALL
         } else {
-            Lanes::covering(&std::array::from_fn(|k| weighed[k] != 0))
+            Lanes::covering(&weights.weighed())
         };
         PreparedQuery {
             samples: widen(query.trajectory()),
@@ -121,8 +120,7 @@ impl PreparedQuery {
             return self;
         }
         // The leaves the tree follows are read in its joints' rows as well.
-        let weighed = self.weights.weights();
-        let mut needed: [bool; SAMPLE_WIDTH] = std::array::from_fn(|k| weighed[k] != 0);
+        let mut needed = self.weights.weighed();
         for slot in model.nodes.iter().filter_map(|n| n.joint) {
             needed[3 * slot..3 * slot + 3].fill(true);
         }

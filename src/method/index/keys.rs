@@ -42,8 +42,9 @@ const CELLS: usize = TRAJECTORY_SAMPLES * SAMPLE_WIDTH;
 /// a packed leaf is unpacked (`unpack_sixteen`).
 pub(super) type LeafBuffer = [i8; LEAF_BUFFER];
 pub(super) const LEAF_BUFFER: usize = CELLS + UNPACK_LANES - SAMPLE_WIDTH;
-/// Lanes a packed leaf's row is unpacked in: the coordinates, padded to whole vectors of 16.
-const UNPACK_LANES: usize = SAMPLE_WIDTH.next_multiple_of(16);
+/// Lanes a packed leaf's row is unpacked in: the coordinates padded to whole vectors of 16, as
+/// the DTWs that read it compare them.
+const UNPACK_LANES: usize = crate::method::distance::trajectory::LANES;
 
 /// Bytes of a packed leaf's coordinate widths: a nibble each.
 const WIDTHS: usize = SAMPLE_WIDTH.div_ceil(2);
@@ -141,20 +142,13 @@ impl Lanes {
         width: UNPACK_LANES,
     };
 
-    /// The fewest whole vectors of 16 lanes from a start that hold every coordinate `needed`
-    /// sets, as `CoordinateWeights` windows its weights (every coordinate where none is).
+    /// The fewest whole vectors of 16 lanes that hold every coordinate `needed` sets, as the
+    /// DTWs window their weights (every lane where none is).
     pub fn covering(needed: &[bool; SAMPLE_WIDTH]) -> Lanes {
-        let (Some(first), Some(last)) = (
-            needed.iter().position(|&n| n),
-            needed.iter().rposition(|&n| n),
-        ) else {
-            return Lanes::ALL;
-        };
-        let width = (last + 1 - first).next_multiple_of(16);
-        Lanes {
-            start: first.min(UNPACK_LANES - width),
-            width,
-        }
+        let mut lanes = [false; UNPACK_LANES];
+        lanes[..SAMPLE_WIDTH].copy_from_slice(needed);
+        let (start, width) = crate::method::distance::trajectory::lanes_holding(&lanes);
+        Lanes { start, width }
     }
 }
 
