@@ -169,28 +169,6 @@ fn judge_lower() -> bool {
     }
 }
 
-/// `values` (frames of `VALUES_PER_FRAME`) resampled to `frames` frames over the same extent, each
-/// position linearly between the two nearest source frames: a half slowed or sped up whole.
-fn resampled(values: &[f32], frames: usize) -> Vec<f32> {
-    let source = values.len() / VALUES_PER_FRAME;
-    let mut out = Vec::with_capacity(frames * VALUES_PER_FRAME);
-    for f in 0..frames {
-        let t = if frames > 1 {
-            f as f64 * (source - 1) as f64 / (frames - 1) as f64
-        } else {
-            0.0
-        };
-        let (i, w) = (t.floor() as usize, (t - t.floor()) as f32);
-        let j = (i + 1).min(source - 1);
-        let (a, b) = (
-            &values[i * VALUES_PER_FRAME..],
-            &values[j * VALUES_PER_FRAME..],
-        );
-        out.extend((0..VALUES_PER_FRAME).map(|k| a[k] + w * (b[k] - a[k])));
-    }
-    out
-}
-
 /// A clip of `upper`'s upper body carried onto `lower`'s root, with `lower`'s root and legs,
 /// labelled by the half `judge_lower` names. It lasts as long as the longer of the two and the
 /// shorter is resampled to that length, so both halves are whole actions of their classes, and the
@@ -199,10 +177,11 @@ fn resampled(values: &[f32], frames: usize) -> Vec<f32> {
 /// legs as it moved relative to its own.
 fn stitched(upper: &Clip, lower: &Clip) -> Clip {
     use pg_motion::method::coding::skeleton::{LHIP, RHIP};
+    use pg_motion::method::value::trajectory::resample_rows;
     let top = Part::named("upper_body").unwrap();
     let frames = upper.values.len().max(lower.values.len()) / VALUES_PER_FRAME;
-    let upper_values = resampled(&upper.values, frames);
-    let lower_values = resampled(&lower.values, frames);
+    let upper_values = resample_rows(&upper.values, VALUES_PER_FRAME, frames);
+    let lower_values = resample_rows(&lower.values, VALUES_PER_FRAME, frames);
     let mut values = lower_values.clone();
     // The heading of a frame's hips: the angle of lhip - rhip in the ground plane (x, z).
     let heading = |v: &[f32]| {

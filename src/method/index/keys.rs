@@ -248,7 +248,9 @@ pub(super) unsafe fn unpack_sixteen_with(
     buffer: &mut LeafBuffer,
 ) -> bool {
     assert!(
-        lanes.width.is_multiple_of(16) && lanes.start + lanes.width <= UNPACK_LANES,
+        lanes.width >= 16
+            && lanes.width.is_multiple_of(16)
+            && lanes.start + lanes.width <= UNPACK_LANES,
         "whole vectors within a sample's lanes"
     );
     let start = lanes.start;
