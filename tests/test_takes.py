@@ -342,6 +342,30 @@ def test_the_hits_of_a_large_k_never_overlap(takes, clips):
             assert any(ht == t and hs < e and s < he for ht, hs, he, _ in hits), (t, s, e)
 
 
+def test_a_search_reads_the_rows_its_hits_take(takes, clips):
+    """A search stops reading soon after its k-th hit: the rows past it in score order are
+    others' windows, and a batch read in one go would compare each of them exactly (where the
+    windows the tree accepts run out, all those whose trajectory bound lies below their score)."""
+    conn = takes
+    joints = np.concatenate([c["joints"] for c in clips[:18]])
+    conn.execute("INSERT INTO t_takes VALUES (1, 30, %b), (2, 30, %b)", (joints, joints[::-1].copy()))
+    query = clips[4]
+    seconds = len(query["joints"]) / query["fps"]
+    fitting = conn.execute("SELECT count(*) FROM t_segments WHERE (end_frame - start_frame) / 30.0"
+                           " BETWEEN %s AND %s", (seconds / 2, seconds * 2)).fetchone()[0]
+    assert fitting > 256, "more windows of a fitting length than a search ever read at once"
+    search = f"SELECT * FROM motion_search('t_segments', (SELECT features FROM take_clips WHERE id = {query['id']}), %s)"
+    conn.execute("SET enable_seqscan = off")
+    every, _ = evaluated(conn, search % 10000)
+    for k in (1, 3, 10):
+        hits, evaluations = evaluated(conn, search % k)
+        assert hits == every[:k], "the hits of a smaller k are the first of a larger one"
+        if k < 10:
+            # The first hits lie on the query's own clip, each among a few overlapping windows.
+            assert evaluations <= 10 * k, f"k = {k}: {evaluations} rows compared exactly"
+    conn.execute("RESET enable_seqscan")
+
+
 def runs_of_hits(hits, gap_ratio):
     """The runs motion_search_runs promises, from motion_search's hits: each take's hits in order
     of start, a new run where either hit is one the tree rejects (a score from 1) or the gap after

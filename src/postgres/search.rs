@@ -13,9 +13,23 @@ use super::similarity::view;
 use crate::error::{ErrorKind, MotionError};
 
 const MAX_K: i32 = crate::limits::MAX_SEARCH_HITS as i32;
-/// Rows fetched from the cursor at a time: a few hits' worth of candidates at the default ladder
-/// (some 30 windows of fitting durations overlap one occurrence).
-const FETCH: i64 = 256;
+/// The most rows fetched from the cursor at a time (a batch of some hundreds of kilobytes).
+/// Each fetch asks for about as many rows as the hits still missing need (`next_fetch`), since
+/// every row a fetch asks for is read in order of score even past the k-th hit: where the
+/// windows the tree accepts run out before the batch does, the rest are windows it rejects,
+/// each reached only after every row whose trajectory bound lies below its score (39,750 exact
+/// evaluations instead of 26 for a query with a few accepted windows; bench/results/
+/// index_tuning.md, "A search's batches").
+const MAX_FETCH: usize = 256;
+
+/// How many rows the next fetch asks for: the `missing` hits at the rows a hit has taken so far
+/// (`read` rows for `found` hits; some 30 windows of fitting durations overlap one occurrence at
+/// the default ladder), at least one and at most `MAX_FETCH`; the first fetch asks for one row a
+/// hit.
+fn next_fetch(missing: usize, read: usize, found: usize) -> i64 {
+    let per_hit = if found == 0 { 1 } else { read.div_ceil(found) };
+    missing.saturating_mul(per_hit).clamp(1, MAX_FETCH) as i64
+}
 
 /// The hits found so far, by take: start frame -> end frame, never overlapping, so that whether
 /// a window clashes with one is a look-up in its take's map (one ordered neighbour), not a walk
@@ -126,7 +140,7 @@ fn motion_search(
         let mut map = HitMap::default();
         let mut read = 0usize;
         'fetching: loop {
-            let batch = cursor.fetch(FETCH)?;
+            let batch = cursor.fetch(next_fetch(k - found.len(), read, found.len()))?;
             if batch.is_empty() {
                 break;
             }
