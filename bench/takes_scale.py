@@ -6,7 +6,8 @@ through the index on one backend.
     .venv/bin/python bench/takes_scale.py [--hours 10] [--queries 40] [--repeat 3] [--reuse] [--census N] [--out takes_scale]
 
 The takes are the real clips of the `motions` table but a held-out group (Bandai-2 style `normal`,
-HDM05 actor `dg`), joined as bench/takes.py joins them (20 clips a take), and then documented
+HDM05 actor `dg`), joined as bench/takes.py joins them (20 clips a take, each take one performer's:
+an HDM05 actor's or a Bandai-2 style's clips, so one skeleton and one unit of length), and then documented
 variations of those takes (motion_variation: time warp, 1% noise, every other one mirrored) until
 the takes last `--hours`. The queries are clips of the held-out group, half from each source. The
 takes are cut by the segments trigger into a table without an index (timed: segmenting and
@@ -29,6 +30,8 @@ from pg_motion.takes import join_clips
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 HELD_OUT = "coalesce(meta->>'style' = 'normal' OR meta->>'actor' = 'dg', false)"
+# Who performed a clip: an HDM05 actor or a Bandai-2 style (that dataset names no actors).
+PERFORMER = "meta->>'folder' || ':' || coalesce(meta->>'actor', meta->>'style')"
 
 
 def percentile(values, p):
@@ -61,15 +64,20 @@ def build(c, args, rng):
     c.execute("DROP TABLE IF EXISTS bench_scale_segments, bench_scale_takes, bench_scale_source")
     c.execute("CREATE TABLE bench_scale_source (id bigserial PRIMARY KEY, fps real NOT NULL, joints real[] NOT NULL)")
     c.execute("ALTER TABLE bench_scale_source ALTER COLUMN joints SET STORAGE EXTERNAL")
-    rows = [dict(zip(("id", "label", "joints"), r)) for r in c.execute(
-        f"SELECT id, label, joints FROM motions WHERE NOT {HELD_OUT} ORDER BY id", binary=True)]
+    rows = [dict(zip(("id", "label", "performer", "joints"), r)) for r in c.execute(
+        f"SELECT id, label, {PERFORMER}, joints FROM motions WHERE NOT {HELD_OUT} ORDER BY id", binary=True)]
     if not rows:
         raise SystemExit("the motions table is empty: run tools/run.sh first")
-    # The base takes; then variations of them until the hours are reached, cut to whole takes.
-    order = arrange(rows, rng)
-    for i in range(0, len(order), CLIPS_PER_TAKE):
-        joints, _ = join_clips([r["joints"] for r in order[i:i + CLIPS_PER_TAKE]], names)
-        c.execute("INSERT INTO bench_scale_source (fps, joints) VALUES (%s, %b)", (FPS, joints))
+    # The base takes, each one performer's session (as a studio records them: one skeleton, one
+    # unit of length); then variations of them until the hours are reached, cut to whole takes.
+    performers = {}
+    for r in rows:
+        performers.setdefault(r["performer"], []).append(r)
+    for performer in sorted(performers):
+        order = arrange(performers[performer], rng)
+        for i in range(0, len(order), CLIPS_PER_TAKE):
+            joints, _ = join_clips([r["joints"] for r in order[i:i + CLIPS_PER_TAKE]], names)
+            c.execute("INSERT INTO bench_scale_source (fps, joints) VALUES (%s, %b)", (FPS, joints))
     base_takes, base = c.execute("SELECT count(*), sum(array_length(joints, 1)) FROM bench_scale_source").fetchone()
     want = int(args.hours * 3600 * FPS)
     for variant in range(1, -(-want // base)):
