@@ -13,7 +13,7 @@ while the extension is created, and is removed right after): each backend has on
 this needs write access to the server's library and extension folders, as the upgrade test does.
 
 The takes are every clip of the `motions` table (tools/run.sh loads them, 30 fps), joined 20 to a
-take as bench/takes.py joins them (about four hours at 30 fps), in a table of each database. Each
+take, each take one performer's clips, as bench/takes.py joins them (about four hours at 30 fps), in a table of each database. Each
 round times `SELECT count(*) FROM takes t, motion_segments(t.joints, t.fps)` on each database, one
 right after the other, which one first alternating from round to round (one warm-up first): the
 speed-up is the median over the rounds of each round's ratio, so that a slower or faster spell of
@@ -33,7 +33,7 @@ import time
 
 import psycopg
 
-from takes import CLIPS_PER_TAKE, FPS, arrange, connect
+from takes import FPS, PERFORMER, connect, performers_takes
 from pg_motion import register
 from pg_motion.takes import join_clips
 
@@ -79,13 +79,12 @@ def install_release(version, commit):
 def fill(conns, names):
     """The takes, the same in each database; returns (takes, frames)."""
     src = conns[0]
-    rows = [dict(zip(("id", "label", "joints"), r)) for r in src.execute(
-        "SELECT id, label, joints FROM motions ORDER BY id", binary=True)]
+    rows = [dict(zip(("id", "label", "performer", "joints"), r)) for r in src.execute(
+        f"SELECT id, label, {PERFORMER}, joints FROM motions ORDER BY id", binary=True)]
     if not rows:
         raise SystemExit("the motions table is empty: run tools/run.sh first")
-    order = arrange(rows, random.Random(7))
-    takes = [join_clips([r["joints"] for r in order[i:i + CLIPS_PER_TAKE]], names)[0]
-             for i in range(0, len(order), CLIPS_PER_TAKE)]
+    takes = [join_clips([r["joints"] for r in take], names)[0]
+             for take in performers_takes(rows, random.Random(7))]
     for c in conns:
         c.execute("DROP TABLE IF EXISTS bench_cut_takes, bench_cut_windows")
         c.execute("CREATE TABLE bench_cut_takes (id bigint PRIMARY KEY, fps real NOT NULL, joints real[] NOT NULL)")

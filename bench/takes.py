@@ -79,6 +79,24 @@ def arrange(rows, rng):
     return out
 
 
+# Who performed a clip: an HDM05 actor or a Bandai-2 style (that dataset names no actors).
+PERFORMER = "meta->>'folder' || ':' || coalesce(meta->>'actor', meta->>'style')"
+
+
+def performers_takes(rows, rng):
+    """The clips of `rows` (each with its "performer", PERFORMER) as takes of CLIPS_PER_TAKE clips,
+    each take one performer's in `arrange`'s order, as a studio records them: one skeleton and one
+    unit of length (join_clips refuses clips of other sizes)."""
+    performers = {}
+    for r in rows:
+        performers.setdefault(r["performer"], []).append(r)
+    takes = []
+    for performer in sorted(performers):
+        order = arrange(performers[performer], rng)
+        takes += [order[i:i + CLIPS_PER_TAKE] for i in range(0, len(order), CLIPS_PER_TAKE)]
+    return takes
+
+
 def runs_of(rows, rng):
     """The clips cut into runs of repetitions: each group's (performer's or style's) clips of one
     class in recorded order, in runs of RUN_LENGTHS clips (a group with fewer is one run)."""

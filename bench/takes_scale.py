@@ -7,7 +7,7 @@ through the index on one backend.
 
 The takes are the real clips of the `motions` table but a held-out group (Bandai-2 style `normal`,
 HDM05 actor `dg`), joined as bench/takes.py joins them (20 clips a take, each take one performer's:
-an HDM05 actor's or a Bandai-2 style's clips, so one skeleton and one unit of length), and then documented
+an HDM05 actor's or a Bandai-2 style's clips; `performers_takes`), and then documented
 variations of those takes (motion_variation: time warp, 1% noise, every other one mirrored) until
 the takes last `--hours`. The queries are clips of the held-out group, half from each source. The
 takes are cut by the segments trigger into a table without an index (timed: segmenting and
@@ -25,13 +25,11 @@ import statistics
 import threading
 import time
 
-from takes import CLIPS_PER_TAKE, FPS, arrange, connect
+from takes import FPS, PERFORMER, connect, performers_takes
 from pg_motion.takes import join_clips
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 HELD_OUT = "coalesce(meta->>'style' = 'normal' OR meta->>'actor' = 'dg', false)"
-# Who performed a clip: an HDM05 actor or a Bandai-2 style (that dataset names no actors).
-PERFORMER = "meta->>'folder' || ':' || coalesce(meta->>'actor', meta->>'style')"
 
 
 def percentile(values, p):
@@ -68,16 +66,11 @@ def build(c, args, rng):
         f"SELECT id, label, {PERFORMER}, joints FROM motions WHERE NOT {HELD_OUT} ORDER BY id", binary=True)]
     if not rows:
         raise SystemExit("the motions table is empty: run tools/run.sh first")
-    # The base takes, each one performer's session (as a studio records them: one skeleton, one
-    # unit of length); then variations of them until the hours are reached, cut to whole takes.
-    performers = {}
-    for r in rows:
-        performers.setdefault(r["performer"], []).append(r)
-    for performer in sorted(performers):
-        order = arrange(performers[performer], rng)
-        for i in range(0, len(order), CLIPS_PER_TAKE):
-            joints, _ = join_clips([r["joints"] for r in order[i:i + CLIPS_PER_TAKE]], names)
-            c.execute("INSERT INTO bench_scale_source (fps, joints) VALUES (%s, %b)", (FPS, joints))
+    # The base takes, each one performer's session; then variations of them until the hours are
+    # reached, cut to whole takes.
+    for take in performers_takes(rows, rng):
+        joints, _ = join_clips([r["joints"] for r in take], names)
+        c.execute("INSERT INTO bench_scale_source (fps, joints) VALUES (%s, %b)", (FPS, joints))
     base_takes, base = c.execute("SELECT count(*), sum(array_length(joints, 1)) FROM bench_scale_source").fetchone()
     want = int(args.hours * 3600 * FPS)
     for variant in range(1, -(-want // base)):

@@ -342,6 +342,18 @@ def test_the_hits_of_a_large_k_never_overlap(takes, clips):
             assert any(ht == t and hs < e and s < he for ht, hs, he, _ in hits), (t, s, e)
 
 
+def test_clips_of_other_units_are_not_joined_into_one_take(conn, clips):
+    """One take is measured by one body scale: clips in centimetres beside clips in metres would
+    leave the metres' windows hardly moving, so join_clips refuses them and says why."""
+    a, b = clips[0]["joints"], clips[1]["joints"]
+    joints, spans = join_clips([a, b * 1.5], names(conn))
+    assert len(spans) == 2 and len(joints) == spans[1][1]
+    with pytest.raises(ValueError, match="one unit of length") as refused:
+        join_clips([a, b, a * 100], names(conn))
+    assert "clip 0's legs" in str(refused.value) or "clip 1's legs" in str(refused.value)
+    assert "clip 2's" in str(refused.value)
+
+
 def test_a_search_reads_the_rows_its_hits_take(takes, clips):
     """A search stops reading soon after its k-th hit: the rows past it in score order are
     others' windows, and a batch read in one go would compare each of them exactly (where the

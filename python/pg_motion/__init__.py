@@ -11,7 +11,7 @@
 come back as `MotionFeatures` objects (decoded from the binary form the server sends, or from its
 text form); `register(conn, arrays=True)` brings real[] back as numpy arrays too. `load_motions`
 loads folders of BVH, ASF/AMC, FBX and glTF files into a table; `from_smpl` turns SMPL, SMPL-H
-and SMPL-X joint positions (AMASS, HumanML3D) into the canonical joints; `join_clips` joins clips into a long take;
+and SMPL-X joint positions (AMASS, HumanML3D) into the canonical joints; `join_clips` joins one performer's clips into a long take;
 `animate` and `animate_answers` draw clips, or a query beside its answers, as matplotlib animations
 (`pip install 'pg_motion[animate]'`). The browser viewer is `pg-motion-view` (pg_motion.viewer).
 """

@@ -5,6 +5,11 @@ import numpy as np
 
 # Frames of eased interpolation between two joined clips (1/3 s at 30 fps): no joint jumps.
 TRANSITION = 10
+# How many times longer one joined clip's legs may be than another's. A take is measured by one
+# body scale (its mean leg length), so it must hold one skeleton in one unit of length: one
+# performer's clips measure alike and a child's legs are about 0.6 of an adult's, while clips in
+# other units (centimetres against metres, inches) differ 25 to 100 times.
+MAX_LEG_RATIO = 2.0
 
 
 def yaw(v):
@@ -21,13 +26,29 @@ def turned(joints, angle, pivot):
     return out + pivot
 
 
+def leg_length(clip, names):
+    """A clip's mean leg length (hip to knee to ankle, both sides, over its frames), in its units."""
+    def leg(hip, knee, ankle):
+        h, k, a = (clip[:, names.index(j)] for j in (hip, knee, ankle))
+        return np.linalg.norm(h - k, axis=-1) + np.linalg.norm(k - a, axis=-1)
+    return float(np.mean(0.5 * (leg("lhip", "lknee", "lankle") + leg("rhip", "rknee", "rankle"))))
+
+
 def join_clips(clips, names, transition=TRANSITION):
     """One take from clips (numpy arrays, frames x 17 x 3, `names` the joint names of
     motion_joint_names()): each clip turned about the vertical and moved on the floor so that it
     starts where and facing as the previous one ends, with `transition` frames of eased
     interpolation between them (one number for every seam, or a list of one a seam: repetitions
     recorded back to back take a short one). Returns the take's joints (float32) and where each
-    clip lies in it, (start, end) frame ranges."""
+    clip lies in it, (start, end) frame ranges. Clips whose legs differ more than MAX_LEG_RATIO
+    times (other skeletons, or other units of length) are refused: the take's windows would be
+    measured by one body scale, and the smaller performer's would hardly move."""
+    legs = [leg_length(np.asarray(c, dtype=np.float64), names) for c in clips]
+    if legs and min(legs) > 0 and max(legs) > MAX_LEG_RATIO * min(legs):
+        short, long = int(np.argmin(legs)), int(np.argmax(legs))
+        raise ValueError(f"clip {short}'s legs measure {legs[short]:.3g} and clip {long}'s {legs[long]:.3g}:"
+                         " one take holds one performer in one unit of length (join each performer's clips"
+                         " apart, or convert them to one unit first)")
     seams = [transition] * max(0, len(clips) - 1) if isinstance(transition, int) else list(transition)
     if len(seams) != max(0, len(clips) - 1):
         raise ValueError(f"{len(clips)} clips have {max(0, len(clips) - 1)} seams, not {len(seams)}")
