@@ -13,13 +13,13 @@ use super::similarity::view;
 use crate::error::{ErrorKind, MotionError};
 
 const MAX_K: i32 = crate::limits::MAX_SEARCH_HITS as i32;
-/// The most rows fetched from the cursor at a time (a batch of some hundreds of kilobytes).
-/// Each fetch asks for about as many rows as the hits still missing need (`next_fetch`), since
-/// every row a fetch asks for is read in order of score even past the k-th hit: where the
-/// windows the tree accepts run out before the batch does, the rest are windows it rejects,
-/// each reached only after every row whose trajectory bound lies below its score (39,750 exact
-/// evaluations instead of 26 for a query with a few accepted windows; bench/results/
-/// index_tuning.md, "A search's batches").
+/// The most rows fetched from the cursor at a time, so that a search for many hits reads them in
+/// few calls. Each fetch asks for about as many rows as the hits still missing need
+/// (`next_fetch`), since every row a fetch asks for is read in order of score even past the k-th
+/// hit: where the windows the tree accepts run out before the batch does, the rest are windows it
+/// rejects, each reached only after every row whose trajectory bound lies below its score (39,750
+/// exact evaluations instead of 26 for a query with a few accepted windows; bench/results/
+/// index_tuning.md, "Takes of one performer each, and a search's batches").
 const MAX_FETCH: usize = 256;
 
 /// How many rows the next fetch asks for: the `missing` hits at the rows a hit has taken so far
