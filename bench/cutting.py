@@ -13,12 +13,13 @@ while the extension is created, and is removed right after): each backend has on
 this needs write access to the server's library and extension folders, as the upgrade test does.
 
 The takes are every clip of the `motions` table (tools/run.sh loads them, 30 fps), joined 20 to a
-take, each take one performer's clips, as bench/takes.py joins them (about four hours at 30 fps), in a table of each database. Each
-round times `SELECT count(*) FROM takes t, motion_segments(t.joints, t.fps)` on each database, one
-right after the other, which one first alternating from round to round (one warm-up first): the
-speed-up is the median over the rounds of each round's ratio, so that a slower or faster spell of
-the machine (it shares its cores) moves both builds of a round alike. Then every window of the first takes is
-compared: the release's values, copied over in binary, against this build's, by their text form.
+take, each take one performer's clips, as bench/takes.py joins them (about four hours at 30 fps),
+in a table of each database. Each round times `SELECT count(*) FROM takes t,
+motion_segments(t.joints, t.fps)` on each database, one right after the other, which one first
+alternating from round to round (one warm-up first): the speed-up is the median over the rounds
+of each round's ratio, so that a slower or faster spell of the machine (it shares its cores)
+moves both builds of a round alike. Then every window of the first takes is compared: the
+release's values, copied over in binary, against this build's, by their text form.
 Writes bench/results/<out>.json and <out>.md.
 """
 
@@ -79,7 +80,7 @@ def install_release(version, commit):
 def fill(conns, names):
     """The takes, the same in each database; returns (takes, frames)."""
     src = conns[0]
-    rows = [dict(zip(("id", "label", "performer", "joints"), r)) for r in src.execute(
+    rows = [dict(zip(("id", "label", "group", "joints"), r)) for r in src.execute(
         f"SELECT id, label, {PERFORMER}, joints FROM motions ORDER BY id", binary=True)]
     if not rows:
         raise SystemExit("the motions table is empty: run tools/run.sh first")

@@ -79,17 +79,18 @@ def arrange(rows, rng):
     return out
 
 
-# Who performed a clip: an HDM05 actor or a Bandai-2 style (that dataset names no actors).
-PERFORMER = "meta->>'folder' || ':' || coalesce(meta->>'actor', meta->>'style')"
+# Who performed a clip (its "group"): an HDM05 actor or a Bandai-2 style (that dataset names no
+# actors; the two sources' names differ).
+PERFORMER = "coalesce(meta->>'actor', meta->>'style')"
 
 
 def performers_takes(rows, rng):
-    """The clips of `rows` (each with its "performer", PERFORMER) as takes of CLIPS_PER_TAKE clips,
+    """The clips of `rows` (each with its "group", PERFORMER) as takes of CLIPS_PER_TAKE clips,
     each take one performer's in `arrange`'s order, as a studio records them: one skeleton and one
     unit of length (join_clips refuses clips of other sizes)."""
     performers = {}
     for r in rows:
-        performers.setdefault(r["performer"], []).append(r)
+        performers.setdefault(r["group"], []).append(r)
     takes = []
     for performer in sorted(performers):
         order = arrange(performers[performer], rng)
@@ -279,7 +280,7 @@ def rows_of(c, where, params=()):
     """The clips, in the order of their files (the bulk loader's ids follow no fixed order), so a
     run of the benchmark joins the same takes as the last."""
     return [dict(zip(("id", "label", "group", "file", "joints"), r)) for r in c.execute(
-        "SELECT id, label, coalesce(meta->>'actor', meta->>'style'), meta->>'file', joints FROM motions"
+        f"SELECT id, label, {PERFORMER}, meta->>'file', joints FROM motions"
         f" WHERE {where} ORDER BY meta->>'folder', meta->>'file'", params, binary=True)]
 
 

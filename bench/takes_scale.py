@@ -62,7 +62,7 @@ def build(c, args, rng):
     c.execute("DROP TABLE IF EXISTS bench_scale_segments, bench_scale_takes, bench_scale_source")
     c.execute("CREATE TABLE bench_scale_source (id bigserial PRIMARY KEY, fps real NOT NULL, joints real[] NOT NULL)")
     c.execute("ALTER TABLE bench_scale_source ALTER COLUMN joints SET STORAGE EXTERNAL")
-    rows = [dict(zip(("id", "label", "performer", "joints"), r)) for r in c.execute(
+    rows = [dict(zip(("id", "label", "group", "joints"), r)) for r in c.execute(
         f"SELECT id, label, {PERFORMER}, joints FROM motions WHERE NOT {HELD_OUT} ORDER BY id", binary=True)]
     if not rows:
         raise SystemExit("the motions table is empty: run tools/run.sh first")
