@@ -27,7 +27,8 @@ def turned(joints, angle, pivot):
 
 
 def leg_length(clip, names):
-    """A clip's mean leg length (hip to knee to ankle, both sides, over its frames), in its units."""
+    """A clip's mean leg length (hip to knee to ankle, both sides, over its frames), in its units:
+    what the extension takes as its body scale (src/method/coding/body_frame.rs)."""
     def leg(hip, knee, ankle):
         h, k, a = (clip[:, names.index(j)] for j in (hip, knee, ankle))
         return np.linalg.norm(h - k, axis=-1) + np.linalg.norm(k - a, axis=-1)
