@@ -14,18 +14,23 @@ the cells of the legs and of the arms alone, the boxes a part query's bound read
 source's trajectories (the development library's real clips) and `--variations` noisy copies of
 each (a cell moved by -1, 0 or 1 quanta), as a library of takes or variations holds near
 neighbours. The orders: random, the first principal component, Morton codes of the top principal
-components (the reference a data-independent order is measured against), and the shipped order
-(its eight numbers restated here from order.rs to compare); the principal components and the
-shipped numbers also in Hilbert order.
+components of these very rows (the reference any order is measured against), the shipped order
+(order.rs's Morton code of the projections on the components tools/learn_build_order.py learnt,
+read from src/method/index/order_basis.rs), and the order before it, eight summaries of posture
+and travel (restated here from release 0.12.0's order.rs); the principal components and the
+summaries also in Hilbert order.
 """
 
 import argparse
+import pathlib
+import re
 
 import numpy as np
 import psycopg
 
 SAMPLES, WIDTH = 16, 51
-# order.rs, restated: the coordinates (joint slot x 3 + axis) whose mean height places a row, the
+BASIS = pathlib.Path(__file__).resolve().parent.parent / "src" / "method" / "index" / "order_basis.rs"
+# Release 0.12.0's order.rs, restated: the coordinates (joint slot x 3 + axis) whose mean height places a row, the
 # root's front coordinate, and the wrists' heights.
 POSTURE = [15 * 3 + 1, 14 * 3 + 1, 13 * 3 + 1, 12 * 3 + 1, 6 * 3 + 1, 7 * 3 + 1]
 ROOT_FRONT = 16 * 3 + 2
@@ -92,8 +97,27 @@ def span(x):
     return np.clip(x.max(1) - x.min(1), 0, 255)
 
 
-def shipped_numbers(t, shift=3):
-    """The eight numbers of order.rs: six mean heights, the root's front travel, the wrists' rise."""
+def basis():
+    """order_basis.rs's constants: the mean (816), the eight directions (8 x 816), their spreads."""
+    text = BASIS.read_text()
+
+    def ints(name):
+        body = re.search(rf"pub const {name}: [^=]*= (\[.*?\]);\n", text, re.S).group(1)
+        return np.array([int(v) for v in re.findall(r"-?\d+", body)], dtype=np.int64)
+    return ints("MEAN"), ints("COMPONENTS").reshape(8, -1), ints("SPREAD")
+
+
+def shipped(flat):
+    """order.rs's code: each direction's projection of the row less the mean, over its spread
+    either side, in eight bits."""
+    mean, directions, spreads = basis()
+    p = (flat - mean) @ directions.T
+    return morton(np.clip(128 + np.trunc(p * 128 / spreads), 0, 255).astype(np.int64), 8)
+
+
+def posture_numbers(t, shift=3):
+    """The eight numbers of release 0.12.0's order.rs: six mean heights, the root's front travel,
+    the wrists' rise."""
     sums = t.sum(1)
     numbers = [np.clip((sums[:, c] >> shift) + 128, 0, 255) for c in POSTURE]
     numbers.append(span(t[:, :, ROOT_FRONT]))
@@ -101,19 +125,19 @@ def shipped_numbers(t, shift=3):
     return numbers
 
 
-def shipped(t, shift=3):
-    return morton(np.array(shipped_numbers(t, shift)).T, 8)
+def posture(t, shift=3):
+    return morton(np.array(posture_numbers(t, shift)).T, 8)
 
 
-def shipped_hilbert(t):
-    return hilbert(np.array(shipped_numbers(t)).T, 8)
+def posture_hilbert(t):
+    return hilbert(np.array(posture_numbers(t)).T, 8)
 
 
-def shipped_with_leg_motion(t):
-    """The shipped order with the elbows' mean heights (its third and fourth numbers) replaced by
+def posture_with_leg_motion(t):
+    """The posture order with the elbows' mean heights (its third and fourth numbers) replaced by
     the ranges of the toes' summed height and of the ankles' front-to-back spread (how far the
     feet lift and stride)."""
-    numbers = shipped_numbers(t)
+    numbers = posture_numbers(t)
     numbers[2] = span(t[:, :, TOES].sum(2))
     numbers[3] = span(t[:, :, ANKLES_FRONT[0]] - t[:, :, ANKLES_FRONT[1]])
     return morton(np.array(numbers).T, 8)
@@ -147,12 +171,13 @@ def main():
         "first principal component": np.argsort(pcs[:, 0], kind="stable"),
         "Morton, 4 principal components": morton(scaled(pcs[:, :4], 8), 8),
         "Morton, 8 principal components": morton(scaled(pcs[:, :8], 8), 8),
-        "shipped (mean heights at 1/2 quantum)": shipped(rows),
-        "shipped, mean heights at 1/4 quantum": shipped(rows, 2),
-        "shipped, mean heights at 1 quantum": shipped(rows, 4),
+        "shipped (the development clips' 8 principal components)": shipped(flat),
+        "posture and travel (0.12.0; mean heights at 1/2 quantum)": posture(rows),
+        "posture, mean heights at 1/4 quantum": posture(rows, 2),
+        "posture, mean heights at 1 quantum": posture(rows, 4),
         "Hilbert, 8 principal components": hilbert(scaled(pcs[:, :8], 8), 8),
-        "shipped numbers in Hilbert order": shipped_hilbert(rows),
-        "shipped, the elbows' heights replaced by the feet's lift and stride": shipped_with_leg_motion(rows),
+        "posture numbers in Hilbert order": posture_hilbert(rows),
+        "posture, the elbows' heights replaced by the feet's lift and stride": posture_with_leg_motion(rows),
     }
     cells = {name: [s * WIDTH + slot * 3 + k for s in range(SAMPLES) for slot in slots for k in range(3)]
              for name, slots in PARTS.items()}

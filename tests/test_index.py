@@ -167,6 +167,49 @@ def test_a_sorted_build_is_smaller_than_a_build_by_inserts_and_answers_alike(con
     assert conn.execute(size).fetchone()[0] // 8192 == sorted_pages
 
 
+def test_a_build_that_spills_to_disk_orders_the_rows_as_one_in_memory(conn, library):
+    # More keys than maintenance_work_mem holds: the sort writes sorted runs to disk and merges them
+    # by the full comparison alone (PostgreSQL drops the abbreviated keys there), which must lay the
+    # rows out as the sort in memory does, or pages would mix motions and a scan bound more boxes.
+    conn.execute("CREATE TABLE idx_spill AS SELECT i.features FROM idx i, generate_series(1, 8)")
+    conn.execute("ANALYZE idx_spill")
+    qids = new_queries(conn, 20)
+    top = "SELECT features <~> (SELECT features FROM idx_new WHERE id = %s) AS d FROM idx_spill ORDER BY d LIMIT 10"
+
+    def build(memory):
+        notices = []
+
+        def keep(diagnostic):
+            notices.append(diagnostic.message_primary or "")
+        conn.add_notice_handler(keep)
+        conn.execute(f"SET maintenance_work_mem = '{memory}'")
+        conn.execute("SET trace_sort = on")
+        conn.execute("SET client_min_messages = log")
+        try:
+            conn.execute("CREATE INDEX idx_spill_features ON idx_spill USING gist (features)")
+        finally:
+            for setting in ("maintenance_work_mem", "trace_sort", "client_min_messages"):
+                conn.execute(f"RESET {setting}")
+            conn.remove_notice_handler(keep)
+        before = conn.execute("SELECT index_entries FROM motion_similarity_counters()").fetchone()[0]
+        answers = [[d for (d,) in conn.execute(top, (q,))] for q in qids]
+        entries = conn.execute("SELECT index_entries FROM motion_similarity_counters()").fetchone()[0] - before
+        conn.execute("DROP INDEX idx_spill_features")
+        # trace_sort's last line of a sort: "internal sort of worker -1 ended, ..." or "external ...".
+        sorts = [n.split(" of worker")[0] for n in notices if " of worker " in n and " ended" in n]
+        return sorts, entries, answers
+
+    try:
+        in_memory = build("256MB")
+        spilled = build("1MB")
+    finally:
+        conn.execute("DROP TABLE idx_spill")
+    assert in_memory[0] == ["internal sort"] and spilled[0] == ["external sort"], (in_memory[0], spilled[0])
+    # The same tree, so every query bounds the same entries; and the same answers.
+    assert spilled[1] == in_memory[1] > 0
+    assert spilled[2] == in_memory[2]
+
+
 def test_answers_stay_exact_after_a_retrain(conn, library):
     conn.execute("CALL motion_retrain('idx', 'features', 'label', pairs => 800, min_leaf => 10, seed => 3, activate => true)")
     assert_both_kinds_exact(conn, 60)

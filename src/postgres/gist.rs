@@ -11,12 +11,13 @@
 
 use pgrx::prelude::*;
 use pgrx::{FromDatum, Internal, IntoDatum, PgMemoryContexts};
+use std::cell::RefCell;
 
 use super::errors::{raise, OrRaise};
 use super::model_tables::{statement_ranking_model, ModelKey};
 use crate::error::MotionError;
 use crate::method::index::{
-    build_order, growth_of, leaf_key, pick_split, union_of, IndexKey, PreparedQuery,
+    build_order, growth_of, leaf_key, pick_split, union_of, IndexKey, OrderCache, PreparedQuery,
 };
 use crate::method::value::view::FeaturesView;
 
@@ -441,19 +442,37 @@ fn motion_gist_sortsupport(mut ssup: Internal) {
     }
 }
 
-/// Two keys in build order: by their Morton codes, then by their bytes.
+thread_local! {
+    /// The places of the keys this backend's sorts compared last (`OrderCache`).
+    static PLACES: RefCell<OrderCache> = const { RefCell::new(OrderCache::new()) };
+}
+
+/// Two keys in build order: by their Morton codes, then by their bytes. Called on two keys whose
+/// abbreviations (their codes) tie, it compares the bytes alone; called as the comparison itself
+/// (no abbreviations, or a merge of runs, where PostgreSQL has dropped them), it takes the codes
+/// from `PLACES`.
 ///
 /// # Safety
-/// `a` and `b` must be keys of this class (non-null varlena datums), as the sort passes them.
+/// `a` and `b` must be keys of this class (non-null varlena datums) and `ssup` the sort's
+/// SortSupport, as the sort passes them.
 #[pg_guard]
 unsafe extern "C-unwind" fn compare_keys(
     a: pg_sys::Datum,
     b: pg_sys::Datum,
-    _ssup: pg_sys::SortSupport,
+    ssup: pg_sys::SortSupport,
 ) -> std::ffi::c_int {
     // SAFETY: the caller's contract.
     let (a, b) = unsafe { (key_bytes(a), key_bytes(b)) };
-    (build_order(a), a).cmp(&(build_order(b), b)) as std::ffi::c_int
+    // SAFETY: the caller's contract; PostgreSQL clears `abbrev_converter` where it stops
+    // abbreviating, and otherwise calls this only where two abbreviations tie.
+    if unsafe { ssup.as_ref() }.is_some_and(|s| s.abbrev_converter.is_some()) {
+        return a.cmp(b) as std::ffi::c_int;
+    }
+    let (pa, pb) = PLACES.with(|cache| {
+        let mut cache = cache.borrow_mut();
+        (cache.place(a), cache.place(b))
+    });
+    (pa, a).cmp(&(pb, b)) as std::ffi::c_int
 }
 
 /// A key's abbreviation: its Morton code.
@@ -465,6 +484,8 @@ unsafe extern "C-unwind" fn abbreviate_key(
     key: pg_sys::Datum,
     _ssup: pg_sys::SortSupport,
 ) -> pg_sys::Datum {
+    // The whole code fits a datum, so abbreviations tie exactly where codes do.
+    const { assert!(std::mem::size_of::<pg_sys::Datum>() == std::mem::size_of::<u64>()) };
     // SAFETY: the caller's contract.
     pg_sys::Datum::from(build_order(unsafe { key_bytes(key) }) as usize)
 }

@@ -48,11 +48,12 @@
 mod bound;
 mod keys;
 mod order;
+mod order_basis;
 mod split;
 #[cfg(test)]
 mod tests;
 
 pub use bound::PreparedQuery;
 pub use keys::{growth_of, leaf_key, union_of, IndexKey, COARSE_SLACK, KEY_VERSION, STRIDE};
-pub use order::build_order;
+pub use order::{build_order, OrderCache};
 pub use split::pick_split;

@@ -3,64 +3,144 @@
 //! a parent, so the order should keep together what moves alike. Any order gives a valid index
 //! (every key still bounds every row below it); a good one gives tight boxes.
 //!
-//! A row's place is a Morton code (bits interleaved, most significant first) of eight numbers
-//! its trajectory gives: where the hands, elbows and toes are on average (their heights over
-//! the clip, the posture: standing, crouching, arms raised), how far the root travels to the
-//! front (walking, running or standing), and how far the wrists rise and fall (the arms' work).
-//! Of the simple summaries tried on the development takes, these made the tightest boxes for
-//! groups of consecutive rows; on the development library they come within a quarter of the
-//! boxes a Morton code of the trajectories' eight principal components makes at a page's eight
-//! rows, and match it at 512 (`bench/build_order.py`; bench/results/index_tuning.md, "The order
-//! of a sorted build").
+//! A row's place is a Morton code (bits interleaved, most significant first) of eight numbers:
+//! its trajectory's projections on the eight directions along which the development clips'
+//! trajectories vary most, each source of them weighing alike (their principal components,
+//! `order_basis.rs`, which tools/learn_build_order.py learns). Rows close in those directions
+//! are close in the whole trajectory the bound reads, so a page of consecutive rows holds motions
+//! alike. Against the order before it (eight summaries of posture and travel), new clips bound a
+//! third fewer entries at p95 over a million rows, and a sixth fewer over a library of one source
+//! alone; directions learnt from one source served a library of the other as well
+//! (bench/results/index_tuning.md, "The order of principal components").
 
 use super::keys::{leaf_trajectory, Header, Lanes, LeafBuffer, LEAF_BUFFER};
-use crate::method::coding::skeleton::{coded_slot, LELBOW, LTOE, LWRIST, RELBOW, RTOE, RWRIST};
-use crate::method::value::trajectory::{ROOT_ROW, SAMPLE_WIDTH};
+use super::order_basis::{COMPONENTS, MEAN, SPREAD};
+use crate::method::value::format::TRAJECTORY_SAMPLES;
+use crate::method::value::trajectory::SAMPLE_WIDTH;
 
-/// The up and front coordinates within a joint's row of a sample (left, up, front).
-const UP: usize = 1;
-const FRONT: usize = 2;
-/// The joints whose mean height places a row (the posture).
-const POSTURE: [usize; 6] = [RWRIST, LWRIST, RELBOW, LELBOW, LTOE, RTOE];
-/// Bits each of the eight numbers gives the code.
+/// Bits each of the eight numbers gives the code: eight times eight fill the 64-bit abbreviation
+/// a sort compares in one instruction.
 const BITS: u32 = 8;
-/// A mean height's step in the code, as a shift of the sum over the samples: with 16 samples,
-/// half a quantum of the mean (1/80 of a leg length), over +-64 quanta, which holds nearly every
-/// joint's mean height; a quarter of a quantum made looser boxes at every group size, a whole
-/// quantum looser ones at a page's eight rows (`bench/build_order.py`).
-const MEAN_SHIFT: u32 = 3;
 
-/// The place of a leaf key in a sorted build's order; inner keys (never sorted) and keys that do
-/// not decode come first.
+/// The place of a leaf key in a sorted build's order; inner keys (never sorted), keys that do not
+/// decode and leaves of another number of samples than a value's come first.
 pub fn build_order(key: &[u8]) -> u64 {
     let mut buffer: LeafBuffer = [0; LEAF_BUFFER];
     let Some(t) = Header::read(key)
-        .filter(Header::is_leaf)
+        .filter(|h| h.is_leaf() && h.samples == TRAJECTORY_SAMPLES)
         .and_then(|h| leaf_trajectory(key, &h, &mut buffer, Lanes::ALL))
     else {
         return 0;
     };
-    let at = |s: &[i8], row: usize, axis: usize| s[row * 3 + axis] as i32;
-    let mut sums = [0i32; POSTURE.len()];
-    let (mut front_low, mut front_high) = (i32::MAX, i32::MIN);
-    let (mut wrists_low, mut wrists_high) = (i32::MAX, i32::MIN);
-    for s in t.chunks_exact(SAMPLE_WIDTH) {
-        for (sum, &joint) in sums.iter_mut().zip(&POSTURE) {
-            *sum += at(s, coded_slot(joint), UP);
+    morton(&projections(t))
+}
+
+/// Keys whose places an `OrderCache` keeps: more than the runs a merge holds at once (one key a
+/// run; ten million rows spill some dozen runs at 512 MB of sort memory).
+const CACHED_KEYS: usize = 64;
+/// The longest key an `OrderCache` copies (a packed leaf takes about 560 bytes, a coded one 1 kB).
+const CACHED_KEY_BYTES: usize = 2048;
+
+/// The places of the keys a sort has compared last, each with a copy of its bytes. A sort that
+/// spills to disk merges its runs by the full comparison alone (PostgreSQL drops the
+/// abbreviations when it reads runs back), comparing the head of every run with the others at
+/// every step: with each head's place kept here, a merge computes a key's place about once
+/// instead of at every comparison. A key is found by its address and taken only where its bytes
+/// are still the copy's (a sort reuses its memory), so a place is always the key's own.
+pub struct OrderCache {
+    entries: Vec<(usize, u64, Vec<u8>)>,
+    next: usize,
+}
+
+impl OrderCache {
+    pub const fn new() -> Self {
+        OrderCache {
+            entries: Vec::new(),
+            next: 0,
         }
-        let front = at(s, ROOT_ROW, FRONT);
-        let wrists = at(s, coded_slot(LWRIST), UP) + at(s, coded_slot(RWRIST), UP);
-        (front_low, front_high) = (front_low.min(front), front_high.max(front));
-        (wrists_low, wrists_high) = (wrists_low.min(wrists), wrists_high.max(wrists));
     }
-    let top = (1i32 << BITS) - 1;
+
+    /// `build_order(key)`, from the cache where it holds the key.
+    pub fn place(&mut self, key: &[u8]) -> u64 {
+        let address = key.as_ptr() as usize;
+        let found = self.entries.iter().position(|e| e.0 == address);
+        if let Some(at) = found {
+            if self.entries[at].2 == key {
+                return self.entries[at].1;
+            }
+        }
+        let place = build_order(key);
+        if key.len() > CACHED_KEY_BYTES {
+            return place;
+        }
+        let at = found.unwrap_or_else(|| {
+            if self.entries.len() < CACHED_KEYS {
+                self.entries.push((0, 0, Vec::new()));
+                self.entries.len() - 1
+            } else {
+                self.next = (self.next + 1) % CACHED_KEYS;
+                self.next
+            }
+        });
+        let entry = &mut self.entries[at];
+        (entry.0, entry.1) = (address, place);
+        entry.2.clear();
+        entry.2.extend_from_slice(key);
+        place
+    }
+}
+
+impl Default for OrderCache {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// A trajectory's eight numbers: each direction's projection of it less the mean, from its
+/// spread below the mean (0) to its spread above (255), in 256 steps.
+fn projections(t: &[i8]) -> [u32; 8] {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above (the check is cached after the first).
+        return unsafe { projections_avx2(t) };
+    }
+    projections_portable(t)
+}
+
+/// The same code compiled for AVX2, whose 16-bit multiply-adds over 256 bits made a key's place
+/// 2.8 times faster than baseline x86-64's (700 against 1,950 ns with the unpacking, over 64
+/// walks' keys); a build computes it for every row, and again in a spilled sort's merges.
+///
+/// # Safety
+/// The CPU must have AVX2 (`is_x86_feature_detected!("avx2")`).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn projections_avx2(t: &[i8]) -> [u32; 8] {
+    projections_portable(t)
+}
+
+/// `projections` for the build's target processor, inlined into each function above.
+#[inline(always)]
+fn projections_portable(t: &[i8]) -> [u32; 8] {
+    debug_assert_eq!(t.len(), TRAJECTORY_SAMPLES * SAMPLE_WIDTH);
+    // Each centred coordinate and direction byte fits an i16 (|x - m| <= 254), so the products
+    // are the vector units' widening multiply-adds; their sum, at most 254 x 127 x 816 in
+    // magnitude, fits an i32.
+    let mut centred = [0i16; TRAJECTORY_SAMPLES * SAMPLE_WIDTH];
+    for ((c, &x), &m) in centred.iter_mut().zip(t).zip(&MEAN) {
+        *c = x as i16 - m as i16;
+    }
+    let (half, top) = (1i64 << (BITS - 1), (1i64 << BITS) - 1);
     let mut numbers = [0u32; 8];
-    for (n, sum) in numbers.iter_mut().zip(sums) {
-        *n = ((sum >> MEAN_SHIFT) + (1 << (BITS - 1))).clamp(0, top) as u32;
+    for ((n, direction), &spread) in numbers.iter_mut().zip(&COMPONENTS).zip(&SPREAD) {
+        let p: i32 = centred
+            .iter()
+            .zip(direction)
+            .map(|(&c, &d)| c as i32 * d as i32)
+            .sum();
+        *n = (half + p as i64 * half / spread.max(1) as i64).clamp(0, top) as u32;
     }
-    numbers[6] = (front_high - front_low).clamp(0, top) as u32;
-    numbers[7] = (wrists_high - wrists_low).clamp(0, top) as u32;
-    morton(&numbers)
+    numbers
 }
 
 /// The numbers' bits interleaved, the most significant bit of each first.
@@ -87,25 +167,89 @@ mod tests {
         assert_eq!(morton(&[0xff; 8]), u64::MAX);
     }
 
-    /// A leaf key of 16 samples whose every coordinate is 0 but the right wrist's height.
-    fn leaf_with_right_wrist_at(height: i8) -> Vec<u8> {
-        let mut key = super::super::keys::header(16, super::super::keys::LEAF);
-        let mut sample = [0u8; SAMPLE_WIDTH];
-        sample[coded_slot(RWRIST) * 3 + UP] = height as u8;
-        (0..16).for_each(|_| key.extend_from_slice(&sample));
+    /// A leaf key of a value's samples holding `trajectory`.
+    fn leaf_of(trajectory: &[i8]) -> Vec<u8> {
+        let mut key = super::super::keys::header(TRAJECTORY_SAMPLES, super::super::keys::LEAF);
+        key.extend(trajectory.iter().map(|&x| x as u8));
         key
     }
 
+    /// The mean trajectory moved along the first direction by `steps` times that direction.
+    fn along_first(steps: i32) -> Vec<i8> {
+        MEAN.iter()
+            .zip(&COMPONENTS[0])
+            .map(|(&m, &d)| (m as i32 + steps * d as i32 / 127).clamp(-127, 127) as i8)
+            .collect()
+    }
+
     #[test]
-    fn a_raised_hand_sorts_after_every_lowered_one_and_the_code_follows_its_height() {
-        let codes: Vec<u64> = [-40i8, -10, -1, 0, 1, 10, 40]
+    fn the_mean_sits_mid_code_and_the_first_direction_leads_it() {
+        assert_eq!(projections(&MEAN), [128; 8]);
+        let steps = [-30, -10, -2, 2, 10, 30];
+        let firsts: Vec<u32> = steps
             .iter()
-            .map(|&h| build_order(&leaf_with_right_wrist_at(h)))
+            .map(|&s| projections(&along_first(s))[0])
             .collect();
-        assert!(codes.windows(2).all(|w| w[0] < w[1]), "{codes:x?}");
-        // The right wrist's mean height leads the code: raised (from 0) sets its top bit.
-        assert!(codes[..3].iter().all(|&c| c < 1 << 63));
-        assert!(codes[3..].iter().all(|&c| c >= 1 << 63));
+        assert!(firsts.windows(2).all(|w| w[0] < w[1]), "{firsts:?}");
+        assert!(firsts[..3].iter().all(|&n| n < 128) && firsts[3..].iter().all(|&n| n > 128));
+        // The first direction's number leads the code: below the mean its top bit is clear.
+        for &s in &steps {
+            let code = build_order(&leaf_of(&along_first(s)));
+            assert_eq!(code >= 1 << 63, s > 0, "{s}: {code:x}");
+        }
+    }
+
+    #[test]
+    fn a_value_sorts_by_its_trajectory_whichever_kind_of_leaf_keeps_it() {
+        use crate::method::test_poses::walk_clip;
+        use crate::method::value::features::MotionFeatures;
+        use crate::method::value::view::FeaturesView;
+        for seed in 0..4 {
+            let clip = walk_clip(40 + 10 * seed as usize, 30.0, seed);
+            let value = FeaturesView::owned(
+                MotionFeatures::compute(&clip, 30.0, Default::default()).unwrap(),
+            );
+            let expected = morton(&projections(value.trajectory()));
+            let packed = super::super::leaf_key(&value);
+            assert_eq!(
+                Header::read(&packed).map(|h| h.kind),
+                Some(super::super::keys::PACKED_LEAF)
+            );
+            assert_eq!(build_order(&packed), expected);
+            assert_eq!(build_order(&leaf_of(value.trajectory())), expected);
+        }
+    }
+
+    #[test]
+    fn the_cache_gives_each_key_its_own_place_even_where_its_memory_is_reused() {
+        let (a, b) = (leaf_of(&along_first(-20)), leaf_of(&along_first(20)));
+        let (place_a, place_b) = (build_order(&a), build_order(&b));
+        assert_ne!(place_a, place_b);
+        let mut cache = OrderCache::new();
+        let mut slot = a.clone();
+        assert_eq!(cache.place(&slot), place_a);
+        assert_eq!(cache.place(&slot), place_a);
+        // The same memory now holding another key, as a sort reuses a slot.
+        slot.copy_from_slice(&b);
+        assert_eq!(cache.place(&slot), place_b);
+        // More keys than the cache holds, each still placed as build_order places it.
+        let keys: Vec<Vec<u8>> = (0..3 * CACHED_KEYS as i32)
+            .map(|s| leaf_of(&along_first(s - CACHED_KEYS as i32)))
+            .collect();
+        for _ in 0..2 {
+            for k in &keys {
+                assert_eq!(cache.place(k), build_order(k));
+            }
+        }
+        assert!(cache.entries.len() <= CACHED_KEYS);
+    }
+
+    #[test]
+    fn the_basis_is_what_the_code_expects() {
+        for (direction, &spread) in COMPONENTS.iter().zip(&SPREAD) {
+            assert_eq!(direction.iter().map(|d| d.unsigned_abs()).max(), Some(127));
+            assert!(spread > 0);
+        }
     }
 
     #[test]
