@@ -30,8 +30,8 @@ import psycopg
 
 SAMPLES, WIDTH = 16, 51
 BASIS = pathlib.Path(__file__).resolve().parent.parent / "src" / "method" / "index" / "order_basis.rs"
-# Release 0.12.0's order.rs, restated: the coordinates (joint slot x 3 + axis) whose mean height places a row, the
-# root's front coordinate, and the wrists' heights.
+# Release 0.12.0's order.rs, restated: the coordinates (joint slot x 3 + axis) whose mean height
+# places a row, the root's front coordinate, and the wrists' heights.
 POSTURE = [15 * 3 + 1, 14 * 3 + 1, 13 * 3 + 1, 12 * 3 + 1, 6 * 3 + 1, 7 * 3 + 1]
 ROOT_FRONT = 16 * 3 + 2
 WRISTS = [14 * 3 + 1, 15 * 3 + 1]

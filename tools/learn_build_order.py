@@ -10,9 +10,10 @@ src/method/index/order.rs turns into a Morton code per row.
 It reads the trajectories of the `motions` table tools/run.sh loads (Bandai Namco dataset 2 and
 HDM05 at 30 fps) but for the benchmarks' held-out group (bench/index.py's HELD_OUT, whose clips
 are the index benchmarks' queries, so the order is never fitted to them), removes their mean and
-keeps the eight directions along which they vary most, each source weighing alike. Each direction is written as signed bytes
-(its largest coordinate 127) and its spread as three standard deviations of the projections so
-written: order.rs maps a row's projection over that spread to the code's eight bits.
+keeps the eight directions along which they vary most, each source weighing alike. Each direction
+is written as signed bytes (its largest coordinate 127) and its spread as three (weighted) standard
+deviations of the projections so written: order.rs maps a row's projection over that spread to
+the code's eight bits.
 """
 
 import pathlib

@@ -35,8 +35,8 @@ pub fn build_order(key: &[u8]) -> u64 {
     morton(&projections(t))
 }
 
-/// Keys whose places an `OrderCache` keeps: more than the runs a merge holds at once (one key a
-/// run; ten million rows spill some dozen runs at 512 MB of sort memory).
+/// Keys whose places an `OrderCache` keeps: a merge holds one key a run at once, and 64 runs of
+/// 512 MB of sort memory are 32 GB of keys, some fifty million rows.
 const CACHED_KEYS: usize = 64;
 /// The longest key an `OrderCache` copies (a packed leaf takes about 560 bytes, a coded one 1 kB).
 const CACHED_KEY_BYTES: usize = 2048;
