@@ -9,16 +9,16 @@ order of src/method/index/order.rs and builds each level from the boxes of the o
 order is as good as the boxes of consecutive rows are tight. For each candidate order this sums,
 over every group of 8, 14 (a packed leaf page), 64 and 512 consecutive rows, the widths of the
 group's box (max - min per trajectory cell, in quanta) and prints the mean per group: lower is
-tighter; then the same over
-the cells of the legs and of the arms alone, the boxes a part query's bound reads. The rows are the
-source's trajectories (the development library's real clips) and `--variations` noisy copies of
-each (a cell moved by -1, 0 or 1 quanta), as a library of takes or variations holds near
-neighbours. The orders: random, the first principal component, Morton codes of the top principal
-components of these very rows (the reference any order is measured against), the shipped order
-(order.rs's Morton code of the projections on the components tools/learn_build_order.py learnt,
-read from src/method/index/order_basis.rs), and the order before it, eight summaries of posture
-and travel (restated here from release 0.12.0's order.rs); the principal components and the
-summaries also in Hilbert order.
+tighter; then the same over the cells of the legs and of the arms alone, the boxes a part query's
+bound reads. The rows are the source's trajectories (the development library's real clips) and
+`--variations` noisy copies of each (a cell moved by -1, 0 or 1 quanta), as a library of takes or
+variations holds near neighbours. The orders: random, the first principal component, Morton codes
+of the top principal components of these very rows (the reference any order is measured against),
+the shipped order (order.rs's Morton code of the projections on the components
+tools/learn_build_order.py learnt, read from src/method/index/order_basis.rs), the same directions
+with each of the code's bits given to whichever direction's cell is then widest rather than to each
+in turn, and the order before it, eight summaries of posture and travel (restated here from release
+0.12.0's order.rs); the principal components and the summaries also in Hilbert order.
 """
 
 import argparse
@@ -115,6 +115,25 @@ def shipped(flat):
     return morton(np.clip(128 + np.trunc(p * 128 / spreads), 0, 255).astype(np.int64), 8)
 
 
+def widest_first(flat, bits=16):
+    """The shipped directions' projections, each over its spread either side in `bits` bits, but
+    each of the code's 64 bits taken from the direction whose cell is then widest along it (its
+    spread over the length of its direction, halved for each bit taken), not in turn: a direction
+    along which the rows vary more gets more of the bits that decide a page."""
+    mean, directions, spreads = basis()
+    p = (flat - mean) @ directions.T
+    q = np.clip(2 ** (bits - 1) + np.trunc(p * 2 ** (bits - 1) / spreads), 0, 2**bits - 1).astype(np.int64)
+    width = list(spreads / np.sqrt((directions**2).sum(1)))
+    taken = [0] * len(width)
+    codes = np.zeros(len(q), dtype=np.uint64)
+    for _ in range(64):
+        k = max((i for i in range(len(width)) if taken[i] < bits), key=lambda i: width[i])
+        codes = (codes << np.uint64(1)) | ((q[:, k] >> (bits - 1 - taken[k])) & 1).astype(np.uint64)
+        width[k] /= 2
+        taken[k] += 1
+    return np.argsort(codes, kind="stable")
+
+
 def posture_numbers(t, shift=3):
     """The eight numbers of release 0.12.0's order.rs: six mean heights, the root's front travel,
     the wrists' rise."""
@@ -172,6 +191,7 @@ def main():
         "Morton, 4 principal components": morton(scaled(pcs[:, :4], 8), 8),
         "Morton, 8 principal components": morton(scaled(pcs[:, :8], 8), 8),
         "shipped (the development clips' 8 principal components)": shipped(flat),
+        "shipped directions, bits to the widest cell first": widest_first(flat),
         "posture and travel (0.12.0; mean heights at 1/2 quantum)": posture(rows),
         "posture, mean heights at 1/4 quantum": posture(rows, 2),
         "posture, mean heights at 1 quantum": posture(rows, 4),

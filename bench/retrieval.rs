@@ -471,6 +471,9 @@ struct FoldResult {
     held_out_accuracy: f64,
     joint_order: Vec<String>,
     quality: BTreeMap<String, Quality>,
+    /// Per method, the mean average precision of each class's queries (which classes a method
+    /// ranks worse than another).
+    map_by_class: BTreeMap<String, BTreeMap<String, f64>>,
     /// Per class: recall and precision of the set the tree calls similar (Table 3).
     accepted_recall: BTreeMap<String, f64>,
     accepted_precision: BTreeMap<String, f64>,
@@ -570,6 +573,24 @@ fn run_fold(
             },
         );
     }
+    // Each query's class is the one key of its `per_class`.
+    let mut map_by_class: BTreeMap<String, BTreeMap<String, f64>> = BTreeMap::new();
+    for (k, m) in methods().iter().enumerate() {
+        let mut sums: BTreeMap<String, (f64, usize)> = BTreeMap::new();
+        for (ms, pc, ..) in &per_query {
+            for label in pc.keys() {
+                let e = sums.entry(label.clone()).or_default();
+                e.0 += ms[k][2];
+                e.1 += 1;
+            }
+        }
+        map_by_class.insert(
+            format!("{m:?}"),
+            sums.into_iter()
+                .map(|(label, (sum, n))| (label, sum / n as f64))
+                .collect(),
+        );
+    }
     let mut counts: BTreeMap<String, (usize, usize, usize)> = BTreeMap::new();
     for (_, pc, ..) in &per_query {
         for (label, (tp, acc, rel)) in pc {
@@ -594,6 +615,7 @@ fn run_fold(
             .map(|s| s.to_string())
             .collect(),
         quality,
+        map_by_class,
         accepted_recall: counts
             .iter()
             .map(|(k, v)| (k.clone(), v.0 as f64 / v.2.max(1) as f64))
