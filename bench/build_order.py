@@ -107,11 +107,17 @@ def basis():
     return ints("MEAN"), ints("COMPONENTS").reshape(8, -1), ints("SPREAD")
 
 
+def projected(flat):
+    """Each row's projections on order_basis.rs's directions (the mean removed), the directions
+    and their spreads."""
+    mean, directions, spreads = basis()
+    return (flat - mean) @ directions.T, directions, spreads
+
+
 def shipped(flat):
     """order.rs's code: each direction's projection of the row less the mean, over its spread
     either side, in eight bits."""
-    mean, directions, spreads = basis()
-    p = (flat - mean) @ directions.T
+    p, _, spreads = projected(flat)
     return morton(np.clip(128 + np.trunc(p * 128 / spreads), 0, 255).astype(np.int64), 8)
 
 
@@ -120,8 +126,7 @@ def widest_first(flat, bits=16):
     each of the code's 64 bits taken from the direction whose cell is then widest along it (its
     spread over the length of its direction, halved for each bit taken), not in turn: a direction
     along which the rows vary more gets more of the bits that decide a page."""
-    mean, directions, spreads = basis()
-    p = (flat - mean) @ directions.T
+    p, directions, spreads = projected(flat)
     q = np.clip(2 ** (bits - 1) + np.trunc(p * 2 ** (bits - 1) / spreads), 0, 2**bits - 1).astype(np.int64)
     width = list(spreads / np.sqrt((directions**2).sum(1)))
     taken = [0] * len(width)
