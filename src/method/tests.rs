@@ -541,7 +541,7 @@ fn inputs_the_fuzzers_found_are_refused_or_round_trip() {
 /// change to the score's shape that the bound does not follow fails here, either way).
 #[test]
 fn the_index_bound_follows_the_score_the_cascade_gives() {
-    use crate::method::distance::cascade::{score, score_lower_bound, PATH_WEIGHT, REJECTED_FLOOR};
+    use crate::method::distance::cascade::{score, score_lower_bound, walk, PATH_WEIGHT};
     use crate::method::distance::trajectory::{
         trajectory_distance, trajectory_distance_weighted, CoordinateWeights,
     };
@@ -626,15 +626,17 @@ fn the_index_bound_follows_the_score_the_cascade_gives() {
                 assert!(score_lower_bound(t) <= s, "{i} {j}");
                 assert!(prepared.score_lower_bound(&keys[j]) <= s, "{i} {j}");
                 assert!(prepared.score_lower_bound(&leaves[j]) <= s, "{i} {j}");
-                // Following the tree at a coded leaf: never above either, and the least a
-                // rejected pair scores wherever the tree must reject it.
+                // Following the tree at a coded leaf: never above either, and raised by a
+                // rejection's penalty wherever the tree must reject the pair.
+                let plain = prepared.score_lower_bound(&leaves[j]);
                 let with_tree = prepared.with_tree(a, model);
                 let bound = with_tree.score_lower_bound(&leaves[j]);
                 assert!(bound <= s, "{i} {j}: {bound} above {s}");
                 assert!(with_tree.score_lower_bound(&keys[j]) <= s, "{i} {j}");
-                if bound == REJECTED_FLOOR {
+                if bound > plain {
                     rejected_at_leaf += 1;
-                } else if s >= REJECTED_FLOOR {
+                } else if !walk(model, a, b).unwrap().accepted && s > score_lower_bound(t) {
+                    // Rejected, with a penalty the bound did not see.
                     rejected_unseen += 1;
                 }
             }
@@ -656,10 +658,56 @@ fn the_index_bound_follows_the_score_the_cascade_gives() {
             }
         }
     }
-    // Most pairs the trees reject are known rejected at the leaf (the rest lie too close to a
-    // threshold for the unknown speeds to tell).
+    // Most pairs the trees reject with a penalty are known rejected at the leaf (the rest lie too
+    // close to a threshold for the unknown speeds to tell).
     assert!(
         rejected_at_leaf > 4 * rejected_unseen,
         "{rejected_at_leaf} rejected at the leaf, {rejected_unseen} not"
     );
+}
+
+/// A pair the tree rejects scores as an accepted pair of its trajectory distance would, raised by
+/// the rejection's penalty for how sure its leaf is: so a rejected clip whose trajectory is near
+/// ranks above accepted ones whose trajectories are far, and the surer the leaf, the lower it
+/// ranks.
+#[test]
+fn a_rejected_pair_ranks_by_its_trajectory_behind_a_penalty() {
+    use crate::method::distance::cascade::{score, walk, REJECTED_PENALTY};
+    use crate::method::tree::{Model, Node};
+    use crate::method::value::view::FeaturesView;
+
+    let leaf = |accepted, same_pairs| Node {
+        joint: None,
+        threshold: 0.0,
+        similar: 0,
+        dissimilar: 0,
+        pairs: 10,
+        same_pairs,
+        accepted,
+        gain: 0.0,
+    };
+    let accept_all = Model::new(vec![leaf(true, 10)]);
+    let unsure = Model::new(vec![leaf(false, 1)]);
+    let sure = Model::new(vec![leaf(false, 0)]);
+    let views: Vec<FeaturesView> = (0..6)
+        .map(|s| FeaturesView::owned(features(&walk_clip(30 + 9 * s as usize, 30.0, s))))
+        .collect();
+    let q = &views[0];
+    let mut accepted: Vec<f64> = Vec::new();
+    for b in &views[1..] {
+        let plain = score(&accept_all, q, b).unwrap();
+        let w = walk(&unsure, q, b).unwrap();
+        assert!(!w.accepted);
+        assert_eq!(w.score, plain + REJECTED_PENALTY * 0.9);
+        assert_eq!(score(&sure, q, b).unwrap(), plain + REJECTED_PENALTY);
+        assert!(w.score < score(&sure, q, b).unwrap());
+        accepted.push(plain);
+    }
+    // The nearest clip, rejected by the surest leaf, still ranks above the farthest accepted.
+    let at = (0..accepted.len())
+        .min_by(|&i, &j| accepted[i].total_cmp(&accepted[j]))
+        .unwrap();
+    let farthest = accepted.iter().cloned().fold(0.0, f64::max);
+    let rejected = score(&sure, q, &views[1 + at]).unwrap();
+    assert!(rejected < farthest, "{rejected} {farthest}");
 }

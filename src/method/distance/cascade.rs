@@ -1,16 +1,17 @@
 //! Cascaded retrieval (docs/method.md, "Cascade and score"): walk the tree for a pair, comparing
 //! only the joints on the path, and fold the result into one score, lower = more similar.
 //!
-//! The score:
-//! - a pair the tree calls similar (its leaf is accepted) pays for the trajectory DTW `T` (its
-//!   coordinates weighted as the model learnt) and scores `R / (1 + R)`, in [0, 1), with
-//!   `R = T + PATH_WEIGHT * mean(d_j)` over the joints on its path (already computed, so free);
-//! - a pair the tree rejects never pays for it and scores `1 + (1 - p_leaf) + mean(d_j)` over the
-//!   joints on its path, in [1, 3].
+//! The score: every pair pays for the trajectory DTW `T` (its coordinates weighted as the model
+//! learnt), `R = T + PATH_WEIGHT * mean(d_j)` over the joints on its path (already computed, so
+//! free), and
+//! - a pair the tree calls similar (its leaf is accepted) scores `R / (1 + R)`, in [0, 1);
+//! - a pair the tree rejects scores `R / (1 + R) + REJECTED_PENALTY * (1 - p_leaf)`: the same,
+//!   raised by how sure its leaf is that the pair differs.
 //!
-//! So every candidate the tree accepts ranks before every one it rejects; the accepted are ranked
-//! by the precise trajectory distance (the codes alone rank far worse than DTW on positions),
-//! the rejected by how sure the tree is and how far their joints are.
+//! So the tree decides how far a pair's trajectory distance counts against it, not whether it
+//! ranks at all: a clip of another performer that the tree wrongly rejects still ranks above
+//! pairs it accepts whose trajectories differ more (the codes alone rank far worse than DTW on
+//! positions, the trajectory alone a little worse than with the tree's penalty).
 
 use crate::error::Result;
 use crate::method::distance::joint::joint_distance;
@@ -40,40 +41,48 @@ pub struct Walk {
     pub leaf: usize,
     pub share: f64,
     pub accepted: bool,
-    /// The trajectory distance, for accepted pairs only.
-    pub trajectory: Option<f64>,
+    /// The weighted trajectory distance.
+    pub trajectory: f64,
     pub score: f64,
 }
 
-/// Every pair the tree rejects scores at least this; every pair it accepts, less.
-pub const REJECTED_FLOOR: f64 = 1.0;
+/// How much a rejected pair's score rises, times how sure its leaf is that the pair differs
+/// (`1 - p_leaf`): 0.02 to 0.05 ranked new performers' HDM05 clips best (0 ranks by the
+/// trajectory alone, 0.2 nearer a rejection that ranks every accepted pair first), Bandai-2 alike
+/// at every value (bench/results/coordinate_weights.md, "Rejected pairs ranked by their
+/// trajectory too").
+pub const REJECTED_PENALTY: f64 = 0.05;
 
 /// The score of an accepted pair whose re-ranking distance is `r`: `r / (1 + r)`, in [0, 1).
 fn accepted_score(r: f64) -> f64 {
     r / (1.0 + r)
 }
 
-/// The score of a rejected pair: how unsure its leaf is and how far its path's joints are.
-fn rejected_score(leaf_share: f64, mean_path_distance: f64) -> f64 {
-    REJECTED_FLOOR + (1.0 - leaf_share) + mean_path_distance
+/// What a pair that reaches `leaf` adds to its accepted score: nothing where the leaf accepts,
+/// `REJECTED_PENALTY * (1 - p_leaf)` where it rejects.
+fn leaf_penalty(leaf: &crate::method::tree::Node) -> f64 {
+    if leaf.accepted {
+        0.0
+    } else {
+        REJECTED_PENALTY * (1.0 - leaf.share())
+    }
 }
 
 /// A lower bound of the score of any pair whose trajectory distance is at least `t`, under any
-/// model: an accepted pair scores `accepted_score(t + PATH_WEIGHT * mean d_j)`, which grows with
-/// both terms (and the path term is never negative), and a rejected pair at least
-/// `REJECTED_FLOOR`. The index's bound is this of its trajectory bound, so the score's shape
-/// lives here alone.
+/// model: every pair scores `accepted_score(t + PATH_WEIGHT * mean d_j)`, which grows with both
+/// terms (and the path term is never negative), plus a penalty that is never negative. The
+/// index's bound is this of its trajectory bound, so the score's shape lives here alone.
 pub fn score_lower_bound(t: f64) -> f64 {
-    accepted_score(t).min(REJECTED_FLOOR)
+    accepted_score(t)
 }
 
-/// Whether the tree could accept a pair whose joint distances are known only roughly:
+/// The least penalty the tree could give a pair whose joint distances are known only roughly:
 /// `sides(joint, threshold)` tells whether that joint's distance could be at most `threshold`
 /// (the similar branch) and whether it could be above it (the dissimilar one). Every branch the
-/// distances could take is followed, and the answer is whether any of the leaves reached
-/// accepts; when it is `false`, the pair scores at least `REJECTED_FLOOR`, whatever the
-/// distances really are.
-pub fn may_accept(model: &Model, mut sides: impl FnMut(usize, f64) -> (bool, bool)) -> bool {
+/// distances could take is followed, and the answer is the least `leaf_penalty` of the leaves
+/// reached: 0 where one of them accepts; otherwise the pair scores at least its accepted score
+/// plus that, whatever the distances really are.
+pub fn least_penalty(model: &Model, mut sides: impl FnMut(usize, f64) -> (bool, bool)) -> f64 {
     // Children come after their parent (`Model::check`), so one pass in order of the nodes
     // marks every node the distances could reach, each node once.
     let mut small = [false; 128];
@@ -85,13 +94,15 @@ pub fn may_accept(model: &Model, mut sides: impl FnMut(usize, f64) -> (bool, boo
         &mut large
     };
     reached[0] = true;
+    let mut least = f64::INFINITY;
     for (at, node) in model.nodes.iter().enumerate() {
         if !reached[at] {
             continue;
         }
         let Some(joint) = node.joint else {
-            if node.accepted {
-                return true;
+            least = least.min(leaf_penalty(node));
+            if least == 0.0 {
+                break;
             }
             continue;
         };
@@ -104,18 +115,24 @@ pub fn may_accept(model: &Model, mut sides: impl FnMut(usize, f64) -> (bool, boo
             reached[node.dissimilar as usize] = true;
         }
     }
-    false
+    // A tree reaches at least one leaf whatever its distances (`Model::check`); were it not
+    // to, nothing is known.
+    if least.is_finite() {
+        least
+    } else {
+        0.0
+    }
 }
 
 /// The one walk behind `walk` and `score`: from the root to a leaf, computing each node's joint
-/// distance once and handing every visit to `visit`; then the leaf's score. Returns the leaf,
-/// the trajectory distance where it was paid, and the score.
+/// distance once and handing every visit to `visit`; then the pair's score. Returns the leaf,
+/// the trajectory distance and the score.
 fn walk_with(
     model: &Model,
     a: &FeaturesView,
     b: &FeaturesView,
     mut visit: impl FnMut(Visit),
-) -> Result<(usize, Option<f64>, f64)> {
+) -> Result<(usize, f64, f64)> {
     let (mut at, mut sum, mut count) = (0usize, 0.0f64, 0usize);
     while let Some(joint) = model.nodes[at].joint {
         let node = &model.nodes[at];
@@ -136,19 +153,15 @@ fn walk_with(
             node.dissimilar
         } as usize;
     }
-    let leaf = &model.nodes[at];
     let mean = if count > 0 { sum / count as f64 } else { 0.0 };
-    Ok(if leaf.accepted {
-        let w = &model.coordinates;
-        let t = match crate::method::tracked::tracked_row(a, b) {
-            Some((row, true)) => trajectory_distance_weighted(&row, b.trajectory(), QUANTUM, w),
-            Some((row, false)) => trajectory_distance_weighted(a.trajectory(), &row, QUANTUM, w),
-            None => trajectory_distance_weighted(a.trajectory(), b.trajectory(), QUANTUM, w),
-        };
-        (at, Some(t), accepted_score(t + PATH_WEIGHT * mean))
-    } else {
-        (at, None, rejected_score(leaf.share(), mean))
-    })
+    let w = &model.coordinates;
+    let t = match crate::method::tracked::tracked_row(a, b) {
+        Some((row, true)) => trajectory_distance_weighted(&row, b.trajectory(), QUANTUM, w),
+        Some((row, false)) => trajectory_distance_weighted(a.trajectory(), &row, QUANTUM, w),
+        None => trajectory_distance_weighted(a.trajectory(), b.trajectory(), QUANTUM, w),
+    };
+    let score = accepted_score(t + PATH_WEIGHT * mean) + leaf_penalty(&model.nodes[at]);
+    Ok((at, t, score))
 }
 
 /// Walks the tree for a pair and scores it, keeping every visit (for `motion_explain`).

@@ -6,7 +6,7 @@ use super::keys::{
     as_i8, leaf_trajectory, Header, Lanes, LeafBuffer, LeafCodes, HEADER, LEAF_BUFFER, PAIRS,
     STRIDE,
 };
-use crate::method::distance::cascade::{may_accept, REJECTED_FLOOR};
+use crate::method::distance::cascade::least_penalty;
 use crate::method::distance::joint::{JointRanges, QueryJoints};
 use crate::method::distance::trajectory::{
     box_distance, trajectory_distance_widened, widen, CoordinateWeights, WideSample,
@@ -110,8 +110,8 @@ impl PreparedQuery {
 
     /// The same query bounded with the tree of `model` too, the model the statement compares
     /// it with: a coded leaf whose joint distances, whatever its speeds, can only lead the tree
-    /// to rejecting leaves is bounded by `REJECTED_FLOOR`, the least a rejected pair scores, so
-    /// a scan never reads a row the tree must reject while better ones remain. A query from
+    /// to rejecting leaves is bounded with the least penalty those leaves give, so a scan reads
+    /// a row the tree must reject only once better ones are read. A query from
     /// tracked points (no codes), or whose speeds are not all finite and non-negative, is
     /// bounded by its trajectory alone.
     pub fn with_tree(mut self, query: &FeaturesView, model: &Model) -> Self {
@@ -148,13 +148,13 @@ impl PreparedQuery {
         self
     }
 
-    /// Whether the tree must reject the row of coded leaf `key`, of trajectory `trajectory`,
-    /// against this query.
-    fn tree_rejects(&self, tree: &QueryTree, key: &[u8], trajectory: &[i8]) -> bool {
+    /// The least penalty the tree could give the row of coded leaf `key`, of trajectory
+    /// `trajectory`, against this query: above 0 where it must reject the row.
+    fn tree_penalty(&self, tree: &QueryTree, key: &[u8], trajectory: &[i8]) -> f64 {
         let leaf = LeafCodes::of(key);
         // The row is `<~>`'s left side, as in `s.features <~> query`.
         let mut ranges = JointRanges::new(trajectory, |slot| leaf.codes(slot), &tree.joints);
-        !may_accept(&tree.model, |slot, threshold| ranges.sides(slot, threshold))
+        least_penalty(&tree.model, |slot, threshold| ranges.sides(slot, threshold))
     }
 
     /// A lower bound of the (penalised, banded) trajectory DTW between the query and any value
@@ -253,8 +253,8 @@ impl PreparedQuery {
 
     /// A lower bound of `query <~> v` for every value `v` below the key, under any model with
     /// these coordinate weights: the cascade's own bound of its score, of this key's trajectory
-    /// bound; for a coded leaf that the tree (`with_tree`) must reject, the least a rejected pair
-    /// scores.
+    /// bound; for a coded leaf that the tree (`with_tree`) must reject, that plus the least
+    /// penalty the rejecting leaves give.
     pub fn score_lower_bound(&self, key: &[u8]) -> f64 {
         let header = self.header_of(key);
         let mut buffer: LeafBuffer = [0; LEAF_BUFFER];
@@ -268,14 +268,13 @@ impl PreparedQuery {
         match (header, trajectory) {
             (Some(h), Some(trajectory))
                 if h.has_codes()
-                    && bound < REJECTED_FLOOR
                     && bound <= self.best_leaf.get() + TREE_MARGIN
                     && tree.worth_following() =>
             {
-                let rejects = self.tree_rejects(tree, key, trajectory);
-                tree.followed(rejects);
-                if rejects {
-                    return REJECTED_FLOOR;
+                let penalty = self.tree_penalty(tree, key, trajectory);
+                tree.followed(penalty > 0.0);
+                if penalty > 0.0 {
+                    return bound + penalty;
                 }
                 self.best_leaf.set(self.best_leaf.get().min(bound));
                 bound

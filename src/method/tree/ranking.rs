@@ -7,7 +7,7 @@
 
 use super::Model;
 use crate::error::Result;
-use crate::method::distance::cascade::{score, REJECTED_FLOOR};
+use crate::method::distance::cascade::walk;
 use crate::method::distance::trajectory::{
     CoordinateWeights, COORDINATE_WEIGHT_TOTAL, MAX_COORDINATE_WEIGHT,
 };
@@ -80,8 +80,8 @@ pub fn learn_coordinate_weights(
                 classes[cb][rng.below(classes[cb].len())],
             )
         };
-        // Accepted pairs score below the floor (the cascade's walk, its one definition).
-        if score(model, &motions[a], &motions[b])? >= REJECTED_FLOOR {
+        // The pairs the cascade's walk accepts (its one definition).
+        if !walk(model, &motions[a], &motions[b])?.accepted {
             continue;
         }
         let kind = usize::from(same);
