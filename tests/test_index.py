@@ -220,12 +220,15 @@ def test_answers_stay_exact_after_a_retrain(conn, library):
 
 def test_answers_stay_exact_when_the_tree_rejects_the_matches(conn, library):
     # A tree learnt on the library, then made to reject every pair: every leaf calls its pairs
-    # dissimilar. The answers are then rejected pairs, ranked by how sure their leaf is and how far
-    # their joints are, which the index's trajectory bound knows nothing of.
+    # dissimilar. The answers are then rejected pairs, ranked by their trajectories behind a
+    # penalty of how sure their leaf is, which the index's trajectory bound knows nothing of.
     store_rejecting_model(conn, "idx", min_leaf=10)
     qids = new_queries(conn, 30)
     answers = [nearest(conn, qid, True, source="idx_new") for qid in qids]
-    assert len(qids) >= 15 and all(len(rows) == K and all(d >= 1 for _, d in rows) for rows in answers)
+    assert len(qids) >= 15 and all(len(rows) == K for rows in answers)
+    similar = conn.execute("SELECT bool_or(motion_similar(n.features, q.features)) FROM idx_new n, idx_new q"
+                           " WHERE q.id = ANY(%s)", (qids,)).fetchone()[0]
+    assert similar is False
     assert_both_kinds_exact(conn, 30)
     restore_default_model(conn)
 

@@ -163,7 +163,7 @@ def test_training_is_for_the_roles_the_owner_trusts(conn, database, clips):
     try:
         with psycopg.connect(dbname=database, user="pgm_reader", autocommit=True) as reader:
             # Queries are for everyone.
-            assert reader.execute("SELECT count(*) FROM sec WHERE features <~> features < 1").fetchone()[0] == 36
+            assert reader.execute("SELECT count(*) FROM sec WHERE motion_similar(features, features)").fetchone()[0] == 36
             for sql in ["CALL motion_retrain('sec', 'features', 'label', activate => true)",
                         "SELECT motion.train_model(array_agg(features), array_agg(label), 2, 100, 5, 6, 0.2, 1.1, 1) FROM sec",
                         "SELECT motion.activate_model(1)"]:

@@ -58,9 +58,10 @@ def test_similar_motions_come_first(conn, motions):
 
 
 def test_explain_agrees_with_the_operator(conn, motions):
-    rows = conn.execute("SELECT a.features <~> b.features, motion_explain(a.features, b.features)"
-                        " FROM sim a, sim b WHERE a.id % 5 = 0").fetchall()
-    for score, explain in rows:
+    rows = conn.execute("SELECT a.features <~> b.features, motion_explain(a.features, b.features),"
+                        " motion_similar(a.features, b.features) FROM sim a, sim b WHERE a.id % 5 = 0").fetchall()
+    assert {similar for *_, similar in rows} == {True, False}
+    for score, explain, similar in rows:
         assert explain["score"] == score
         compared = [n["joint"] for n in explain["nodes"]]
         assert explain["joints_compared"] == len(compared)
@@ -68,7 +69,10 @@ def test_explain_agrees_with_the_operator(conn, motions):
         assert set(compared).isdisjoint(explain["joints_not_compared"])
         for n in explain["nodes"]:
             assert (n["distance"] <= n["threshold"]) == (n["branch"] == "similar")
-        assert (explain["trajectory_distance"] is not None) == explain["similar"] == (score < 1)
+        assert explain["similar"] == similar
+        # Every pair's score is its trajectory's, raised where the tree rejects it.
+        t = explain["trajectory_distance"]
+        assert score >= t / (1 + t) and (score == t / (1 + t)) == explain["similar"]
 
 
 def test_joint_distance_is_bounded_symmetric_and_zero_on_itself(conn, motions):

@@ -380,13 +380,13 @@ def test_a_search_reads_the_rows_its_hits_take(takes, clips):
 
 def runs_of_hits(hits, gap_ratio):
     """The runs motion_search_runs promises, from motion_search's hits: each take's hits in order
-    of start, a new run where either hit is one the tree rejects (a score from 1) or the gap after
-    the previous hit is more than gap_ratio times the shorter of the two."""
+    of start, a new run where the gap after the previous hit is more than gap_ratio times the
+    shorter of the two."""
     runs = []
     for take in sorted({h[0] for h in hits}):
         for t, s, e, score in sorted(h for h in hits if h[0] == take):
             last = runs[-1] if runs and runs[-1][0] == take else None
-            if last and last[6] < 1 and score < 1 and s - last[2] <= gap_ratio * min(last[4], e - s):
+            if last and s - last[2] <= gap_ratio * min(last[4], e - s):
                 runs[-1] = [take, last[1], e, last[3] + 1, e - s, min(last[5], score), score]
             else:
                 runs.append([take, s, e, 1, e - s, score, score])

@@ -20,7 +20,7 @@ from conftest import ROOT, by_index_and_by_scan, generate_motions
 
 # The previous release, by the commit it was built from (its data-carrying update runs in the slow
 # tier); every earlier one's install script is frozen in sql/releases/.
-PREVIOUS = ("0.11.0", "5580d32")
+PREVIOUS = ("0.12.0", "921f671")
 FROZEN = sorted((ROOT / "sql" / "releases").glob("pg_motion--*.sql"))
 # Builds of earlier releases, kept across clones and runs.
 CACHE = pathlib.Path(os.environ.get("PGM_RELEASE_CACHE",

@@ -289,14 +289,14 @@ BEGIN
             scored := scored + 1;
         END IF;
         EXECUTE format($q$
-            SELECT ARRAY[count(*) FILTER (WHERE y.same), count(*) FILTER (WHERE y.same AND y.d < 1),
-                         count(*) FILTER (WHERE NOT y.same), count(*) FILTER (WHERE NOT y.same AND y.d >= 1)]
-            FROM (SELECT s.%2$I::text = $2 AS same, s.%1$I OPERATOR(@extschema@.<~>) $1 AS d
+            SELECT ARRAY[count(*) FILTER (WHERE y.same), count(*) FILTER (WHERE y.same AND y.similar),
+                         count(*) FILTER (WHERE NOT y.same), count(*) FILTER (WHERE NOT y.same AND NOT y.similar)]
+            FROM (SELECT s.%2$I::text = $2 AS same, @extschema@.motion_similar(s.%1$I, $1) AS similar
                   FROM %3$s s WHERE s.%1$I IS NOT NULL AND s.%2$I IS NOT NULL) y
             $q$, features_column, label_column, source)
             INTO counts USING query.f, query.l;
         same := same + counts[1] - 1;
-        same_accepted := same_accepted + counts[2] - ((query.f OPERATOR(@extschema@.<~>) query.f) < 1)::int;
+        same_accepted := same_accepted + counts[2] - @extschema@.motion_similar(query.f, query.f)::int;
         other := other + counts[3];
         other_rejected := other_rejected + counts[4];
     END LOOP;
@@ -307,7 +307,7 @@ BEGIN
 END
 $function$;
 COMMENT ON FUNCTION motion_model_fit(regclass, name, name, integer, text) IS
-    'How well the active model (of part, a name of motion_part_names() or joint names joined by +, if given) fits a table''s labelled rows: for a fixed sample of up to queries rows (default 200), the share of its 10 nearest other rows under <~> that have its label (precision_at_10), and over its pairs with every other labelled row the share of same-label pairs the tree accepts (score below 1) and of other-label pairs it rejects. Costs queries x rows comparisons. Compare the figures before and after CALL motion_retrain(..., activate => false) and motion.activate_model.';
+    'How well the active model (of part, a name of motion_part_names() or joint names joined by +, if given) fits a table''s labelled rows: for a fixed sample of up to queries rows (default 200), the share of its 10 nearest other rows under <~> that have its label (precision_at_10), and over its pairs with every other labelled row the share of same-label pairs the tree calls similar (motion_similar) and of other-label pairs it does not. Costs queries x rows comparisons. Compare the figures before and after CALL motion_retrain(..., activate => false) and motion.activate_model.';
 
 -- The default models of the named parts, numbered -1, -2, ... in motion_part_names() order: like
 -- model 1 they come with the extension (CREATE EXTENSION and ALTER EXTENSION UPDATE), so a dump

@@ -19,7 +19,7 @@ COMMENT ON FUNCTION motion_joint_lower_bound(motion_features, motion_features, t
 CREATE FUNCTION motion_similarity(a motion_features, b motion_features) RETURNS double precision
     STABLE STRICT PARALLEL SAFE COST 150 LANGUAGE c AS 'MODULE_PATHNAME', 'motion_similarity_wrapper';
 COMMENT ON FUNCTION motion_similarity(motion_features, motion_features) IS
-    'The cascaded comparison behind <~>: walks the active model''s tree comparing only the joints on the path; a pair the tree calls similar scores its trajectory DTW T as T/(1+T) in [0,1), a rejected pair 1 + (1 - leaf share) + mean path distance in [1,3]. Lower = more similar.';
+    'The cascaded comparison behind <~>: walks the active model''s tree comparing only the joints on the path; every pair scores its trajectory DTW T as T/(1+T) in [0,1), a pair the tree rejects a little more, the surer its leaf (docs/method.md; motion_similar tells which). Lower = more similar.';
 
 CREATE OPERATOR <~> (
     LEFTARG = motion_features, RIGHTARG = motion_features,
@@ -36,7 +36,12 @@ COMMENT ON FUNCTION motion_distance_all(motion_features, motion_features) IS
 CREATE FUNCTION motion_explain(a motion_features, b motion_features) RETURNS jsonb
     STABLE STRICT PARALLEL SAFE COST 150 LANGUAGE c AS 'MODULE_PATHNAME', 'motion_explain_wrapper';
 COMMENT ON FUNCTION motion_explain(motion_features, motion_features) IS
-    'Why a <~> b is what it is: every node visited (joint, distance, threshold, branch), the leaf, the trajectory distance where paid, the score, and the joints never compared.';
+    'Why a <~> b is what it is: every node visited (joint, distance, threshold, branch), the leaf, the trajectory distance, the score, and the joints never compared.';
+
+CREATE FUNCTION motion_similar(a motion_features, b motion_features) RETURNS boolean
+    STABLE STRICT PARALLEL SAFE COST 50 LANGUAGE c AS 'MODULE_PATHNAME', 'motion_similar_wrapper';
+COMMENT ON FUNCTION motion_similar(motion_features, motion_features) IS
+    'Whether the tree of the model a <~> b compares with calls the pair similar (the leaf it reaches accepts): the tree''s decision alone, from the joints on its path, without the trajectory distance the score pays for. A pair it rejects still has a score, raised by how sure the leaf is.';
 
 -- Parts of the body: a query restricted to some joints compares those alone, by its part's model.
 CREATE FUNCTION motion_part(features motion_features, part text) RETURNS motion_features

@@ -72,22 +72,20 @@ BEGIN
         RAISE EXCEPTION 'gap_ratio must be from 0 to 100, not %', coalesce(gap_ratio::text, 'NULL')
             USING ERRCODE = '22023';
     END IF;
-    -- The best hits, each take's in order of their start; a hit starts a new run when it or the
-    -- hit before it is one the tree rejects (a score from 1), or when the gap from that hit's end
-    -- is more than gap_ratio times the shorter of the two.
+    -- The best hits, each take's in order of their start; a hit starts a new run when the gap
+    -- from the end of the hit before it is more than gap_ratio times the shorter of the two.
     RETURN QUERY
     WITH h AS (
         SELECT s.take_id, s.start_frame, s.end_frame, s.score,
                lag(s.end_frame) OVER w AS previous_end,
-               lag(s.end_frame - s.start_frame) OVER w AS previous_length,
-               lag(s.score) OVER w AS previous_score
+               lag(s.end_frame - s.start_frame) OVER w AS previous_length
         -- Three hits a run and gaps up to the shorter hit's length: the most runs counted exactly
         -- on HDM05 takes of repetitions (bench/results/takes_runs_tuning.md).
         FROM @extschema@.motion_search(segments, query, coalesce(hits, least(3 * k, 10000)),
                                        takes, length_ratio) s
         WINDOW w AS (PARTITION BY s.take_id ORDER BY s.start_frame)
     ), numbered AS (
-        SELECT h.*, sum(CASE WHEN h.previous_end IS NULL OR h.score >= 1 OR h.previous_score >= 1
+        SELECT h.*, sum(CASE WHEN h.previous_end IS NULL
                               OR h.start_frame - h.previous_end
                                  > gap_ratio * least(h.previous_length, h.end_frame - h.start_frame)
                              THEN 1 ELSE 0 END)
@@ -102,4 +100,4 @@ BEGIN
 END
 $$;
 COMMENT ON FUNCTION motion_search_runs(regclass, motion_features, integer, integer, bigint[], double precision, double precision) IS
-    'The k best runs of repetitions of a query clip in a segments table: the best hits of motion_search (hits of them, default 3 k; takes and length_ratio as there), each take''s in order of their start, joined into one run while each is one the tree accepts (a score below 1) and starts at most gap_ratio (default 1) times the shorter of it and the hit before it after that hit ends. A run spans its first hit''s start to its last hit''s end, counts its hits as repetitions and scores as its best hit (lower is more similar); runs come best first. A hit of a run of one is motion_search''s hit.';
+    'The k best runs of repetitions of a query clip in a segments table: the best hits of motion_search (hits of them, default 3 k; takes and length_ratio as there), each take''s in order of their start, joined into one run while each starts at most gap_ratio (default 1) times the shorter of it and the hit before it after that hit ends. A run spans its first hit''s start to its last hit''s end, counts its hits as repetitions and scores as its best hit (lower is more similar); runs come best first. A hit of a run of one is motion_search''s hit.';

@@ -541,7 +541,7 @@ fn inputs_the_fuzzers_found_are_refused_or_round_trip() {
 /// change to the score's shape that the bound does not follow fails here, either way).
 #[test]
 fn the_index_bound_follows_the_score_the_cascade_gives() {
-    use crate::method::distance::cascade::{score, score_lower_bound, walk, PATH_WEIGHT};
+    use crate::method::distance::cascade::{accepts, score, score_lower_bound, walk, PATH_WEIGHT};
     use crate::method::distance::trajectory::{
         trajectory_distance, trajectory_distance_weighted, CoordinateWeights,
     };
@@ -633,9 +633,12 @@ fn the_index_bound_follows_the_score_the_cascade_gives() {
                 let bound = with_tree.score_lower_bound(&leaves[j]);
                 assert!(bound <= s, "{i} {j}: {bound} above {s}");
                 assert!(with_tree.score_lower_bound(&keys[j]) <= s, "{i} {j}");
+                // The tree's decision alone is the walk's.
+                let accepted = walk(model, a, b).unwrap().accepted;
+                assert_eq!(accepts(model, a, b), accepted, "{i} {j}");
                 if bound > plain {
                     rejected_at_leaf += 1;
-                } else if !walk(model, a, b).unwrap().accepted && s > score_lower_bound(t) {
+                } else if !accepted && s > score_lower_bound(t) {
                     // Rejected, with a penalty the bound did not see.
                     rejected_unseen += 1;
                 }
@@ -672,7 +675,7 @@ fn the_index_bound_follows_the_score_the_cascade_gives() {
 /// ranks.
 #[test]
 fn a_rejected_pair_ranks_by_its_trajectory_behind_a_penalty() {
-    use crate::method::distance::cascade::{score, walk, REJECTED_PENALTY};
+    use crate::method::distance::cascade::{accepts, score, walk, REJECTED_PENALTY};
     use crate::method::tree::{Model, Node};
     use crate::method::value::view::FeaturesView;
 
@@ -697,7 +700,7 @@ fn a_rejected_pair_ranks_by_its_trajectory_behind_a_penalty() {
     for b in &views[1..] {
         let plain = score(&accept_all, q, b).unwrap();
         let w = walk(&unsure, q, b).unwrap();
-        assert!(!w.accepted);
+        assert!(!w.accepted && !accepts(&unsure, q, b) && accepts(&accept_all, q, b));
         assert_eq!(w.score, plain + REJECTED_PENALTY * 0.9);
         assert_eq!(score(&sure, q, b).unwrap(), plain + REJECTED_PENALTY);
         assert!(w.score < score(&sure, q, b).unwrap());

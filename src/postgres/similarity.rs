@@ -78,6 +78,13 @@ fn motion_similarity(a: &[u8], b: &[u8], fcinfo: pg_sys::FunctionCallInfo) -> f6
 }
 
 #[pg_extern(sql = false)]
+fn motion_similar(a: &[u8], b: &[u8], fcinfo: pg_sys::FunctionCallInfo) -> bool {
+    let (a, b) = (view(a), view(b));
+    let model = pair_model(fcinfo, &a, &b);
+    crate::method::distance::cascade::accepts(&model.model, &a, &b)
+}
+
+#[pg_extern(sql = false)]
 fn motion_joint_distance(a: &[u8], b: &[u8], joint: &str) -> f64 {
     let slot = coded_joint(joint).or_raise();
     let (a, b) = joint_views(a, b, "motion_joint_distance");

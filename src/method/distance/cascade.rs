@@ -164,6 +164,21 @@ fn walk_with(
     Ok((at, t, score))
 }
 
+/// Whether the tree calls a pair similar (the leaf it reaches accepts): its decision alone, from
+/// the joints on its path, without the trajectory DTW the score pays for.
+pub fn accepts(model: &Model, a: &FeaturesView, b: &FeaturesView) -> bool {
+    let mut at = 0usize;
+    while let Some(joint) = model.nodes[at].joint {
+        let node = &model.nodes[at];
+        at = if joint_distance(a, b, joint) <= node.threshold {
+            node.similar
+        } else {
+            node.dissimilar
+        } as usize;
+    }
+    model.nodes[at].accepted
+}
+
 /// Walks the tree for a pair and scores it, keeping every visit (for `motion_explain`).
 pub fn walk(model: &Model, a: &FeaturesView, b: &FeaturesView) -> Result<Walk> {
     let mut visits = Vec::new();

@@ -7,7 +7,7 @@
 
 use super::Model;
 use crate::error::Result;
-use crate::method::distance::cascade::walk;
+use crate::method::distance::cascade::accepts;
 use crate::method::distance::trajectory::{
     CoordinateWeights, COORDINATE_WEIGHT_TOTAL, MAX_COORDINATE_WEIGHT,
 };
@@ -81,7 +81,7 @@ pub fn learn_coordinate_weights(
             )
         };
         // The pairs the cascade's walk accepts (its one definition).
-        if !walk(model, &motions[a], &motions[b])?.accepted {
+        if !accepts(model, &motions[a], &motions[b]) {
             continue;
         }
         let kind = usize::from(same);
