@@ -228,37 +228,38 @@ def latest_model(conn):
                         " FROM motion.models ORDER BY model_id DESC LIMIT 1").fetchone()
 
 
-DEEP = ("min_leaf => 1", "max_depth => 16", "threshold_slack => 0.5", "accept_share => 1", "seed => 3")
+LEARNT = ("seed => 3",)
 ONE_LEAF = ("min_leaf => 100000", "seed => 3")
 
 
 def test_a_retrain_that_ranks_the_held_out_rows_worse_is_not_activated(conn, motions):
-    # On these motions a deep tree ranks the held-out clips better (0.5, every other clip of the
-    # class in the top 10) than a one-leaf tree, which ranks by the trajectory alone (0.45). The
-    # same seed holds out the same clips, so both are scored on the same queries.
+    # On these motions a tree learnt with the default parameters ranks the held-out clips better
+    # (0.5: every other clip of the class in the top 10) than a one-leaf tree, which ranks by the
+    # trajectory alone and misses one of those 30 (0.483). The same seed holds out the same clips,
+    # so both are scored on the same queries.
     restore_default_model(conn)
-    retrain(conn, *DEEP)
-    deep, active, queries, deep_p, compared, _, activation = latest_model(conn)
+    retrain(conn, *LEARNT)
+    learnt, active, queries, learnt_p, compared, _, activation = latest_model(conn)
     assert active and compared == 1 and queries == 6, "one held-out clip of each of the six classes"
     assert activation == "activated: not worse than model 1 on the held-out motions"
     hints = []
     conn.add_notice_handler(lambda d: hints.append(d.message_hint or ""))
     notices = retrain(conn, *ONE_LEAF)
     model, active, _, new_p, compared, old_p, activation = latest_model(conn)
-    assert not active and compared == deep and old_p == deep_p and new_p < old_p
-    assert activation == f"not activated: worse than model {deep} on the held-out motions, which stays active"
-    assert conn.execute("SELECT model_id FROM motion.models WHERE is_active AND part IS NULL").fetchone()[0] == deep
+    assert not active and compared == learnt and old_p == learnt_p and new_p < old_p
+    assert activation == f"not activated: worse than model {learnt} on the held-out motions, which stays active"
+    assert conn.execute("SELECT model_id FROM motion.models WHERE is_active AND part IS NULL").fetchone()[0] == learnt
     message = [n for n in notices if "motion_retrain" in n][-1]
-    assert f"model {model} not activated" in message and f"{new_p:.3f} against {old_p:.3f} for model {deep}" in message
+    assert f"model {model} not activated" in message and f"{new_p:.3f} against {old_p:.3f} for model {learnt}" in message
     assert f"SELECT motion.activate_model({model})" in hints[-1], "the hint says how to use it anyway"
     # Asked to, it activates the same tree anyway, and says so.
     retrain(conn, *ONE_LEAF, "activate => true")
     model, active, _, again, _, _, activation = latest_model(conn)
     assert active and activation == "activated, as asked" and again == new_p
-    # The deep tree is better than that one again: the check activates it.
-    retrain(conn, *DEEP)
+    # The learnt tree is better than that one again: the check activates it.
+    retrain(conn, *LEARNT)
     assert latest_model(conn)[1:2] == (True,)
-    retrain(conn, *DEEP, "activate => false")
+    retrain(conn, *LEARNT, "activate => false")
     assert latest_model(conn)[1:2] == (False,) and latest_model(conn)[6] == "not activated, as asked"
     restore_default_model(conn)
 
