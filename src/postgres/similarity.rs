@@ -77,6 +77,8 @@ fn motion_similarity(a: &[u8], b: &[u8], fcinfo: pg_sys::FunctionCallInfo) -> f6
     crate::method::distance::cascade::score(&model.model, &a, &b).or_raise()
 }
 
+/// `motion_similar(a, b)` (sql/install/similarity.sql): whether the tree of the model the
+/// statement compares the pair with calls it similar.
 #[pg_extern(sql = false)]
 fn motion_similar(a: &[u8], b: &[u8], fcinfo: pg_sys::FunctionCallInfo) -> bool {
     let (a, b) = (view(a), view(b));

@@ -124,15 +124,15 @@ pub fn least_penalty(model: &Model, mut sides: impl FnMut(usize, f64) -> (bool, 
     }
 }
 
-/// The one walk behind `walk` and `score`: from the root to a leaf, computing each node's joint
-/// distance once and handing every visit to `visit`; then the pair's score. Returns the leaf,
-/// the trajectory distance and the score.
-fn walk_with(
+/// The tree's descent for a pair: from the root to a leaf, computing each node's joint distance
+/// once and handing every visit to `visit`. Returns the leaf and the mean distance of the joints
+/// on its path (0 at a root leaf).
+fn descend(
     model: &Model,
     a: &FeaturesView,
     b: &FeaturesView,
     mut visit: impl FnMut(Visit),
-) -> Result<(usize, f64, f64)> {
+) -> (usize, f64) {
     let (mut at, mut sum, mut count) = (0usize, 0.0f64, 0usize);
     while let Some(joint) = model.nodes[at].joint {
         let node = &model.nodes[at];
@@ -153,7 +153,18 @@ fn walk_with(
             node.dissimilar
         } as usize;
     }
-    let mean = if count > 0 { sum / count as f64 } else { 0.0 };
+    (at, if count > 0 { sum / count as f64 } else { 0.0 })
+}
+
+/// The one walk behind `walk` and `score`: the descent, then the pair's score. Returns the leaf,
+/// the trajectory distance and the score.
+fn walk_with(
+    model: &Model,
+    a: &FeaturesView,
+    b: &FeaturesView,
+    visit: impl FnMut(Visit),
+) -> Result<(usize, f64, f64)> {
+    let (at, mean) = descend(model, a, b, visit);
     let w = &model.coordinates;
     let t = match crate::method::tracked::tracked_row(a, b) {
         Some((row, true)) => trajectory_distance_weighted(&row, b.trajectory(), QUANTUM, w),
@@ -167,16 +178,7 @@ fn walk_with(
 /// Whether the tree calls a pair similar (the leaf it reaches accepts): its decision alone, from
 /// the joints on its path, without the trajectory DTW the score pays for.
 pub fn accepts(model: &Model, a: &FeaturesView, b: &FeaturesView) -> bool {
-    let mut at = 0usize;
-    while let Some(joint) = model.nodes[at].joint {
-        let node = &model.nodes[at];
-        at = if joint_distance(a, b, joint) <= node.threshold {
-            node.similar
-        } else {
-            node.dissimilar
-        } as usize;
-    }
-    model.nodes[at].accepted
+    model.nodes[descend(model, a, b, |_| {}).0].accepted
 }
 
 /// Walks the tree for a pair and scores it, keeping every visit (for `motion_explain`).
