@@ -14,6 +14,20 @@ fn code(f: &MotionFeatures, joint: usize, frame: usize) -> u8 {
     f.joint_codes(coded_slot(joint))[frame]
 }
 
+/// A leaf of a hand-made tree: 10 training pairs, `same_pairs` of them of one class.
+fn test_leaf(accepted: bool, same_pairs: u32) -> crate::method::tree::Node {
+    crate::method::tree::Node {
+        joint: None,
+        threshold: 0.0,
+        similar: 0,
+        dissimilar: 0,
+        pairs: 10,
+        same_pairs,
+        accepted,
+        gain: 0.0,
+    }
+}
+
 #[test]
 fn right_wrist_lifted_above_the_shoulder_sets_high_of_rwrist() {
     let rest = features(&still_clip(standing_frame(), 4));
@@ -378,16 +392,7 @@ fn every_value_input_accepts_compares_symmetrically_and_round_trips() {
     use crate::method::value::text::{from_text, to_text};
     use crate::method::value::view::FeaturesView;
 
-    let leaf = |accepted| Node {
-        joint: None,
-        threshold: 0.0,
-        similar: 0,
-        dissimilar: 0,
-        pairs: 10,
-        same_pairs: 5,
-        accepted,
-        gain: 0.0,
-    };
+    let leaf = |accepted| test_leaf(accepted, 5);
     // A root on the left knee that accepts similar pairs and rejects the rest.
     let model = Model::new(vec![
         Node {
@@ -553,16 +558,7 @@ fn the_index_bound_follows_the_score_the_cascade_gives() {
     use crate::method::value::trajectory::SAMPLE_WIDTH;
     use crate::method::value::view::FeaturesView;
 
-    let leaf = |accepted, same_pairs| Node {
-        joint: None,
-        threshold: 0.0,
-        similar: 0,
-        dissimilar: 0,
-        pairs: 10,
-        same_pairs,
-        accepted,
-        gain: 0.0,
-    };
+    let leaf = test_leaf;
     let split = |joint: usize, threshold| Node {
         joint: Some(joint),
         threshold,
@@ -676,19 +672,10 @@ fn the_index_bound_follows_the_score_the_cascade_gives() {
 #[test]
 fn a_rejected_pair_ranks_by_its_trajectory_behind_a_penalty() {
     use crate::method::distance::cascade::{accepts, score, walk, REJECTED_PENALTY};
-    use crate::method::tree::{Model, Node};
+    use crate::method::tree::Model;
     use crate::method::value::view::FeaturesView;
 
-    let leaf = |accepted, same_pairs| Node {
-        joint: None,
-        threshold: 0.0,
-        similar: 0,
-        dissimilar: 0,
-        pairs: 10,
-        same_pairs,
-        accepted,
-        gain: 0.0,
-    };
+    let leaf = test_leaf;
     let accept_all = Model::new(vec![leaf(true, 10)]);
     let unsure = Model::new(vec![leaf(false, 1)]);
     let sure = Model::new(vec![leaf(false, 0)]);
