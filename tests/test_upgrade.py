@@ -85,6 +85,10 @@ ORDER BY 1
 
 ANSWERS = ("SELECT q.id, array_agg(r.id ORDER BY r.d, r.id) FROM up q, LATERAL (SELECT m.id, m.features <~> q.features d"
            " FROM up m ORDER BY m.features <~> q.features LIMIT 5) r WHERE q.id % 4 = 1 GROUP BY q.id ORDER BY q.id")
+# Every query's pairs with a tenth of the rows: the tree's decision (motion_explain's, in every
+# release) and the score.
+DECISIONS = ("SELECT q.id, m.id, (motion_explain(m.features, q.features)->>'similar')::boolean,"
+             " m.features <~> q.features FROM up q, up m WHERE q.id % 4 = 1 AND m.id % 10 = 3 ORDER BY 1, 2")
 
 
 def load_with_sql(conn, folder, table, per_class, seed):
@@ -176,6 +180,7 @@ def test_a_database_of_the_previous_release_updates_in_place_and_keeps_its_data(
             before = {
                 "values": c.execute("SELECT id, motion_features_send(features), features::text FROM up ORDER BY id").fetchall(),
                 "answers": c.execute(ANSWERS).fetchall(),
+                "decisions": c.execute(DECISIONS).fetchall(),
                 "active": c.execute("SELECT model_id, created_at FROM motion.models WHERE is_active AND model_id > 1"
                                     " ORDER BY model_id").fetchall(),
                 "nodes": c.execute("SELECT * FROM motion.model_nodes WHERE model_id >= 1 ORDER BY model_id, node_id").fetchall(),
@@ -202,7 +207,15 @@ def test_a_database_of_the_previous_release_updates_in_place_and_keeps_its_data(
                                 " FROM motion.models WHERE model_id < 1 ORDER BY model_id DESC").fetchall()
             assert [(i, p) for i, p, _, _ in shipped] == [(-k, p) for k, p in enumerate(names, start=1)]
             assert [on for _, _, on, _ in shipped] == [better and p != "arms" for _, p, _, better in shipped]
-            assert by_index_and_by_scan(c, ANSWERS) == (before["answers"], before["answers"])
+            # The index answers as the scan does. The answers themselves are the release's where both
+            # score alike: the tree decides every pair as before and a pair it accepts scores as
+            # before (0.13.0 ranks a pair it rejects by its trajectory too, not after every accepted one).
+            answers = by_index_and_by_scan(c, ANSWERS)
+            assert answers[0] == answers[1]
+            decisions = c.execute(DECISIONS).fetchall()
+            assert [d[:3] for d in decisions] == [d[:3] for d in before["decisions"]]
+            assert [d for d in decisions if d[2]] == [d for d in before["decisions"] if d[2]]
+            assert any(d[2] for d in decisions) and not all(d[2] for d in decisions)
             # The index is still there, under its name and comment, and holds this release's keys.
             assert c.execute("SELECT obj_description('up_features'::regclass, 'pg_class'),"
                              " (SELECT atttypid::regtype::text FROM pg_attribute WHERE attrelid = 'up_features'::regclass)"
@@ -215,7 +228,7 @@ def test_a_database_of_the_previous_release_updates_in_place_and_keeps_its_data(
                       " SELECT name || ' varied', label, fps, motion_variation(joints, id, id % 2 = 0),"
                       " motion_features(motion_variation(joints, id, id % 2 = 0), fps) FROM up WHERE id % 3 = 0")
             mixed = by_index_and_by_scan(c, ANSWERS)
-            assert mixed[0] == mixed[1] and mixed[0] != before["answers"]
+            assert mixed[0] == mixed[1] and mixed[0] != answers[0]
             c.execute("REINDEX INDEX up_features")
             assert by_index_and_by_scan(c, ANSWERS) == mixed
         assert_catalog_of_a_fresh_install(upgraded_catalog, fresh)
