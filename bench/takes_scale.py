@@ -141,11 +141,11 @@ def run_queries(c, args):
 def census(c, per_query, n):
     """For the `n` slowest queries and the `n` nearest the median latency, by a sequential scan: the
     windows of a length motion_search considers (half to twice the query's duration), those the
-    tree accepts (a score below 1) and those scoring below the tenth hit; and the index's leaf
+    tree accepts (motion_similar) and those scoring below the tenth hit; and the index's leaf
     pages holding such windows, those whose such windows the tree all rejects, and the entries on
     the rest. An exact search must bound every window whose bound lies below the tenth hit's
-    score; a window the tree rejects scores at least 1, so the rejected share tells how much of
-    that work a bound that knew the tree's decision could spare."""
+    score; a window the tree rejects scores its rejection's penalty more, so the rejected share
+    tells how many of them a bound that knew the tree's decision could raise."""
     by_ms = sorted(per_query, key=lambda r: r["ms"])
     middle = len(by_ms) // 2
     chosen = by_ms[-n:][::-1] + by_ms[max(0, middle - n // 2):middle - n // 2 + n]
@@ -164,12 +164,12 @@ def census(c, per_query, n):
             row = c.execute(
                 "WITH q AS (SELECT features AS f, motion_frame_count(features)::float8 / motion_fps(features) AS seconds"
                 " FROM motions WHERE id = %(q)s),"
-                " s AS (SELECT s.ctid AS c, s.features <~> q.f AS d,"
+                " s AS (SELECT s.ctid AS c, s.features <~> q.f AS d, motion_similar(s.features, q.f) AS tree_accepts,"
                 " (s.end_frame - s.start_frame)::float8 / motion_fps(s.features) BETWEEN q.seconds / 2 AND q.seconds * 2 AS fits"
                 " FROM bench_scale_segments s, q),"
                 " pages AS (SELECT blk, count(*) AS items, count(*) FILTER (WHERE fits) AS fitting,"
-                " count(*) FILTER (WHERE fits AND d < 1) AS accepted FROM leaf_items JOIN s USING (c) GROUP BY blk)"
-                " SELECT (SELECT count(*) FILTER (WHERE fits) FROM s), (SELECT count(*) FILTER (WHERE fits AND d < 1) FROM s),"
+                " count(*) FILTER (WHERE fits AND tree_accepts) AS accepted FROM leaf_items JOIN s USING (c) GROUP BY blk)"
+                " SELECT (SELECT count(*) FILTER (WHERE fits) FROM s), (SELECT count(*) FILTER (WHERE fits AND tree_accepts) FROM s),"
                 " (SELECT count(*) FILTER (WHERE fits AND d < %(tenth)s) FROM s),"
                 " count(*) FILTER (WHERE fitting > 0), count(*) FILTER (WHERE fitting > 0 AND accepted = 0),"
                 " coalesce(sum(items) FILTER (WHERE accepted > 0), 0)::int8 FROM pages",
@@ -258,8 +258,8 @@ in the JSON):
               for r in slowest)
     if counted:
         md += (f"\nWhat the tree decides, for the {args.census} slowest queries and the {args.census} nearest the median"
-               " (by a sequential scan; windows of a length the search considers, half to twice the query's; a window"
-               " the tree rejects scores at least 1, above every tenth hit here):\n\n"
+               " (by a sequential scan; windows of a length the search considers, half to twice the query's; the tree's"
+               " decision is motion_similar's):\n\n"
                "| query | class | ms | index entries | windows of a fitting length | the tree accepts | rejects |"
                " below the tenth hit | leaf pages with such windows | of which the tree rejects all | entries on the others |\n"
                "|---|---|---|---|---|---|---|---|---|---|---|\n")

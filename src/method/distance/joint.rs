@@ -375,7 +375,7 @@ impl<'a, C: FnMut(usize) -> [u8; CODE_SAMPLES]> JointRanges<'a, C> {
     }
 
     /// Whether joint `slot`'s distance could be at most `threshold`, and whether it could be
-    /// above it (`cascade::may_accept`'s question). Each DTW lies between its envelope bound
+    /// above it (`cascade::least_penalty`'s question). Each DTW lies between its envelope bound
     /// and its diagonal path's cost, and the distance grows with each of its parts (every
     /// operation rounds monotonically), so these two, one pass over the samples each, settle
     /// most thresholds; otherwise the DTWs are computed, and the speed term alone, from 0 to 1,

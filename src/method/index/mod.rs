@@ -22,10 +22,11 @@
 //! while the boxes near the leaves, which decide which rows a scan reads, stay sharp.
 //!
 //! Keys depend on no model, so a retrain never invalidates an index. Their bound holds under
-//! every tree: a pair the tree accepts scores `T / (1 + T)`, a pair it rejects scores at least 1
-//! (see `cascade`), so `min(f(LB_T), 1)` is a lower bound of the score for every value below an
-//! entry, where `LB_T <= T` is the key's trajectory bound; and a coded leaf's tree bound is
-//! computed under the model the statement's `<~>` compares with (`cascade::may_accept`).
+//! every tree: every pair scores at least `f(T) = T / (1 + T)`, a pair the tree rejects a
+//! penalty more (see `cascade`), so `f(LB_T)` is a lower bound of the score for every value below
+//! an entry, where `LB_T <= T` is the key's trajectory bound; and a coded leaf's bound adds the
+//! least penalty the tree of the model the statement's `<~>` compares with could give its row
+//! (`cascade::least_penalty`).
 //!
 //! Layout (little-endian): u16 key version (3), u16 samples S, u16 coordinates W, u16 kind; a
 //! leaf key (kind 0) then holds S x W trajectory bytes (i8), a box (kind 1) S x W minima and
