@@ -98,6 +98,9 @@ def test_the_parts_are_listed_and_bad_names_say_the_good_ones(conn, walk_fixture
     # Two different parts do not compare; a part against the whole body, or against itself, does.
     state, message = sqlstate_of(conn, f"SELECT motion_part({q}, 'arms') <~> motion_part({q}, 'legs')", args + args)
     assert state == "22023" and "arms" in message and "legs" in message
+    state, message = sqlstate_of(conn, f"SELECT motion_similar(motion_part({q}, 'arms'), motion_part({q}, 'legs'))",
+                                 args + args)
+    assert state == "22023" and "arms" in message and "legs" in message
     assert conn.execute(f"SELECT motion_part({q}, 'arms') <~> {q}", args + args).fetchone()[0] == 0.0
     assert conn.execute(f"SELECT motion_part({q}, 'arms') <~> motion_part({q}, 'arms')", args + args).fetchone()[0] == 0.0
 
@@ -161,6 +164,12 @@ def test_a_part_has_a_tree_of_its_own(conn, halves):
     shipped = dict((p, i) for i, p, *_ in defaults)["arms"]
     explained = conn.execute(f"SELECT motion_explain(motion_part({q}, 'arms'), features) FROM halves LIMIT 1").fetchone()[0]
     assert explained["model_id"] == shipped and explained["part"] == "arms" and explained["nodes"] != []
+    # motion_similar answers with the part's tree, as motion_explain does.
+    decisions = conn.execute(f"SELECT motion_similar(motion_part({q}, 'arms'), features),"
+                             f" (motion_explain(motion_part({q}, 'arms'), features)->>'similar')::boolean,"
+                             f" motion_similar({q}, features) FROM halves").fetchall()
+    assert all(part == explain for part, explain, _ in decisions)
+    assert any(part != body for part, _, body in decisions), "the arms' tree decides otherwise than the whole body's"
     fit_before = conn.execute("SELECT * FROM motion_model_fit('halves', 'features', 'upper', part => 'arms')").fetchone()
     assert fit_before[0] == shipped
     # A list of joints no model was trained for ranks by their trajectory alone, every pair accepted.
