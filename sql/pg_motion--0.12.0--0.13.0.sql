@@ -1,9 +1,9 @@
 -- pg_motion 0.12.0 -> 0.13.0: a pair the tree rejects is scored by its trajectory distance too,
 -- raised by how sure its leaf is, instead of after every pair the tree accepts; motion_similar
 -- tells the tree's decision, which a score below 1 no longer does. motion_model_fit counts the
--- tree's decisions with it, and motion_search_runs joins hits by their gaps alone. Stored values,
--- models and indexes stay as they are: an index built before answers exactly under the new
--- scores.
+-- tree's decisions with it, and motion_search_runs joins hits by their gaps alone. The default
+-- model's coordinate weights are learnt under the whole body's cap. Stored values, trained models
+-- and indexes stay as they are: an index built before answers exactly under the new scores.
 \echo Use "ALTER EXTENSION pg_motion UPDATE TO '0.13.0'" to load this file. \quit
 
 CREATE FUNCTION motion_similar(a motion_features, b motion_features) RETURNS boolean
@@ -168,3 +168,14 @@ END
 $$;
 COMMENT ON FUNCTION motion_search_runs(regclass, motion_features, integer, integer, bigint[], double precision, double precision) IS
     'The k best runs of repetitions of a query clip in a segments table: the best hits of motion_search (hits of them, default 3 k; takes and length_ratio as there), each take''s in order of their start, joined into one run while each starts at most gap_ratio (default 1) times the shorter of it and the hit before it after that hit ends. A run spans its first hit''s start to its last hit''s end, counts its hits as repetitions and scores as its best hit (lower is more similar); runs come best first. A hit of a run of one is motion_search''s hit.';
+
+-- The default model's coordinate weights, learnt as a fresh install's are (under the whole body's
+-- cap, LEARNT_WEIGHT_CAP in src/method/tree/ranking.rs; the same tree): model 1 takes them, and
+-- their check, where it still holds the weights 0.12.0 installed it with. Its written time moves
+-- with them, so that a backend that read it before reads it again.
+UPDATE motion.models
+SET coordinate_weights = '{1,48,10,1,48,10,2,7,3,1,10,3,1,10,4,1,9,4,1,10,3,1,9,3,1,2,6,1,3,7,5,2,7,4,4,6,3,7,6,3,6,6,2,23,4,2,15,4,20,11,48}',
+    held_out_precision_at_10 = 0.9735,
+    created_at = pg_catalog.now()
+WHERE model_id = 1
+  AND coordinate_weights = '{1,64,8,1,64,8,2,6,2,1,8,3,1,8,3,1,7,3,1,8,3,1,7,3,1,2,5,1,3,6,4,1,5,3,3,5,2,6,5,2,5,5,2,19,3,2,12,3,16,9,64}';

@@ -85,6 +85,10 @@ ORDER BY 1
 
 ANSWERS = ("SELECT q.id, array_agg(r.id ORDER BY r.d, r.id) FROM up q, LATERAL (SELECT m.id, m.features <~> q.features d"
            " FROM up m ORDER BY m.features <~> q.features LIMIT 5) r WHERE q.id % 4 = 1 GROUP BY q.id ORDER BY q.id")
+# The default model of the whole body as it ranks: its tree, its coordinate weights and its check.
+DEFAULT_MODEL = ("SELECT m.coordinate_weights, m.held_out_precision_at_10, m.joint_order, m.joint_weights,"
+                 " (SELECT array_agg(n.threshold ORDER BY n.node_id) FROM motion.model_nodes n WHERE n.model_id = 1)"
+                 " FROM motion.models m WHERE m.model_id = 1")
 # Every query's pairs with a tenth of the rows: the tree's decision (motion_explain's, in every
 # release) and the score.
 DECISIONS = ("SELECT q.id, m.id, (motion_explain(m.features, q.features)->>'similar')::boolean,"
@@ -141,7 +145,12 @@ def test_every_release_updates_to_the_catalog_of_a_fresh_install(database, froze
             c.execute(f"CREATE EXTENSION pg_motion VERSION '{version}'")
             c.execute("ALTER EXTENSION pg_motion UPDATE")
             upgraded_catalog = c.execute(CATALOG).fetchall()
+            upgraded_default = c.execute(DEFAULT_MODEL).fetchall()
         assert_catalog_of_a_fresh_install(upgraded_catalog, fresh)
+        if version == PREVIOUS[0]:
+            # The previous release's default model, untouched, becomes the one a fresh install has.
+            with psycopg.connect(dbname=fresh, autocommit=True) as c:
+                assert upgraded_default == c.execute(DEFAULT_MODEL).fetchall()
     finally:
         installed.unlink(missing_ok=True)
         drop_database(upgraded)

@@ -9,7 +9,7 @@ use super::Model;
 use crate::error::Result;
 use crate::method::distance::cascade::accepts;
 use crate::method::distance::trajectory::{
-    CoordinateWeights, COORDINATE_WEIGHT_TOTAL, MAX_COORDINATE_WEIGHT,
+    CoordinateWeights, COORDINATE_WEIGHT_TOTAL, MAX_COORDINATE_WEIGHT, MEAN_COORDINATE_WEIGHT,
 };
 use crate::method::value::trajectory::SAMPLE_WIDTH;
 use crate::method::value::view::FeaturesView;
@@ -25,6 +25,14 @@ pub const WEIGHT_POWER: f64 = 2.0;
 /// ranked Bandai-2 better than one step squared, HDM05 alike (bench/results/coordinate_weights.md).
 const RATIO_FLOOR: f64 = 0.0625;
 
+/// The most a learnt weight of the whole body's may take: 6 times the mean (48), under the 8 times
+/// a stored weight may: at 48 the default-like model ranked above DTW with velocities on all four
+/// development protocols with Bandai-2's first answers kept (64 left HDM05 under it, 32 and 40
+/// cost Bandai-2 its first answers), the index's new-clip median alike
+/// (bench/results/coordinate_weights.md, "the weights' cap"). A part's weights, over fewer
+/// coordinates, keep the stored cap.
+pub const LEARNT_WEIGHT_CAP: u16 = 6 * MEAN_COORDINATE_WEIGHT;
+
 /// Pairs of training motions drawn for the weights, half of one class and half of two (of which
 /// those the tree accepts count): 20,000, five times the tree's, since a pair costs the few joint
 /// distances of its walk and a pass over two trajectories.
@@ -35,7 +43,7 @@ pub const RANKING_PAIRS: usize = 20_000;
 /// coordinate's mean squared difference over pairs of different classes against the same over pairs
 /// of one class (samples compared at the same time, the trajectories being resampled to one
 /// length); raised to `power` (`WEIGHT_POWER` unless the benchmark varies it), scaled to sum to
-/// `COORDINATE_WEIGHT_TOTAL` and capped at `MAX_COORDINATE_WEIGHT`. The pairs are drawn as the
+/// `COORDINATE_WEIGHT_TOTAL` and capped at `LEARNT_WEIGHT_CAP` (a part's at `MAX_COORDINATE_WEIGHT`). The pairs are drawn as the
 /// tree's are, from classes chosen uniformly (`pairs::balanced_pairs`). Counting every pair
 /// instead, a model learnt on Bandai-2 and HDM05 together weighed what tells the two sources apart,
 /// pairs the tree rejects anyway, and ranked HDM05 below uniform weights
@@ -106,18 +114,31 @@ pub fn learn_coordinate_weights(
             }
         })
         .collect();
-    Ok(CoordinateWeights::new(&apportion(&ratio)).expect("apportioned weights are in range"))
+    let cap = if model.part.is_none() {
+        LEARNT_WEIGHT_CAP
+    } else {
+        MAX_COORDINATE_WEIGHT
+    };
+    Ok(CoordinateWeights::new(&apportion_capped(&ratio, cap))
+        .expect("apportioned weights are in range"))
 }
 
 /// Integer weights in proportion to `shares` (non-negative, not all zero), each at most
-/// `MAX_COORDINATE_WEIGHT`, summing to `COORDINATE_WEIGHT_TOTAL` exactly (or, where too few
-/// shares are positive to reach it, each positive one at the cap): a capped weight's excess goes
-/// to the others in proportion, then the largest remainders take the units rounding left. A zero
-/// share gets zero (a part's coordinates outside it).
+/// `MAX_COORDINATE_WEIGHT`: `apportion_capped` at that cap.
 pub fn apportion(shares: &[f64]) -> Vec<i64> {
-    let cap = MAX_COORDINATE_WEIGHT as f64;
+    apportion_capped(shares, MAX_COORDINATE_WEIGHT)
+}
+
+/// Integer weights in proportion to `shares` (non-negative, not all zero), each at most `cap`
+/// (at most `MAX_COORDINATE_WEIGHT`), summing to `COORDINATE_WEIGHT_TOTAL` exactly (or, where too
+/// few shares are positive to reach it, each positive one at the cap): a capped weight's excess
+/// goes to the others in proportion, then the largest remainders take the units rounding left. A
+/// zero share gets zero (a part's coordinates outside it).
+pub fn apportion_capped(shares: &[f64], cap: u16) -> Vec<i64> {
+    let cap_units = cap.min(MAX_COORDINATE_WEIGHT) as i64;
+    let cap = cap_units as f64;
     let positive = shares.iter().filter(|&&s| s > 0.0).count() as i64;
-    let total_units = (COORDINATE_WEIGHT_TOTAL as i64).min(positive * MAX_COORDINATE_WEIGHT as i64);
+    let total_units = (COORDINATE_WEIGHT_TOTAL as i64).min(positive * cap_units);
     let total = total_units as f64;
     let mut capped = vec![false; shares.len()];
     let mut exact = vec![0f64; shares.len()];
@@ -160,7 +181,7 @@ pub fn apportion(shares: &[f64]) -> Vec<i64> {
         if short == 0 {
             break;
         }
-        if out[k] < MAX_COORDINATE_WEIGHT as i64 && shares[k] > 0.0 {
+        if out[k] < cap_units && shares[k] > 0.0 {
             out[k] += 1;
             short -= 1;
         }
@@ -171,7 +192,6 @@ pub fn apportion(shares: &[f64]) -> Vec<i64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::method::distance::trajectory::MEAN_COORDINATE_WEIGHT;
 
     #[test]
     fn apportioned_weights_sum_to_the_total_within_the_cap() {
@@ -185,24 +205,29 @@ mod tests {
                 .map(|k| if k < 3 { 1.0 } else { 0.0 })
                 .collect::<Vec<_>>(),
         ] {
-            let w = apportion(&shares);
-            // The total, or every positive share at the cap where too few are positive to reach
-            // it (a small part's coordinates); a zero share stays zero.
-            let positive = shares.iter().filter(|&&s| s > 0.0).count() as i64;
-            let total =
-                (COORDINATE_WEIGHT_TOTAL as i64).min(positive * MAX_COORDINATE_WEIGHT as i64);
-            assert_eq!(w.iter().sum::<i64>(), total);
-            assert!(
-                w.iter()
-                    .all(|&x| (0..=MAX_COORDINATE_WEIGHT as i64).contains(&x)),
-                "{w:?}"
-            );
-            assert!(
-                w.iter().zip(&shares).all(|(&x, &s)| s > 0.0 || x == 0),
-                "{w:?}"
-            );
-            CoordinateWeights::new(&w).unwrap();
+            for cap in [MAX_COORDINATE_WEIGHT, LEARNT_WEIGHT_CAP] {
+                let w = apportion_capped(&shares, cap);
+                // The total, or every positive share at the cap where too few are positive to reach
+                // it (a small part's coordinates); a zero share stays zero.
+                let positive = shares.iter().filter(|&&s| s > 0.0).count() as i64;
+                let total = (COORDINATE_WEIGHT_TOTAL as i64).min(positive * cap as i64);
+                assert_eq!(w.iter().sum::<i64>(), total);
+                assert!(w.iter().all(|&x| (0..=cap as i64).contains(&x)), "{w:?}");
+                // A share far above the rest takes the cap exactly.
+                if shares.iter().any(|&s| s > 1e8) {
+                    assert_eq!(w.iter().max(), Some(&(cap as i64)), "{w:?}");
+                }
+                assert!(
+                    w.iter().zip(&shares).all(|(&x, &s)| s > 0.0 || x == 0),
+                    "{w:?}"
+                );
+                CoordinateWeights::new(&w).unwrap();
+            }
         }
+        assert_eq!(
+            apportion(&[2.0; 3]),
+            apportion_capped(&[2.0; 3], MAX_COORDINATE_WEIGHT)
+        );
         assert!(apportion(&[1.0; SAMPLE_WIDTH])
             .iter()
             .all(|&w| w == MEAN_COORDINATE_WEIGHT as i64));
