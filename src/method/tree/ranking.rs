@@ -39,16 +39,18 @@ pub const LEARNT_WEIGHT_CAP: u16 = 6 * MEAN_COORDINATE_WEIGHT;
 pub const RANKING_PAIRS: usize = 20_000;
 
 /// Coordinate weights for `model` from the training motions (`members` indexes `motions` and
-/// `labels`): over the pairs the tree accepts, which are the pairs the weights rank, each
-/// coordinate's mean squared difference over pairs of different classes against the same over pairs
-/// of one class (samples compared at the same time, the trajectories being resampled to one
-/// length); raised to `power` (`WEIGHT_POWER` unless the benchmark varies it), scaled to sum to
-/// `COORDINATE_WEIGHT_TOTAL` and capped at `LEARNT_WEIGHT_CAP` (a part's at `MAX_COORDINATE_WEIGHT`). The pairs are drawn as the
-/// tree's are, from classes chosen uniformly (`pairs::balanced_pairs`). Counting every pair
-/// instead, a model learnt on Bandai-2 and HDM05 together weighed what tells the two sources apart,
-/// pairs the tree rejects anyway, and ranked HDM05 below uniform weights
-/// (bench/results/coordinate_weights.md). Uniform without accepted pairs of both kinds. A model of
-/// a part weighs its part's coordinates alone.
+/// `labels`): over the pairs the tree accepts, those the weights must order among themselves (a
+/// pair it rejects ranks behind a penalty), each coordinate's mean squared difference over pairs of
+/// different classes against the same over pairs of one class (samples compared at the same time,
+/// the trajectories being resampled to one length); raised to `power` (`WEIGHT_POWER` unless the
+/// benchmark varies it), scaled to sum to `COORDINATE_WEIGHT_TOTAL` and capped at
+/// `LEARNT_WEIGHT_CAP` (a part's at `MAX_COORDINATE_WEIGHT`). The pairs are drawn as the tree's
+/// are, from classes chosen uniformly (`pairs::balanced_pairs`). Counting every pair instead, a
+/// model learnt on Bandai-2 and HDM05 together weighed what tells the two sources apart, pairs the
+/// tree rejects anyway, and ranked HDM05 below uniform weights; counting every pair of one class
+/// too changed nothing under the rejection's penalty (bench/results/coordinate_weights.md).
+/// Uniform without accepted pairs of both kinds. A model of a part weighs its part's coordinates
+/// alone.
 pub fn learn_coordinate_weights(
     model: &Model,
     motions: &[FeaturesView],
