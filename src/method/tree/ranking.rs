@@ -1,4 +1,4 @@
-//! What a model learns for ranking the pairs its tree accepts (docs/method.md, "Re-ranking"): a
+//! What a model learns for ranking pairs by their trajectories (docs/method.md, "Re-ranking"): a
 //! weight for each of the trajectory's 51 coordinates, by how much more the coordinate differs
 //! between motions of different classes than between motions of one class over the training
 //! pairs. A coordinate that tells classes apart (a wrist in a wave, a foot in a kick) counts more
