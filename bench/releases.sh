@@ -1,0 +1,126 @@
+#!/usr/bin/env bash
+# The index's new-clip top ten at one library size, this build against earlier releases, each in
+# turn on one cluster, same clips, same queries, same script (bench/index_tail.py).
+#
+#   bash bench/releases.sh [--rounds N] VERSION=COMMIT... [-- index_tail.py options]
+#   e.g. bash bench/releases.sh --rounds 3 0.6.0=a8f7ff0 0.12.0=921f671 -- --rows 100000 --queries 100 --repeat 3
+#
+# Each release is built from its commit (tools/package_commit.sh, cached where the upgrade test
+# caches it) and gets a database of its own, `pgm_release_<version>`, made once: a fresh install of
+# that release (its SQL, its library, its default model active), and the clips of this cluster's
+# `motions` table (tools/run.sh loads them) with their features computed by that release. This
+# build's arm is the same, from the build installed now. Every round runs every arm in turn, the
+# system's pg_motion.so swapped and the cluster restarted between arms (so nothing else may use
+# the cluster meanwhile); the installed build is put back on exit. Writes
+# bench/results/<out>_<version>_<round>.{json,md} (index_tail.py's) and bench/results/<out>.md,
+# the table of every arm and round. Needs write access to PostgreSQL's library and extension
+# folders, as the upgrade test does.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+source tools/env.sh
+eval "$(bash tools/cluster.sh env)"
+
+rounds=2
+releases=()
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --rounds) rounds="$2"; shift 2 ;;
+    --) shift; break ;;
+    *=*) releases+=("$1"); shift ;;
+    *) echo "releases.sh: expected VERSION=COMMIT, --rounds N or --, got '$1'" >&2; exit 2 ;;
+  esac
+done
+tail_args=("$@")
+[ ${#tail_args[@]} -gt 0 ] || tail_args=(--rows 100000 --queries 100 --repeat 3)
+out=index_releases
+for ((i = 0; i < ${#tail_args[@]}; i++)); do
+  [ "${tail_args[$i]}" = --out ] && out="${tail_args[$((i + 1))]}"
+done
+
+libdir="$("$PG_CONFIG" --pkglibdir)"
+extdir="$("$PG_CONFIG" --sharedir)/extension"
+cache="${PGM_RELEASE_CACHE:-${XDG_CACHE_HOME:-$HOME/.cache}/pg_motion/releases}"
+current_version="$(sed -n "s/^default_version = '\(.*\)'/\1/p" "$extdir/pg_motion.control")"
+installed="$(mktemp -d)"
+cp "$libdir/pg_motion.so" "$installed/pg_motion.so"
+added_scripts=()
+
+use_library() {
+  bash tools/cluster.sh stop >/dev/null
+  cp "$1" "$libdir/.pg_motion.so.new"
+  mv "$libdir/.pg_motion.so.new" "$libdir/pg_motion.so"
+  bash tools/cluster.sh start >/dev/null 2>&1
+}
+
+restore() {
+  use_library "$installed/pg_motion.so"
+  for s in "${added_scripts[@]}"; do rm -f "$s"; done
+  rm -rf "$installed"
+}
+trap restore EXIT
+
+# The arms: version and library, this build last.
+versions=()
+libraries=()
+for r in "${releases[@]}"; do
+  version="${r%%=*}"
+  commit="${r#*=}"
+  bash tools/package_commit.sh "$commit" "$cache/$commit"
+  script="$extdir/pg_motion--$version.sql"
+  if [ ! -e "$script" ]; then
+    cp "$cache/$commit/extension/pg_motion--$version.sql" "$script"
+    added_scripts+=("$script")
+  fi
+  versions+=("$version")
+  libraries+=("$cache/$commit/lib/pg_motion.so")
+done
+versions+=("$current_version")
+libraries+=("$installed/pg_motion.so")
+
+clips="$(mktemp)"
+psql -qc "\\copy (SELECT id, name, label, meta, fps, joints FROM public.motions) TO '$clips'"
+chmod a+r "$clips"
+for ((a = 0; a < ${#versions[@]}; a++)); do
+  db="pgm_release_${versions[$a]//./_}"
+  if ! psql -d postgres -qAtc "SELECT 1 FROM pg_catalog.pg_database WHERE datname = '$db'" | grep -q 1; then
+    use_library "${libraries[$a]}"
+    psql -d postgres -qc "CREATE DATABASE $db"
+    psql -d "$db" -v ON_ERROR_STOP=1 -q <<SQL
+CREATE EXTENSION pg_motion VERSION '${versions[$a]}';
+CREATE TABLE public.motions (id bigint PRIMARY KEY, name text NOT NULL, label text, meta jsonb NOT NULL,
+                             fps real NOT NULL, joints real[] NOT NULL, features public.motion_features);
+\\copy public.motions (id, name, label, meta, fps, joints) FROM '$clips'
+UPDATE public.motions SET features = public.motion_features(joints, fps);
+VACUUM ANALYZE public.motions;
+SQL
+  fi
+done
+rm -f "$clips"
+
+summary="bench/results/$out.md"
+{
+  echo "# The index, this build against earlier releases"
+  echo
+  echo "Command: \`bash bench/releases.sh --rounds $rounds ${releases[*]} -- ${tail_args[*]}\` (each arm a fresh install"
+  echo "of its release with its default model, the same clips, the same new-clip queries; arms in turn each round)."
+  echo
+  echo "| round | release | p50 ms | p95 ms | entries bounded p50 | entries p95 | index MB |"
+  echo "|---|---|---|---|---|---|---|"
+} > "$summary"
+for ((round = 1; round <= rounds; round++)); do
+  for ((a = 0; a < ${#versions[@]}; a++)); do
+    v="${versions[$a]}"
+    name="${out}_${v//./_}_$round"
+    use_library "${libraries[$a]}"
+    PGDATABASE="pgm_release_${v//./_}" .venv/bin/python bench/index_tail.py --keep "${tail_args[@]}" --out "$name" >/dev/null
+    .venv/bin/python - "$name" "$round" "$v" >> "$summary" <<'PY'
+import json, sys
+name, round_, version = sys.argv[1:]
+d = json.load(open(f"bench/results/{name}.json"))
+print(f"| {round_} | {version} | {d['latency_ms']['p50']:.2f} | {d['latency_ms']['p95']:.2f} | "
+      f"{d['entries']['p50']:,} | {d['entries']['p95']:,} | {d['index_mb']} |")
+PY
+    tail -1 "$summary"
+  done
+done
+echo "wrote $summary"
