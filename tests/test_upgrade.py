@@ -157,6 +157,38 @@ def test_every_release_updates_to_the_catalog_of_a_fresh_install(database, froze
         drop_database(fresh)
 
 
+def test_an_update_keeps_a_default_model_its_user_changed(database, tmp_path):
+    """Where model 1 no longer holds the weights the previous release installed it with (its
+    owner set their own), the update leaves it as it found it: an update changes only what the
+    release shipped, never what a user made of it."""
+    version = PREVIOUS[0]
+    _, extdir = extension_dirs(f"installing the frozen script of {version}")
+    frozen = ROOT / "sql" / "releases" / f"pg_motion--{version}.sql"
+    installed = extdir / frozen.name
+    shutil.copyfile(frozen, installed)
+    upgraded = f"{database}_own_default"
+    own = ("SELECT coordinate_weights, held_out_precision_at_10, created_at FROM motion.models"
+           " WHERE model_id = 1")
+    try:
+        fresh_database(upgraded)
+        with psycopg.connect(dbname=upgraded, autocommit=True) as c:
+            c.execute(f"CREATE EXTENSION pg_motion VERSION '{version}'")
+            # Every coordinate at the mean weight: the unweighted distance, a valid model's.
+            c.execute("UPDATE motion.models SET coordinate_weights = array_fill(8, ARRAY[51]),"
+                      " held_out_precision_at_10 = 0.5 WHERE model_id = 1")
+            before = c.execute(own).fetchone()
+            c.execute("ALTER EXTENSION pg_motion UPDATE")
+            assert c.execute(own).fetchone() == before
+            # And it still ranks with them: every clip nearest itself.
+            load_with_sql(c, tmp_path / "clips", "own", per_class=2, seed=3)
+            nearest = c.execute("SELECT q.id, (SELECT m.id FROM own m ORDER BY m.features <~> q.features LIMIT 1)"
+                                " FROM own q ORDER BY q.id").fetchall()
+            assert nearest and all(q == m for q, m in nearest)
+    finally:
+        installed.unlink(missing_ok=True)
+        drop_database(upgraded)
+
+
 def test_every_earlier_release_is_frozen_and_every_update_has_a_script():
     """Each version an update script starts from has its install script frozen, so that the chain
     test above covers it; a release adds its own when the next one begins (CONTRIBUTING.md)."""
