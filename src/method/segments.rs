@@ -252,7 +252,7 @@ mod tests {
         let d: Vec<f64> = WindowParams::default().durations().collect();
         assert_eq!(d.len(), 8);
         assert!(
-            (d[0] - 0.7071).abs() < 1e-4 && (d[7] - 8.0).abs() < 1e-5,
+            (d[0] - std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-4 && (d[7] - 8.0).abs() < 1e-5,
             "{d:?}"
         );
         assert!(

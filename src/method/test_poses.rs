@@ -52,7 +52,7 @@ impl Jitter {
                 .wrapping_add(1442695040888963407),
         )
     }
-    pub fn next(&mut self) -> f32 {
+    pub fn draw(&mut self) -> f32 {
         self.0 = self
             .0
             .wrapping_mul(6364136223846793005)
@@ -117,7 +117,7 @@ pub fn walk_clip(frames: usize, fps: f32, seed: u64) -> Vec<f32> {
         }
         for joint in p.iter_mut() {
             for c in joint.iter_mut() {
-                *c += 0.01 * jitter.next();
+                *c += 0.01 * jitter.draw();
             }
         }
         out.push(p);
@@ -130,7 +130,7 @@ pub fn jittered(mut frame: [[f32; 3]; JOINT_COUNT], seed: u64) -> [[f32; 3]; JOI
     let mut jitter = Jitter::new(seed);
     for joint in frame.iter_mut() {
         for c in joint.iter_mut() {
-            *c += 0.01 * jitter.next();
+            *c += 0.01 * jitter.draw();
         }
     }
     frame

@@ -152,7 +152,7 @@ fn mirroring_a_clip_swaps_left_and_right_codes() {
     let clip = walk_clip(120, 30.0, 4);
     let a = features(&clip);
     let b = features(&mirrored(&clip));
-    for joint in 1..JOINT_COUNT {
+    for (joint, name) in JOINT_NAMES.iter().enumerate().skip(1) {
         let m = mirror_joint(joint);
         // The mirror image of a joint that was left of the root is right of it: L flips.
         let expected: Vec<u8> = a
@@ -164,7 +164,7 @@ fn mirroring_a_clip_swaps_left_and_right_codes() {
             b.joint_codes(coded_slot(m)),
             &expected[..],
             "{} -> {}",
-            JOINT_NAMES[joint],
+            name,
             JOINT_NAMES[m]
         );
         assert_eq!(b.speed[coded_slot(m)], a.speed[coded_slot(joint)]);
@@ -416,10 +416,10 @@ fn every_value_input_accepts_compares_symmetrically_and_round_trips() {
         for _ in 0..400 {
             let mut m = bytes.clone();
             // One to three bytes changed anywhere, half the time in the header.
-            for _ in 0..1 + (rng.next().abs() * 3.0) as usize % 3 {
-                let span = if rng.next() > 0.0 { 48 } else { m.len() };
-                let at = (rng.next().abs() * 1e4) as usize % span;
-                m[at] = m[at].wrapping_add(1 + (rng.next().abs() * 254.0) as u8);
+            for _ in 0..1 + (rng.draw().abs() * 3.0) as usize % 3 {
+                let span = if rng.draw() > 0.0 { 48 } else { m.len() };
+                let at = (rng.draw().abs() * 1e4) as usize % span;
+                m[at] = m[at].wrapping_add(1 + (rng.draw().abs() * 254.0) as u8);
             }
             tried += 1;
             match MotionFeatures::decode_checked(&m, InvalidBinary) {

@@ -324,7 +324,12 @@ mod tests {
                 state = state
                     .wrapping_mul(6364136223846793005)
                     .wrapping_add(1442695040888963407);
-                ((state >> 60) % 3) as u8 + if (state >> 40) % 5 == 0 { 4 } else { 0 }
+                ((state >> 60) % 3) as u8
+                    + if (state >> 40).is_multiple_of(5) {
+                        4
+                    } else {
+                        0
+                    }
             })
             .collect();
         let index = RunIndex::new(&codes);

@@ -503,8 +503,8 @@ mod tests {
         let mut v = Vec::new();
         let mut c = 0u8;
         for _ in 0..32 {
-            if j.next() > 0.6 {
-                c = ((j.next() + 1.0) * 15.9) as u8 & 31;
+            if j.draw() > 0.6 {
+                c = ((j.draw() + 1.0) * 15.9) as u8 & 31;
             }
             v.push(c);
         }
@@ -532,7 +532,7 @@ mod tests {
     #[test]
     fn both_joint_dtws_are_the_two_banded_dtws_cell_by_cell() {
         let mut j = crate::method::test_poses::Jitter::new(11);
-        let mut byte = move || (j.next() * 128.0).clamp(-128.0, 127.0) as i8;
+        let mut byte = move || (j.draw() * 128.0).clamp(-128.0, 127.0) as i8;
         for round in 0..300 {
             // Any coordinates (the extremes included) and any code bytes.
             let (mut ta, mut tb) = (
