@@ -6,12 +6,14 @@
 #   e.g. bash bench/releases.sh --rounds 3 0.6.0=a8f7ff0 0.12.0=921f671 -- --rows 100000 --queries 100 --repeat 3
 #
 # Each release is built from its commit (tools/package_commit.sh, cached where the upgrade test
-# caches it) and gets a database of its own, `pgm_release_<version>`, made once: a fresh install of
-# that release (its SQL, its library, its default model active), and the clips of this cluster's
-# `motions` table (tools/run.sh loads them) with their features computed by that release. This
-# build's arm is the same, from the build installed now. Every round runs every arm in turn, the
-# system's pg_motion.so swapped and the cluster restarted between arms (so nothing else may use
-# the cluster meanwhile); the installed build is put back on exit. Writes
+# caches it) and gets a database of its own, `pgm_release_<version>_<commit>`, made once: a fresh
+# install of that release (its SQL, its library, its default model active), and the clips of this
+# cluster's `motions` table (tools/run.sh loads them) with their features computed by that
+# release. This build's arm is the same, from the build installed now, in
+# `pgm_release_this_build`, made afresh at every run (the build may have changed since the last).
+# Every round runs every arm in turn, the system's pg_motion.so swapped and the cluster restarted
+# between arms (so nothing else may use the cluster meanwhile); the installed build is put back
+# on exit. Writes
 # bench/results/<out>_<version>_<round>.{json,md} (index_tail.py's) and bench/results/<out>.md,
 # the table of every arm and round. Needs write access to PostgreSQL's library and extension
 # folders, as the upgrade test does.
@@ -59,9 +61,10 @@ restore() {
 }
 trap restore EXIT
 
-# The arms: version and library, this build last.
+# The arms: version, library and database, this build last.
 versions=()
 libraries=()
+databases=()
 for r in "${releases[@]}"; do
   version="${r%%=*}"
   commit="${r#*=}"
@@ -73,15 +76,18 @@ for r in "${releases[@]}"; do
   fi
   versions+=("$version")
   libraries+=("$cache/$commit/lib/pg_motion.so")
+  databases+=("pgm_release_${version//./_}_${commit:0:7}")
 done
 versions+=("$current_version")
 libraries+=("$installed/pg_motion.so")
+databases+=(pgm_release_this_build)
+PGOPTIONS="-c client_min_messages=warning" psql -d postgres -qc "DROP DATABASE IF EXISTS pgm_release_this_build WITH (FORCE)"
 
 clips="$(mktemp)"
 psql -qc "\\copy (SELECT id, name, label, meta, fps, joints FROM public.motions) TO '$clips'"
 chmod a+r "$clips"
 for ((a = 0; a < ${#versions[@]}; a++)); do
-  db="pgm_release_${versions[$a]//./_}"
+  db="${databases[$a]}"
   if ! psql -d postgres -qAtc "SELECT 1 FROM pg_catalog.pg_database WHERE datname = '$db'" | grep -q 1; then
     use_library "${libraries[$a]}"
     psql -d postgres -qc "CREATE DATABASE $db"
@@ -97,7 +103,14 @@ SQL
 done
 rm -f "$clips"
 
-summary="bench/results/$out.md"
+# Where index_tail.py writes `--out NAME`: bench/results/NAME, or NAME itself where absolute.
+results() {
+  case "$1" in
+    /*) echo "$1" ;;
+    *) echo "bench/results/$1" ;;
+  esac
+}
+summary="$(results "$out").md"
 {
   echo "# The index, this build against earlier releases"
   echo
@@ -112,11 +125,11 @@ for ((round = 1; round <= rounds; round++)); do
     v="${versions[$a]}"
     name="${out}_${v//./_}_$round"
     use_library "${libraries[$a]}"
-    PGDATABASE="pgm_release_${v//./_}" .venv/bin/python bench/index_tail.py --keep "${tail_args[@]}" --out "$name" >/dev/null
-    .venv/bin/python - "$name" "$round" "$v" >> "$summary" <<'PY'
+    PGDATABASE="${databases[$a]}" .venv/bin/python bench/index_tail.py --keep "${tail_args[@]}" --out "$name" >/dev/null
+    .venv/bin/python - "$(results "$name").json" "$round" "$v" >> "$summary" <<'PY'
 import json, sys
-name, round_, version = sys.argv[1:]
-d = json.load(open(f"bench/results/{name}.json"))
+path, round_, version = sys.argv[1:]
+d = json.load(open(path))
 print(f"| {round_} | {version} | {d['latency_ms']['p50']:.2f} | {d['latency_ms']['p95']:.2f} | "
       f"{d['entries']['p50']:,} | {d['entries']['p95']:,} | {d['index_mb']} |")
 PY
