@@ -68,6 +68,10 @@ databases=()
 for r in "${releases[@]}"; do
   version="${r%%=*}"
   commit="${r#*=}"
+  if [ "$version" = "$current_version" ]; then
+    echo "releases.sh: $version is this build's version; name earlier releases only" >&2
+    exit 2
+  fi
   bash tools/package_commit.sh "$commit" "$cache/$commit"
   script="$extdir/pg_motion--$version.sql"
   if [ ! -e "$script" ]; then

@@ -8,6 +8,7 @@
   every value still reads, queries give the same answers through the kept index and a scan, also
   after rows are added to it and after a REINDEX, and the model is still active."""
 
+import contextlib
 import os
 import pathlib
 import shutil
@@ -131,18 +132,32 @@ def assert_catalog_of_a_fresh_install(upgraded_catalog, fresh):
     assert (missing, extra) == ([], []), "the update scripts leave the extension as a fresh install makes it"
 
 
-@pytest.mark.parametrize("frozen", FROZEN, ids=lambda p: p.stem.split("--")[1])
-def test_every_release_updates_to_the_catalog_of_a_fresh_install(database, frozen):
+@contextlib.contextmanager
+def frozen_release(frozen, name):
+    """A connection to a fresh database `name` holding the release whose install script is
+    `frozen` (sql/releases/), installed with this build's library; the script and the database
+    are gone afterwards."""
     version = frozen.stem.split("--")[1]
     _, extdir = extension_dirs(f"installing the frozen script of {version}")
-    tag = version.replace(".", "_")
-    upgraded, fresh = f"{database}_chain_{tag}", f"{database}_fresh_{tag}"
     installed = extdir / frozen.name
     shutil.copyfile(frozen, installed)
     try:
-        fresh_database(upgraded)
-        with psycopg.connect(dbname=upgraded, autocommit=True) as c:
+        fresh_database(name)
+        with psycopg.connect(dbname=name, autocommit=True) as c:
             c.execute(f"CREATE EXTENSION pg_motion VERSION '{version}'")
+            yield c
+    finally:
+        installed.unlink(missing_ok=True)
+        drop_database(name)
+
+
+@pytest.mark.parametrize("frozen", FROZEN, ids=lambda p: p.stem.split("--")[1])
+def test_every_release_updates_to_the_catalog_of_a_fresh_install(database, frozen):
+    version = frozen.stem.split("--")[1]
+    tag = version.replace(".", "_")
+    fresh = f"{database}_fresh_{tag}"
+    try:
+        with frozen_release(frozen, f"{database}_chain_{tag}") as c:
             c.execute("ALTER EXTENSION pg_motion UPDATE")
             upgraded_catalog = c.execute(CATALOG).fetchall()
             upgraded_default = c.execute(DEFAULT_MODEL).fetchall()
@@ -152,8 +167,6 @@ def test_every_release_updates_to_the_catalog_of_a_fresh_install(database, froze
             with psycopg.connect(dbname=fresh, autocommit=True) as c:
                 assert upgraded_default == c.execute(DEFAULT_MODEL).fetchall()
     finally:
-        installed.unlink(missing_ok=True)
-        drop_database(upgraded)
         drop_database(fresh)
 
 
@@ -161,32 +174,21 @@ def test_an_update_keeps_a_default_model_its_user_changed(database, tmp_path):
     """Where model 1 no longer holds the weights the previous release installed it with (its
     owner set their own), the update leaves it as it found it: an update changes only what the
     release shipped, never what a user made of it."""
-    version = PREVIOUS[0]
-    _, extdir = extension_dirs(f"installing the frozen script of {version}")
-    frozen = ROOT / "sql" / "releases" / f"pg_motion--{version}.sql"
-    installed = extdir / frozen.name
-    shutil.copyfile(frozen, installed)
-    upgraded = f"{database}_own_default"
+    frozen = ROOT / "sql" / "releases" / f"pg_motion--{PREVIOUS[0]}.sql"
     own = ("SELECT coordinate_weights, held_out_precision_at_10, created_at FROM motion.models"
            " WHERE model_id = 1")
-    try:
-        fresh_database(upgraded)
-        with psycopg.connect(dbname=upgraded, autocommit=True) as c:
-            c.execute(f"CREATE EXTENSION pg_motion VERSION '{version}'")
-            # Every coordinate at the mean weight: the unweighted distance, a valid model's.
-            c.execute("UPDATE motion.models SET coordinate_weights = array_fill(8, ARRAY[51]),"
-                      " held_out_precision_at_10 = 0.5 WHERE model_id = 1")
-            before = c.execute(own).fetchone()
-            c.execute("ALTER EXTENSION pg_motion UPDATE")
-            assert c.execute(own).fetchone() == before
-            # And it still ranks with them: every clip nearest itself.
-            load_with_sql(c, tmp_path / "clips", "own", per_class=2, seed=3)
-            nearest = c.execute("SELECT q.id, (SELECT m.id FROM own m ORDER BY m.features <~> q.features LIMIT 1)"
-                                " FROM own q ORDER BY q.id").fetchall()
-            assert nearest and all(q == m for q, m in nearest)
-    finally:
-        installed.unlink(missing_ok=True)
-        drop_database(upgraded)
+    with frozen_release(frozen, f"{database}_own_default") as c:
+        # Every coordinate at the mean weight: the unweighted distance, a valid model's.
+        c.execute("UPDATE motion.models SET coordinate_weights = array_fill(8, ARRAY[51]),"
+                  " held_out_precision_at_10 = 0.5 WHERE model_id = 1")
+        before = c.execute(own).fetchone()
+        c.execute("ALTER EXTENSION pg_motion UPDATE")
+        assert c.execute(own).fetchone() == before
+        # And it still ranks with them: every clip nearest itself.
+        load_with_sql(c, tmp_path / "clips", "own", per_class=2, seed=3)
+        nearest = c.execute("SELECT q.id, (SELECT m.id FROM own m ORDER BY m.features <~> q.features LIMIT 1)"
+                            " FROM own q ORDER BY q.id").fetchall()
+        assert nearest and all(q == m for q, m in nearest)
 
 
 def test_every_earlier_release_is_frozen_and_every_update_has_a_script():
