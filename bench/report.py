@@ -148,6 +148,32 @@ HALVES = ("halves: clips stitched at the root from the upper body (chest, head, 
           "a clip is relevant when the half the query asks for (`judge`) is of the query's class")
 
 
+def halves_by_class(name, run):
+    """The halves' table of one part's run (none for a whole-body run or a run without halves): each
+    class's mAP for the retrained `<~>` and the best method's, over the folds of each source."""
+    if not run.get("part"):
+        return []
+    out = []
+    for split in sorted({split_of(f) for f in run["folds"] if "halves" in f["name"]}):
+        fs = [f for f in run["folds"] if split_of(f) == split]
+        # A class's mAP over the folds, and its queries: each fold's mean weighs by its queries, as the mAP does.
+        queries = lambda c: sum(f["queries_by_class"].get(c, 0) for f in fs)  # noqa: E731
+        by_class = lambda method, c: sum(f["map_by_class"][method].get(c, 0.0) * f["queries_by_class"].get(c, 0)  # noqa: E731
+                                         for f in fs) / queries(c)
+        methods = [key for key, _ in PART_METHODS if key in fs[0]["map_by_class"]]
+        classes = sorted({c for f in fs for c in f["queries_by_class"]})
+        out += [f"### {name}, {split}", "", "| class | queries | `<~>` retrained | the most any method reaches |", "|---|---|---|---|"]
+        total = sum(queries(c) for c in classes)
+        ours = best = 0.0
+        for c in classes:
+            top = max(methods, key=lambda m: by_class(m, c))
+            ours += by_class("Cascade", c) * queries(c) / total
+            best += by_class(top, c) * queries(c) / total
+            out.append(f"| {c} | {queries(c)} | {by_class('Cascade', c):.3f} | {by_class(top, c):.3f} ({top}) |")
+        out += [f"| **over the queries (the mAP)** | {total} | **{ours:.3f}** | **{best:.3f}** |", ""]
+    return out
+
+
 def parts_report():
     runs = sorted(p for p in (RESULTS / "parts").iterdir() if (p / "retrieval.json").exists())
     lines = ["# Queries by part of the body", "",
@@ -160,6 +186,12 @@ def parts_report():
             "Microseconds per comparison over the largest timed gallery (its N), the fastest of the run's rounds.", "",
             "| run | fold | N | `<~>` retrained | `<~>` untrained | `<~>` tracked | DTW positions | DTW positions + velocities | DTW positions / `<~>` |",
             "|---|---|---|---|---|---|---|---|---|"]
+    classes = ["", "## The halves by class", "",
+               "Each class's mAP on the halves for the part's retrained `<~>`, and the most any method of the run reaches "
+               "for that class (its name beside it). The last line weighs each class by its queries, as the mAP does: "
+               "what a ranking would score that matched, class by class, the best of all these methods, which "
+               "none of them does alone. The classes whose half barely moves (the legs of a throw or of raising a hand, the "
+               "arms of a kick) score low under every method.", ""]
     for run in runs:
         r = json.loads((run / "retrieval.json").read_text())
         part = r.get("part") or "whole body"
@@ -177,13 +209,14 @@ def parts_report():
                      for key, _ in PART_METHODS]
             lines.append(f"| {split} | " + " | ".join(cells) + " |")
         lines.append("")
+        classes += halves_by_class(run.name, r)
         for name, by_n in r["seconds_per_query"].items():
             n = max(by_n, key=int)
             t = by_n[n]
             us = lambda key: f"{t[key] / int(n) * 1e6:.1f}" if key in t else "-"  # noqa: E731
             cost.append(f"| {run.name} | {name} | {n} | {us('Cascade')} | {us('Untrained')} | {us('Tracked')} | {us('PositionDtw')} | "
                         f"{us('VelocityDtw')} | {t['PositionDtw'] / t['Cascade']:.1f} |")
-    (RESULTS / "parts.md").write_text("\n".join(lines + cost) + "\n")
+    (RESULTS / "parts.md").write_text("\n".join(lines + classes + cost) + "\n")
     print(f"wrote {RESULTS / 'parts.md'}")
 
 

@@ -474,6 +474,8 @@ struct FoldResult {
     /// Per method, the mean average precision of each class's queries (which classes a method
     /// ranks worse than another).
     map_by_class: BTreeMap<String, BTreeMap<String, f64>>,
+    /// How many of the fold's queries each class has (what weighs each class in the mAP).
+    queries_by_class: BTreeMap<String, usize>,
     /// Per class: recall and precision of the set the tree calls similar (Table 3).
     accepted_recall: BTreeMap<String, f64>,
     accepted_precision: BTreeMap<String, f64>,
@@ -591,6 +593,12 @@ fn run_fold(
                 .collect(),
         );
     }
+    let mut queries_by_class: BTreeMap<String, usize> = BTreeMap::new();
+    for (_, pc, ..) in &per_query {
+        for label in pc.keys() {
+            *queries_by_class.entry(label.clone()).or_default() += 1;
+        }
+    }
     let mut counts: BTreeMap<String, (usize, usize, usize)> = BTreeMap::new();
     for (_, pc, ..) in &per_query {
         for (label, (tp, acc, rel)) in pc {
@@ -616,6 +624,7 @@ fn run_fold(
             .collect(),
         quality,
         map_by_class,
+        queries_by_class,
         accepted_recall: counts
             .iter()
             .map(|(k, v)| (k.clone(), v.0 as f64 / v.2.max(1) as f64))
