@@ -156,20 +156,20 @@ def halves_by_class(name, run):
     out = []
     for split in sorted({split_of(f) for f in run["folds"] if "halves" in f["name"]}):
         fs = [f for f in run["folds"] if split_of(f) == split]
-        # A class's mAP over the folds, and its queries: each fold's mean weighs by its queries, as the mAP does.
-        queries = lambda c: sum(f["queries_by_class"].get(c, 0) for f in fs)  # noqa: E731
-        by_class = lambda method, c: sum(f["map_by_class"][method].get(c, 0.0) * f["queries_by_class"].get(c, 0)  # noqa: E731
-                                         for f in fs) / queries(c)
         methods = [key for key, _ in PART_METHODS if key in fs[0]["map_by_class"]]
-        classes = sorted({c for f in fs for c in f["queries_by_class"]})
+        queries = {c: sum(f["queries_by_class"].get(c, 0) for f in fs) for f0 in fs for c in f0["queries_by_class"]}
+        # A class's mAP over the folds: each fold's mean weighs by its queries, as the mAP does.
+        by_class = {c: {m: sum(f["map_by_class"][m].get(c, 0.0) * f["queries_by_class"].get(c, 0) for f in fs) / n
+                        for m in methods}
+                    for c, n in queries.items()}
+        total = sum(queries.values())
         out += [f"### {name}, {split}", "", "| class | queries | `<~>` retrained | the most any method reaches |", "|---|---|---|---|"]
-        total = sum(queries(c) for c in classes)
         ours = best = 0.0
-        for c in classes:
-            top = max(methods, key=lambda m: by_class(m, c))
-            ours += by_class("Cascade", c) * queries(c) / total
-            best += by_class(top, c) * queries(c) / total
-            out.append(f"| {c} | {queries(c)} | {by_class('Cascade', c):.3f} | {by_class(top, c):.3f} ({top}) |")
+        for c in sorted(queries):
+            top = max(methods, key=by_class[c].get)
+            ours += by_class[c]["Cascade"] * queries[c] / total
+            best += by_class[c][top] * queries[c] / total
+            out.append(f"| {c} | {queries[c]} | {by_class[c]['Cascade']:.3f} | {by_class[c][top]:.3f} ({top}) |")
         out += [f"| **over the queries (the mAP)** | {total} | **{ours:.3f}** | **{best:.3f}** |", ""]
     return out
 

@@ -576,28 +576,29 @@ fn run_fold(
         );
     }
     // Each query's class is the one key of its `per_class`.
-    let mut map_by_class: BTreeMap<String, BTreeMap<String, f64>> = BTreeMap::new();
-    for (k, m) in methods().iter().enumerate() {
-        let mut sums: BTreeMap<String, (f64, usize)> = BTreeMap::new();
-        for (ms, pc, ..) in &per_query {
-            for label in pc.keys() {
-                let e = sums.entry(label.clone()).or_default();
-                e.0 += ms[k][2];
-                e.1 += 1;
-            }
-        }
-        map_by_class.insert(
-            format!("{m:?}"),
-            sums.into_iter()
-                .map(|(label, (sum, n))| (label, sum / n as f64))
-                .collect(),
-        );
-    }
     let mut queries_by_class: BTreeMap<String, usize> = BTreeMap::new();
     for (_, pc, ..) in &per_query {
         for label in pc.keys() {
             *queries_by_class.entry(label.clone()).or_default() += 1;
         }
+    }
+    let mut map_by_class: BTreeMap<String, BTreeMap<String, f64>> = BTreeMap::new();
+    for (k, m) in methods().iter().enumerate() {
+        let mut sums: BTreeMap<String, f64> = BTreeMap::new();
+        for (ms, pc, ..) in &per_query {
+            for label in pc.keys() {
+                *sums.entry(label.clone()).or_default() += ms[k][2];
+            }
+        }
+        map_by_class.insert(
+            format!("{m:?}"),
+            sums.into_iter()
+                .map(|(label, sum)| {
+                    let n = queries_by_class[&label];
+                    (label, sum / n as f64)
+                })
+                .collect(),
+        );
     }
     let mut counts: BTreeMap<String, (usize, usize, usize)> = BTreeMap::new();
     for (_, pc, ..) in &per_query {
