@@ -13,12 +13,13 @@ tighter; then the same over the cells of the legs and of the arms alone, the box
 bound reads. The rows are the source's trajectories (the development library's real clips) and
 `--variations` noisy copies of each (a cell moved by -1, 0 or 1 quanta), as a library of takes or
 variations holds near neighbours. The orders: random, the first principal component, Morton codes
-of the top principal components of these very rows (the reference any order is measured against),
-the shipped order (order.rs's Morton code of the projections on the components
-tools/learn_build_order.py learnt, read from src/method/index/order_basis.rs), the same directions
-with each of the code's bits given to whichever direction's cell is then widest rather than to each
-in turn, and the order before it, eight summaries of posture and travel (restated here from release
-0.12.0's order.rs); the principal components and the summaries also in Hilbert order.
+of the top principal components of these very rows (the reference any order is measured against)
+and of the legs' or the arms' cells alone (an order for one part's queries), the shipped order
+(order.rs's Morton code of the projections on the components tools/learn_build_order.py learnt,
+read from src/method/index/order_basis.rs), the same directions with each of the code's bits
+given to whichever direction's cell is then widest rather than to each in turn, and the order
+before it, eight summaries of posture and travel (restated here from release 0.12.0's order.rs);
+the principal components and the summaries also in Hilbert order.
 """
 
 import argparse
@@ -167,6 +168,14 @@ def posture_with_leg_motion(t):
     return morton(np.array(numbers).T, 8)
 
 
+def principal(x, n=8):
+    """Each row's projections on the top `n` principal components of these rows (learnt from
+    every seventh)."""
+    centred = x - x.mean(0)
+    _, _, vt = np.linalg.svd(centred[::7], full_matrices=False)
+    return centred @ vt[:n].T
+
+
 def spread(flat, order, group):
     s = flat[order]
     m = len(s) // group * group
@@ -187,9 +196,7 @@ def main():
     copies = [t] + [np.clip(t.astype(int) + rng.integers(-1, 2, t.shape), -127, 127) for _ in range(args.variations)]
     flat = np.concatenate(copies).astype(np.int64)
     rows = flat.reshape(-1, SAMPLES, WIDTH)
-    centred = flat - flat.mean(0)
-    _, _, vt = np.linalg.svd(centred[::7], full_matrices=False)
-    pcs = centred @ vt[:8].T
+    pcs = principal(flat)
     orders = {
         "random": rng.permutation(len(flat)),
         "first principal component": np.argsort(pcs[:, 0], kind="stable"),
@@ -206,6 +213,9 @@ def main():
     }
     cells = {name: [s * WIDTH + slot * 3 + k for s in range(SAMPLES) for slot in slots for k in range(3)]
              for name, slots in PARTS.items()}
+    for name, c in cells.items():
+        orders[f"Morton, 8 principal components of the {name}' cells alone"] = morton(
+            scaled(principal(flat[:, c]), 8), 8)
     print(f"{len(flat):,} rows ({len(t):,} of {args.source} and {args.variations} noisy copies of each)\n")
     print("| order | box width, 8 / 14 / 64 / 512 rows | the legs' cells | the arms' cells |\n|---|---|---|---|")
     for name, o in orders.items():
