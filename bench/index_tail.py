@@ -173,6 +173,8 @@ def main():
     build, index_mb, per = runs["sorted"]["index_build_seconds"], runs["sorted"]["index_mb"], runs["sorted"]["per"]
     ms = [p["ms"] for p in per]
     command = (f"python bench/index_tail.py --rows {args.rows} --queries {args.queries}"
+               + (f" --source {args.source}" if args.source != "motions" else "")
+               + (" --keep" if args.keep else "")
                + (" --by-inserts-too" if args.by_inserts_too else "")
                + (f" --part {args.part}" if args.part else "")
                + (f" --density {args.density}" if args.density else "")
