@@ -21,7 +21,7 @@ from conftest import ROOT, by_index_and_by_scan, generate_motions
 
 # The previous release, by the commit it was built from (its data-carrying update runs in the slow
 # tier); every earlier one's install script is frozen in sql/releases/.
-PREVIOUS = ("0.12.0", "921f671")
+PREVIOUS = ("0.13.0", "610e913")
 FROZEN = sorted((ROOT / "sql" / "releases").glob("pg_motion--*.sql"))
 # Builds of earlier releases, kept across clones and runs.
 CACHE = pathlib.Path(os.environ.get("PGM_RELEASE_CACHE",
@@ -226,7 +226,7 @@ def test_a_database_of_the_previous_release_updates_in_place_and_keeps_its_data(
                 "decisions": c.execute(DECISIONS).fetchall(),
                 "active": c.execute("SELECT model_id, created_at FROM motion.models WHERE is_active AND model_id > 1"
                                     " ORDER BY model_id").fetchall(),
-                "nodes": c.execute("SELECT * FROM motion.model_nodes WHERE model_id >= 1 ORDER BY model_id, node_id").fetchall(),
+                "nodes": c.execute("SELECT * FROM motion.model_nodes WHERE model_id > 1 ORDER BY model_id, node_id").fetchall(),
             }
     finally:
         replace_file(current_library, libdir / "pg_motion.so")
@@ -239,25 +239,23 @@ def test_a_database_of_the_previous_release_updates_in_place_and_keeps_its_data(
             assert now == default != version
             assert c.execute("SELECT id, motion_features_send(features), features::text FROM up ORDER BY id").fetchall() \
                 == before["values"]
-            # The models it trained stay active (the whole body's and the arms'); the other named parts
-            # have the default models a fresh install has.
+            # The models it trained stay active (the whole body's and the arms') with their nodes; the
+            # other named parts have the default models a fresh install has.
             assert c.execute("SELECT model_id, created_at FROM motion.models WHERE is_active AND model_id > 1"
                              " ORDER BY model_id").fetchall() == before["active"]
-            assert c.execute("SELECT * FROM motion.model_nodes WHERE model_id >= 1 ORDER BY model_id, node_id").fetchall() \
+            assert c.execute("SELECT * FROM motion.model_nodes WHERE model_id > 1 ORDER BY model_id, node_id").fetchall() \
                 == before["nodes"]
             names = [p for (p,) in c.execute("SELECT part FROM motion_part_names()")]
             shipped = c.execute("SELECT model_id, part, is_active, held_out_precision_at_10 >= compared_precision_at_10"
                                 " FROM motion.models WHERE model_id < 1 ORDER BY model_id DESC").fetchall()
             assert [(i, p) for i, p, _, _ in shipped] == [(-k, p) for k, p in enumerate(names, start=1)]
             assert [on for _, _, on, _ in shipped] == [better and p != "arms" for _, p, _, better in shipped]
-            # The index answers as the scan does. The answers themselves are the release's where both
-            # score alike: the tree decides every pair as before and a pair it accepts scores as
-            # before (0.13.0 ranks a pair it rejects by its trajectory too, not after every accepted one).
+            # The index answers as the scan does, and as the release did: the stored values and the
+            # models that rank them are the same, and so is every pair's score.
             answers = by_index_and_by_scan(c, ANSWERS)
-            assert answers[0] == answers[1]
+            assert answers[0] == answers[1] == before["answers"]
             decisions = c.execute(DECISIONS).fetchall()
-            assert [d[:3] for d in decisions] == [d[:3] for d in before["decisions"]]
-            assert [d for d in decisions if d[2]] == [d for d in before["decisions"] if d[2]]
+            assert decisions == before["decisions"]
             assert any(d[2] for d in decisions) and not all(d[2] for d in decisions)
             # The index is still there, under its name and comment, and holds this release's keys.
             assert c.execute("SELECT obj_description('up_features'::regclass, 'pg_class'),"

@@ -25,4 +25,4 @@ from .takes import join_clips
 
 __all__ = ["register", "JointsLoader", "MotionFeatures", "load_motions", "from_smpl", "SMPL_JOINT_MAP", "join_clips",
            "animate", "animate_answers", "skeleton", "Skeleton"]
-__version__ = "0.13.0"
+__version__ = "0.14.0"

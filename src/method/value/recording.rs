@@ -259,6 +259,7 @@ impl<'a> Recording<'a> {
                 &positions,
                 &self.sums.clip_frame(&self.axes, start, end),
                 self.scale,
+                self.fps,
                 TRAJECTORY_SAMPLES,
             ),
         }

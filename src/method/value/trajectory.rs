@@ -9,7 +9,7 @@
 //! faces and how tall the actor is still do not matter.
 
 use crate::method::coding::body_frame::{norm, sub, BodyFrame, Positions};
-use crate::method::coding::skeleton::{CODED_JOINT_COUNT, ROOT};
+use crate::method::coding::skeleton::{CODED_JOINT_COUNT, LANKLE, LHIP, RANKLE, ROOT, RTOE};
 
 /// Coordinates a trajectory sample holds: 16 joints and the root x (left, up, front).
 pub const SAMPLE_WIDTH: usize = (CODED_JOINT_COUNT + 1) * 3;
@@ -20,6 +20,21 @@ pub const ROOT_ROW: usize = CODED_JOINT_COUNT;
 /// error far below what separates motions, and +-127 steps cover +-3.2 leg lengths, more than any
 /// joint reaches from the root.
 pub const QUANTUM: f32 = 1.0 / 40.0;
+
+/// The least time between two trajectory samples, in seconds, from which a clip's inner samples
+/// are taken at the step's phase (`compact_trajectory`): 14 frames at 30 fps, a 16-sample
+/// trajectory of 7 s or more, where two samples a gait cycle fall anywhere in its steps. Chosen on
+/// the development data (bench/results/tuning.md, "Samples at the step's phase").
+pub const PHASE_SPACING_SECONDS: f64 = 14.0 / 30.0;
+/// How far apart, front to back, the ankles must come within a sample's window, at most against
+/// least, for the legs to be stepping there, in body scales: half a leg length's stride is a step,
+/// shifting one's weight is not. Chosen on the development data (bench/results/tuning.md,
+/// "Samples at the step's phase").
+pub const PHASE_STRIDE_SPREAD: f64 = 0.4;
+/// The legs' coordinates at the start of a sample (hips, knees, ankles and toes: coded slots
+/// `LHIP - 1` to `RTOE - 1`), the rows taken at the step's phase.
+const LEGS_COORDINATES: usize = RTOE * 3;
+const _: () = assert!(LHIP == 1 && ROOT == 0);
 
 /// Running sums of the frames' facing and root position: the clip frame of any span of a
 /// recording follows from two of them.
@@ -155,18 +170,32 @@ pub fn resample_rows(rows: &[f32], width: usize, samples: usize) -> Vec<f32> {
 }
 
 /// The quantised trajectory of `positions` in the body frame `clip` (`FrameSums::clip_frame`):
-/// `samples x 51` bytes (as i8), frame-major. The same as quantising
-/// `resample_rows(normalised_positions(..))`, but only the rows the samples fall between are
-/// normalised, so a span of a long take costs the same as a short clip.
+/// `samples x 51` bytes (as i8), frame-major. Only the rows the samples fall between are
+/// normalised, so a span of a long take costs about the same as a short clip.
+///
+/// Where the samples lie `PHASE_SPACING_SECONDS` apart or more (at `fps`), regular samples fall
+/// anywhere in a gait's steps, so two walks alike would sample their strides at unlike moments:
+/// each inner sample's legs rows are then taken at the frame of the longest stride within half a
+/// spacing of its time, where the legs step there (`stride_frame`); the upper body and the root
+/// stay at the sample's own time (what the arms do and how the body travels keep their pace).
+/// Otherwise, and for the first and last samples, the trajectory is the quantised
+/// `resample_rows(normalised_positions(..))`.
 #[inline(always)]
 pub fn compact_trajectory(
     positions: &Positions,
     clip: &BodyFrame,
     scale: f64,
+    fps: f32,
     samples: usize,
 ) -> Vec<i8> {
     let clip = *clip;
     let n = positions.frames();
+    let spacing = if samples > 1 {
+        (n - 1) as f64 / (samples - 1) as f64
+    } else {
+        0.0
+    };
+    let at_phase = spacing >= PHASE_SPACING_SECONDS * fps as f64;
     // The two rows the last sample fell between, kept for the next: short spans share them.
     let mut rows = [(usize::MAX, [0.0f32; SAMPLE_WIDTH]); 2];
     let mut out = Vec::with_capacity(samples * SAMPLE_WIDTH);
@@ -194,9 +223,46 @@ pub fn compact_trajectory(
                 *q = quantise(a + (b - a) * frac);
             }
         }
+        if at_phase && k > 0 && k + 1 < samples {
+            let time = i as f64 + frac as f64;
+            if let Some(f) = stride_frame(positions, &clip, scale, time, spacing / 2.0) {
+                let row = normalised_row(positions, f, &clip, scale);
+                for (q, &a) in sample[..LEGS_COORDINATES].iter_mut().zip(&row) {
+                    *q = quantise(a);
+                }
+            }
+        }
         out.extend_from_slice(&sample);
     }
     out
+}
+
+/// The frame within `half` frames of `time` where the ankles lie farthest apart front to back
+/// (either foot ahead; the first such frame), if their front-to-back gap spreads over more than
+/// `PHASE_STRIDE_SPREAD` body scales among those frames, that is if the legs step there.
+fn stride_frame(
+    positions: &Positions,
+    clip: &BodyFrame,
+    scale: f64,
+    time: f64,
+    half: f64,
+) -> Option<usize> {
+    let first = (time - half).ceil().max(0.0) as usize;
+    let last = ((time + half).floor() as usize).min(positions.frames() - 1);
+    let [f0, _, f2] = clip.front;
+    let (mut widest, mut widest_gap) = (first, -1.0f64);
+    let (mut least, mut most) = (f64::INFINITY, f64::NEG_INFINITY);
+    for t in first..=last {
+        let (l, r) = (positions.at(t, LANKLE), positions.at(t, RANKLE));
+        // The clip's front axis is horizontal: its Y is 0.
+        let gap = ((l[0] - r[0]) * f0 + (l[2] - r[2]) * f2) / scale;
+        least = least.min(gap);
+        most = most.max(gap);
+        if gap.abs() > widest_gap {
+            (widest, widest_gap) = (t, gap.abs());
+        }
+    }
+    (most - least > PHASE_STRIDE_SPREAD).then_some(widest)
 }
 
 /// `v` in quanta, rounded half away from zero and clamped to a byte: the same as
@@ -219,6 +285,7 @@ pub(crate) fn quantise(v: f32) -> i8 {
 mod tests {
     use super::*;
     use crate::method::coding::body_frame::{body_frames, body_scale};
+    use crate::method::coding::skeleton::CHEST;
     use crate::method::test_poses::*;
 
     fn clip_of(p: &Positions) -> BodyFrame {
@@ -230,7 +297,7 @@ mod tests {
     fn a_standing_pose_puts_the_head_up_and_the_left_wrist_left() {
         let clip = still_clip(standing_frame(), 5);
         let p = Positions::new(&clip);
-        let t = compact_trajectory(&p, &clip_of(&p), body_scale(&p), 8);
+        let t = compact_trajectory(&p, &clip_of(&p), body_scale(&p), 30.0, 8);
         assert_eq!(t.len(), 8 * SAMPLE_WIDTH);
         let head = 9 * 3; // slot of the head
         let lwrist = 14 * 3;
@@ -251,8 +318,8 @@ mod tests {
         let moved = scaled(&turned(&translated(&clip, [2.0, 0.0, -1.0]), 1.1), 1.3);
         let a = Positions::new(&clip);
         let b = Positions::new(&moved);
-        let ta = compact_trajectory(&a, &clip_of(&a), body_scale(&a), 32);
-        let tb = compact_trajectory(&b, &clip_of(&b), body_scale(&b), 32);
+        let ta = compact_trajectory(&a, &clip_of(&a), body_scale(&a), 30.0, 32);
+        let tb = compact_trajectory(&b, &clip_of(&b), body_scale(&b), 30.0, 32);
         let worst = ta
             .iter()
             .zip(&tb)
@@ -269,7 +336,88 @@ mod tests {
         let (scale, axes) = (body_scale(&p), body_frames(&p, body_scale(&p)));
         let rows = resample_rows(&normalised_positions(&p, &axes, scale), SAMPLE_WIDTH, 16);
         let expected: Vec<i8> = rows.iter().map(|&v| quantise(v)).collect();
-        assert_eq!(compact_trajectory(&p, &clip_of(&p), scale, 16), expected);
+        assert_eq!(
+            compact_trajectory(&p, &clip_of(&p), scale, 30.0, 16),
+            expected
+        );
+    }
+
+    /// The regular samples of `clip` at `fps`: the quantised resampling of its normalised rows.
+    fn regular(clip: &[f32], samples: usize) -> Vec<i8> {
+        let p = Positions::new(clip);
+        let (scale, axes) = (body_scale(&p), body_frames(&p, body_scale(&p)));
+        let rows = resample_rows(
+            &normalised_positions(&p, &axes, scale),
+            SAMPLE_WIDTH,
+            samples,
+        );
+        rows.iter().map(|&v| quantise(v)).collect()
+    }
+
+    /// The ankles' front-to-back gap of each sample of a trajectory, in quanta.
+    fn strides(trajectory: &[i8]) -> Vec<i32> {
+        let (l, r) = ((LANKLE - 1) * 3 + 2, (RANKLE - 1) * 3 + 2);
+        let gaps = trajectory.chunks_exact(SAMPLE_WIDTH);
+        gaps.map(|s| s[l] as i32 - s[r] as i32).collect()
+    }
+
+    #[test]
+    fn a_long_walk_has_its_legs_sampled_at_its_longest_strides_and_the_rest_at_its_own_pace() {
+        // Ten seconds at 30 fps: samples 20 frames apart, more than half a stride.
+        let clip = walk_clip(300, 30.0, 2);
+        let p = Positions::new(&clip);
+        let t = compact_trajectory(&p, &clip_of(&p), body_scale(&p), 30.0, 16);
+        let even = regular(&clip, 16);
+        let widest = strides(&even).iter().map(|g| g.abs()).max().unwrap();
+        let at_phase = strides(&t);
+        let at_even = strides(&even);
+        for k in 1..15 {
+            assert!(
+                at_phase[k].abs() * 100 >= widest * 95,
+                "sample {k}: {at_phase:?} against {widest}"
+            );
+        }
+        assert!(
+            at_even[1..15].iter().any(|g| g.abs() * 2 < widest),
+            "regular samples fall anywhere in the steps: {at_even:?}"
+        );
+        for (k, (a, b)) in t
+            .chunks_exact(SAMPLE_WIDTH)
+            .zip(even.chunks_exact(SAMPLE_WIDTH))
+            .enumerate()
+        {
+            let upper = (CHEST - 1) * 3;
+            assert_eq!(
+                a[upper..],
+                b[upper..],
+                "the upper body and the root, sample {k}"
+            );
+            if k == 0 || k == 15 {
+                assert_eq!(a, b, "the ends are kept");
+            }
+        }
+    }
+
+    #[test]
+    fn short_walks_and_long_still_clips_are_sampled_regularly() {
+        // The same 240 frames: 8 s at 30 fps are taken at the step's phase, 4 s at 60 fps not.
+        let walk = walk_clip(240, 60.0, 4);
+        let p = Positions::new(&walk);
+        assert_eq!(
+            compact_trajectory(&p, &clip_of(&p), body_scale(&p), 60.0, 16),
+            regular(&walk, 16)
+        );
+        assert_ne!(
+            compact_trajectory(&p, &clip_of(&p), body_scale(&p), 30.0, 16),
+            regular(&walk, 16)
+        );
+        // Ten seconds standing: the legs do not step.
+        let still = still_clip(standing_frame(), 300);
+        let p = Positions::new(&still);
+        assert_eq!(
+            compact_trajectory(&p, &clip_of(&p), body_scale(&p), 30.0, 16),
+            regular(&still, 16)
+        );
     }
 
     #[test]
