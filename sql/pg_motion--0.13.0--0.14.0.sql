@@ -1,8 +1,9 @@
 -- pg_motion 0.13.0 -> 0.14.0: a clip of seven seconds or more whose legs step has its legs'
 -- trajectory samples taken at the step's phase (docs/method.md, "Re-ranking"); the default models
--- are learnt from trajectories sampled so. No SQL object changes. Stored values keep the
--- trajectories they were computed with, and trained models and indexes stay as they are: a value
--- computed again (UPDATE ... SET features = motion_features(joints, fps)) takes the new samples.
+-- and the sorted index build's order are learnt from trajectories sampled so. No SQL object
+-- changes. Stored values keep the trajectories they were computed with, and trained models and
+-- indexes stay as they are: a value computed again (UPDATE ... SET features =
+-- motion_features(joints, fps)) takes the new samples, REINDEX the new order.
 \echo Use "ALTER EXTENSION pg_motion UPDATE TO '0.14.0'" to load this file. \quit
 
 -- The default models as this release learns them (tools/train_default_model.py) take the place of

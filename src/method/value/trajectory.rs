@@ -2,7 +2,8 @@
 //! every coded joint relative to the root, and the root relative to where it is on average, in the clip's
 //! body frame (left, up, front, taken from the mean facing over the clip), divided by the body
 //! scale, resampled to a fixed number of samples over normalised time and quantised to one byte a
-//! coordinate.
+//! coordinate; in a long clip whose legs step, the legs' rows of each inner sample at the step's
+//! phase near its time (`compact_trajectory`).
 //!
 //! The clip's frame rather than each frame's own: a turn (walk-turn-left against walk-turn-right)
 //! and the way the root travels stay visible, while where the actor stands, which way the actor
