@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # The index's new-clip top ten at one library size, this build against earlier releases, each in
-# turn on one cluster, same clips, same queries, same script (bench/index_tail.py).
+# turn on one cluster, same clips, same queries, same script (bench/index_tail.py; with --scan,
+# bench/index.py, the index against sequential scans).
 #
-#   bash bench/releases.sh [--rounds N] VERSION=COMMIT... [-- index_tail.py options]
+#   bash bench/releases.sh [--rounds N] [--scan] VERSION=COMMIT... [-- index_tail.py or index.py options]
 #   e.g. bash bench/releases.sh --rounds 3 0.6.0=a8f7ff0 0.12.0=921f671 -- --rows 100000 --queries 100 --repeat 3
+#        bash bench/releases.sh --scan 0.13.0=610e913 -- --sizes 100000 --queries 100 --out index_100k_releases
 #
 # Each release is built from its commit (tools/package_commit.sh, cached where the upgrade test
 # caches it) and gets a database of its own, `pgm_release_<version>_<commit>`, made once: a fresh
@@ -14,7 +16,7 @@
 # Every round runs every arm in turn, the system's pg_motion.so swapped and the cluster restarted
 # between arms (so nothing else may use the cluster meanwhile); the installed build is put back
 # on exit. Writes
-# bench/results/<out>_<version>_<round>.{json,md} (index_tail.py's) and bench/results/<out>.md,
+# bench/results/<out>_<version>_<round>.{json,md} (index_tail.py's or index.py's) and bench/results/<out>.md,
 # the table of every arm and round. Needs write access to PostgreSQL's library and extension
 # folders, as the upgrade test does.
 set -euo pipefail
@@ -23,17 +25,22 @@ source tools/env.sh
 eval "$(bash tools/cluster.sh env)"
 
 rounds=2
+bench=index_tail
+scan_flag=""
 releases=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --rounds) rounds="$2"; shift 2 ;;
+    --scan) bench=index; scan_flag=" --scan"; shift ;;
     --) shift; break ;;
     *=*) releases+=("$1"); shift ;;
-    *) echo "releases.sh: expected VERSION=COMMIT, --rounds N or --, got '$1'" >&2; exit 2 ;;
+    *) echo "releases.sh: expected VERSION=COMMIT, --rounds N, --scan or --, got '$1'" >&2; exit 2 ;;
   esac
 done
 tail_args=("$@")
-[ ${#tail_args[@]} -gt 0 ] || tail_args=(--rows 100000 --queries 100 --repeat 3)
+if [ ${#tail_args[@]} -eq 0 ]; then
+  if [ "$bench" = index ]; then tail_args=(--sizes 100000 --queries 100); else tail_args=(--rows 100000 --queries 100 --repeat 3); fi
+fi
 out=index_releases
 for ((i = 0; i < ${#tail_args[@]}; i++)); do
   [ "${tail_args[$i]}" = --out ] && out="${tail_args[$((i + 1))]}"
@@ -118,24 +125,41 @@ summary="$(results "$out").md"
 {
   echo "# The index, this build against earlier releases"
   echo
-  echo "Command: \`bash bench/releases.sh --rounds $rounds ${releases[*]} -- ${tail_args[*]}\` (each arm a fresh install"
+  echo "Command: \`bash bench/releases.sh --rounds $rounds$scan_flag ${releases[*]} -- ${tail_args[*]}\` (each arm a fresh install"
   echo "of its release with its default model, the same clips, the same new-clip queries; arms in turn each round)."
   echo
-  echo "| round | release | p50 ms | p95 ms | entries bounded p50 | entries p95 | index MB |"
-  echo "|---|---|---|---|---|---|---|"
+  if [ "$bench" = index ]; then
+    echo "| round | release | new clips p50 ms, index / sequential scan | times | library rows, the same | times | index entries a query | same answers |"
+    echo "|---|---|---|---|---|---|---|---|"
+  else
+    echo "| round | release | p50 ms | p95 ms | entries bounded p50 | entries p95 | index MB |"
+    echo "|---|---|---|---|---|---|---|"
+  fi
 } > "$summary"
 for ((round = 1; round <= rounds; round++)); do
   for ((a = 0; a < ${#versions[@]}; a++)); do
     v="${versions[$a]}"
     name="${out}_${v//./_}_$round"
     use_library "${libraries[$a]}"
-    PGDATABASE="${databases[$a]}" .venv/bin/python bench/index_tail.py --keep "${tail_args[@]}" --out "$name" >/dev/null
+    if [ "$bench" = index ]; then
+      PGDATABASE="${databases[$a]}" .venv/bin/python bench/index.py "${tail_args[@]}" --out "$name" >/dev/null
+    else
+      PGDATABASE="${databases[$a]}" .venv/bin/python bench/index_tail.py --keep "${tail_args[@]}" --out "$name" >/dev/null
+    fi
     .venv/bin/python - "$(results "$name").json" "$round" "$v" >> "$summary" <<'PY'
 import json, sys
 path, round_, version = sys.argv[1:]
 d = json.load(open(path))
-print(f"| {round_} | {version} | {d['latency_ms']['p50']:.2f} | {d['latency_ms']['p95']:.2f} | "
-      f"{d['entries']['p50']:,} | {d['entries']['p95']:,} | {d['index_mb']} |")
+if "runs" in d:  # bench/index.py: its first library size
+    r = d["runs"][0]
+    n, l = r["new_clips"], r["library_rows"]
+    print(f"| {round_} | {version} | {n['index_scan']['p50_ms']:.2f} / {n['sequential_scan']['p50_ms']:.0f} | "
+          f"{n['latency_ratio_p50']}x | {l['index_scan']['p50_ms']:.2f} / {l['sequential_scan']['p50_ms']:.0f} | "
+          f"{l['latency_ratio_p50']}x | {n['index_scan']['index_entries_per_query']:,.0f} | "
+          f"{n['identical_answers']} of {n['queries']} |")
+else:
+    print(f"| {round_} | {version} | {d['latency_ms']['p50']:.2f} | {d['latency_ms']['p95']:.2f} | "
+          f"{d['entries']['p50']:,} | {d['entries']['p95']:,} | {d['index_mb']} |")
 PY
     tail -1 "$summary"
   done
