@@ -330,20 +330,7 @@ mod tests {
         assert!(worst <= 1, "{worst}");
     }
 
-    #[test]
-    fn the_trajectory_is_the_quantised_resampling_of_the_normalised_rows() {
-        let clip = walk_clip(47, 30.0, 5);
-        let p = Positions::new(&clip);
-        let (scale, axes) = (body_scale(&p), body_frames(&p, body_scale(&p)));
-        let rows = resample_rows(&normalised_positions(&p, &axes, scale), SAMPLE_WIDTH, 16);
-        let expected: Vec<i8> = rows.iter().map(|&v| quantise(v)).collect();
-        assert_eq!(
-            compact_trajectory(&p, &clip_of(&p), scale, 30.0, 16),
-            expected
-        );
-    }
-
-    /// The regular samples of `clip` at `fps`: the quantised resampling of its normalised rows.
+    /// The regular samples of `clip`: the quantised resampling of its normalised rows.
     fn regular(clip: &[f32], samples: usize) -> Vec<i8> {
         let p = Positions::new(clip);
         let (scale, axes) = (body_scale(&p), body_frames(&p, body_scale(&p)));
@@ -353,6 +340,16 @@ mod tests {
             samples,
         );
         rows.iter().map(|&v| quantise(v)).collect()
+    }
+
+    #[test]
+    fn the_trajectory_is_the_quantised_resampling_of_the_normalised_rows() {
+        let clip = walk_clip(47, 30.0, 5);
+        let p = Positions::new(&clip);
+        assert_eq!(
+            compact_trajectory(&p, &clip_of(&p), body_scale(&p), 30.0, 16),
+            regular(&clip, 16)
+        );
     }
 
     /// The ankles' front-to-back gap of each sample of a trajectory, in quanta.
