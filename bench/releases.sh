@@ -7,6 +7,9 @@
 #   e.g. bash bench/releases.sh --rounds 3 0.6.0=a8f7ff0 0.12.0=921f671 -- --rows 100000 --queries 100 --repeat 3
 #        bash bench/releases.sh --scan 0.13.0=610e913 -- --sizes 100000 --queries 100 --out index_100k_releases
 #
+# A commit of this build's own version is an arm too, where its install script is this build's
+# (a change to the library alone, before it is released): its arm is named VERSION-COMMIT.
+#
 # Each release is built from its commit (tools/package_commit.sh, cached where the upgrade test
 # caches it) and gets a database of its own, `pgm_release_<version>_<commit>`, made once: a fresh
 # install of that release (its SQL, its library, its default model active), and the clips of this
@@ -16,7 +19,8 @@
 # Every round runs every arm in turn, the system's pg_motion.so swapped and the cluster restarted
 # between arms (so nothing else may use the cluster meanwhile); the installed build is put back
 # on exit. Writes
-# bench/results/<out>_<version>_<round>.{json,md} (index_tail.py's or index.py's) and bench/results/<out>.md,
+# bench/results/<out>_<arm>_<round>.{json,md} (index_tail.py's or index.py's; an arm is named by
+# its version, dots as underscores) and bench/results/<out>.md,
 # the table of every arm and round. Needs write access to PostgreSQL's library and extension
 # folders, as the upgrade test does.
 set -euo pipefail
@@ -68,28 +72,41 @@ restore() {
 }
 trap restore EXIT
 
-# The arms: version, library and database, this build last.
+# Whether two install scripts make the same objects: pgrx notes where each one is defined (`--
+# src/FILE:LINE`) and may order independent ones otherwise, so they are compared without those
+# notes, line for line in any order.
+same_sql() {
+  cmp -s <(grep -v '^-- src/' "$1" | LC_ALL=C sort) <(grep -v '^-- src/' "$2" | LC_ALL=C sort)
+}
+
+# The arms: version, name, library and database, this build last.
 versions=()
+names=()
 libraries=()
 databases=()
 for r in "${releases[@]}"; do
   version="${r%%=*}"
   commit="${r#*=}"
-  if [ "$version" = "$current_version" ]; then
-    echo "releases.sh: $version is this build's version; name earlier releases only" >&2
-    exit 2
-  fi
   bash tools/package_commit.sh "$commit" "$cache/$commit"
   script="$extdir/pg_motion--$version.sql"
-  if [ ! -e "$script" ]; then
+  name="$version"
+  if [ "$version" = "$current_version" ]; then
+    if ! same_sql "$cache/$commit/extension/pg_motion--$version.sql" "$script"; then
+      echo "releases.sh: $commit's install script of $version is not this build's; name releases, or a build of this version with this build's SQL" >&2
+      exit 2
+    fi
+    name="$version-${commit:0:7}"
+  elif [ ! -e "$script" ]; then
     cp "$cache/$commit/extension/pg_motion--$version.sql" "$script"
     added_scripts+=("$script")
   fi
   versions+=("$version")
+  names+=("$name")
   libraries+=("$cache/$commit/lib/pg_motion.so")
   databases+=("pgm_release_${version//./_}_${commit:0:7}")
 done
 versions+=("$current_version")
+names+=("$current_version")
 libraries+=("$installed/pg_motion.so")
 databases+=(pgm_release_this_build)
 PGOPTIONS="-c client_min_messages=warning" psql -d postgres -qc "DROP DATABASE IF EXISTS pgm_release_this_build WITH (FORCE)"
@@ -138,7 +155,7 @@ summary="$(results "$out").md"
 } > "$summary"
 for ((round = 1; round <= rounds; round++)); do
   for ((a = 0; a < ${#versions[@]}; a++)); do
-    v="${versions[$a]}"
+    v="${names[$a]}"
     name="${out}_${v//./_}_$round"
     use_library "${libraries[$a]}"
     if [ "$bench" = index ]; then

@@ -1,7 +1,8 @@
 """The GiST index for ORDER BY features <~> q LIMIT k: the same answers as a sequential scan, for
 queries drawn from the library and for new clips (of performers the library does not hold), through
 inserts, updates, deletes, VACUUM, REINDEX, CREATE INDEX CONCURRENTLY, a build by inserts as well as
-the sorted one, a retrain (also one whose tree rejects the matches) and a crash; used by the
+the sorted one, a retrain (also one whose tree rejects the matches) and a crash, for one scan
+rescanned with other queries and for a cursor fetched across a model's activation; used by the
 planner, also under WHERE filters."""
 
 import subprocess
@@ -95,6 +96,59 @@ def work(conn, qids, source):
         nearest(conn, qid, True, source=source)
     after = conn.execute(counters).fetchone()
     return [(a - b) / len(qids) for a, b in zip(after, before)]
+
+
+# One statement, one index scan rescanned for each outer row: new clips as whole-body, arms and
+# legs queries in turn, each rescan bringing another query (and another part's model).
+LATERAL = """
+    SELECT q.n, t.id, t.d FROM (
+        SELECT row_number() OVER (ORDER BY md5(id::text)) AS n, features FROM idx_new
+        ORDER BY md5(id::text) LIMIT 12) q
+    CROSS JOIN LATERAL (
+        SELECT id, features <~> (CASE q.n %% 3 WHEN 0 THEN q.features
+                                              WHEN 1 THEN motion_part(q.features, 'arms')
+                                              ELSE motion_part(q.features, 'legs') END) AS d
+        FROM idx ORDER BY d LIMIT %s) t
+    ORDER BY q.n, t.d, t.id"""
+
+
+def test_a_scan_rescanned_with_other_queries_answers_each_as_a_sequential_scan(conn, library):
+    plan = conn.execute("EXPLAIN (ANALYZE, FORMAT JSON) " + LATERAL, (K,)).fetchone()[0][0]["Plan"]
+
+    def scans(node):
+        here = [node] if node.get("Index Name") == "idx_features" else []
+        return here + [s for child in node.get("Plans", []) for s in scans(child)]
+
+    assert [s["Actual Loops"] for s in scans(plan)] == [12], plan
+    through_index = conn.execute(LATERAL, (K,)).fetchall()
+    conn.execute("SET enable_indexscan = off")
+    conn.execute("SET enable_bitmapscan = off")
+    try:
+        scanned = conn.execute(LATERAL, (K,)).fetchall()
+    finally:
+        conn.execute("RESET enable_indexscan")
+        conn.execute("RESET enable_bitmapscan")
+    assert len(through_index) == 12 * K
+    assert [(n, d) for n, _, d in through_index] == [(n, d) for n, _, d in scanned]
+
+
+def test_a_cursor_answers_under_the_model_it_began_with(conn, library):
+    # Each fetch of a cursor is a statement of its own but runs under the cursor's snapshot: a
+    # model activated between two fetches changes nothing the cursor still returns, through the
+    # index as by a scan; the transaction's next statement ranks with the new model.
+    qid, k = new_queries(conn, 1)[0], 30
+    select = QUERY.format(where="", source="idx_new").replace("%s", "{}").format(int(qid), k)
+    plan = "\n".join(r[0] for r in conn.execute("EXPLAIN " + select))
+    assert "Index Scan using idx_features" in plan, plan
+    before = nearest(conn, qid, True, source="idx_new", k=k)
+    with conn.transaction(force_rollback=True):
+        conn.execute("DECLARE ranked NO SCROLL CURSOR FOR " + select)
+        first = conn.execute("FETCH 5 FROM ranked").fetchall()
+        store_rejecting_model(conn, "idx", min_leaf=10)
+        rest = conn.execute("FETCH ALL FROM ranked").fetchall()
+        after = nearest(conn, qid, True, source="idx_new", k=k)
+    assert [d for _, d in first + rest] == [d for _, d in before]
+    assert [d for _, d in after] != [d for _, d in before]
 
 
 def test_the_index_computes_few_exact_distances_for_new_clips_too(conn, library):

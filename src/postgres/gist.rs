@@ -14,7 +14,7 @@ use pgrx::{FromDatum, Internal, IntoDatum, PgMemoryContexts};
 use std::cell::RefCell;
 
 use super::errors::{raise, OrRaise};
-use super::model_tables::{statement_ranking_model, ModelKey};
+use super::model_tables::statement_ranking_model;
 use crate::error::MotionError;
 use crate::method::index::{
     build_order, growth_of, leaf_key, pick_split, union_of, IndexKey, OrderCache, PreparedQuery,
@@ -34,8 +34,24 @@ const LASTS_BETWEEN: i16 = 3;
 /// `motion_index_key`, or a motion_features value), valid for `'a`: short, compressed or toasted
 /// forms are fine, `from_datum` detoasts.
 unsafe fn key_bytes<'a>(datum: pg_sys::Datum) -> &'a [u8] {
-    // SAFETY: the caller's contract.
-    unsafe { <&[u8]>::from_datum(datum, false) }.unwrap_or(&[])
+    use pgrx::varlena::{varatt_is_1b_e, varatt_is_4b_c, varlena_to_byte_slice};
+    let varlena = datum.cast_mut_ptr::<pg_sys::varlena>();
+    if varlena.is_null() {
+        return &[];
+    }
+    // A value in place (a short or plain header: every key, `motion_index_key` being
+    // `STORAGE = plain`, and most queries) is read where it lies, as `pg_detoast_datum_packed`
+    // would return it, without the call into the server a scan would pay for each entry it
+    // bounds; only a compressed or toasted one is detoasted.
+    // SAFETY: the caller's contract: `varlena` points to a valid varlena, whose header these
+    // read, and which lives for `'a`.
+    unsafe {
+        if varatt_is_4b_c(varlena) || varatt_is_1b_e(varlena) {
+            <&[u8]>::from_datum(datum, false).unwrap_or(&[])
+        } else {
+            varlena_to_byte_slice(varlena)
+        }
+    }
 }
 
 /// The key of the entry GiST asks a scan's support function about (consistent or distance), with
@@ -90,10 +106,9 @@ unsafe fn key_of(datum: pg_sys::Datum) -> IndexKey {
     IndexKey::decode(unsafe { key_bytes(datum) })
 }
 
-/// A scan's query, made ready once, with the bytes and the model it was made from.
+/// A scan's query, made ready once, with the bytes it was made from.
 struct CachedQuery {
     bytes: Vec<u8>,
-    model: ModelKey,
     prepared: PreparedQuery,
 }
 
@@ -102,21 +117,28 @@ struct CachedQuery {
 /// allows, and its tree, which a coded leaf's bound follows). GiST calls distance (or
 /// consistent) for every entry it looks at with the same query, so the query is made ready once
 /// and kept in the function's `fn_extra`, keyed by its bytes (as pg_trgm's GiST distance keys
-/// its query) and the model, and freed with the function's memory context. Reading its header
-/// (for its part) and comparing 1.5 kB of bytes cost a small fraction of one bound.
+/// its query), and freed with the function's memory context. That `FmgrInfo` is the scan's own
+/// copy (GiST makes it when the scan begins and keeps it across rescans, which may bring
+/// another query), so every call it serves runs in the one statement that opened the scan, under
+/// that statement's snapshot (a cursor's fetches under the cursor's): the model the statement
+/// ranks with (`statement_ranking_model`) is the one `<~>` rechecks with, and stays so for the
+/// scan's life. A call whose query has the bytes the slot was made from therefore reuses it
+/// without reading the query's header or asking for the model again; comparing 1.5 kB of bytes
+/// costs a small fraction of one bound.
 ///
 /// # Safety
 /// `fcinfo` must be the call's `FunctionCallInfo`; its `flinfo` (when set) lives as long as its
 /// `fn_mcxt`, and nothing but this function stores into this support function's `fn_extra`.
 /// The reference is valid until the next call of this function on the same `flinfo`.
 unsafe fn prepared_query<'a>(fcinfo: pg_sys::FunctionCallInfo, query: &[u8]) -> &'a PreparedQuery {
-    let view = FeaturesView::parse(query).or_raise();
-    let model = statement_ranking_model(view.part);
-    let fresh = || CachedQuery {
-        bytes: query.to_vec(),
-        model: model.key,
-        prepared: PreparedQuery::new(&view, &model.model.coordinates)
-            .with_tree(&view, &model.model),
+    let fresh = || {
+        let view = FeaturesView::parse(query).or_raise();
+        let model = statement_ranking_model(view.part);
+        CachedQuery {
+            bytes: query.to_vec(),
+            prepared: PreparedQuery::new(&view, &model.model.coordinates)
+                .with_tree(&view, &model.model),
+        }
     };
     // SAFETY: the caller's contract; the slot, when set, was made below by
     // leak_and_drop_on_delete in fn_mcxt and is dropped only when that context goes.
@@ -128,7 +150,7 @@ unsafe fn prepared_query<'a>(fcinfo: pg_sys::FunctionCallInfo, query: &[u8]) -> 
         }
         let slot = (*flinfo).fn_extra as *mut CachedQuery;
         if !slot.is_null() {
-            if (*slot).bytes != query || (*slot).model != model.key {
+            if (*slot).bytes != query {
                 *slot = fresh();
             }
             return &(*slot).prepared;

@@ -10,6 +10,11 @@ use crate::method::value::trajectory::SAMPLE_WIDTH;
 /// four 16-lane integer multiply-adds.
 pub const LANES: usize = 64;
 
+/// The bytes a trajectory (or a box's rows) read in place needs after its last sample: the lanes
+/// past that sample's coordinates that a window of up to `LANES` lanes from within it reaches.
+/// Those lanes weigh 0, so whatever they hold costs nothing.
+pub const PADDING: usize = LANES - SAMPLE_WIDTH;
+
 /// One trajectory sample widened to `LANES` i16 lanes (the padding lanes zero).
 pub type WideSample = [i16; LANES];
 
@@ -269,6 +274,24 @@ pub fn trajectory_distance_widened(
     quantum: f32,
     weights: &CoordinateWeights,
 ) -> f64 {
+    assert!(
+        a.len() <= TRAJECTORY_SAMPLES && a.len() * SAMPLE_WIDTH == b.len(),
+        "trajectories of a value's samples"
+    );
+    let mut rows = [0i8; TRAJECTORY_SAMPLES * SAMPLE_WIDTH + PADDING];
+    rows[..b.len()].copy_from_slice(b);
+    trajectory_distance_padded(a, &rows[..b.len() + PADDING], quantum, weights)
+}
+
+/// `trajectory_distance_widened` of the trajectory that `b` holds before its last `PADDING`
+/// bytes, read where it lies (an index scan's unpacked leaf, which has that room after it): no
+/// copy, and the same value to the last bit.
+pub fn trajectory_distance_padded(
+    a: &[WideSample],
+    b: &[i8],
+    quantum: f32,
+    weights: &CoordinateWeights,
+) -> f64 {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2, checked just above (the check is cached after the first).
@@ -302,16 +325,13 @@ fn trajectory_distance_portable(
 ) -> f64 {
     let n = a.len();
     assert!(
-        n <= TRAJECTORY_SAMPLES && n * SAMPLE_WIDTH == b.len(),
-        "trajectories of a value's samples"
+        n <= TRAJECTORY_SAMPLES && n * SAMPLE_WIDTH + PADDING == b.len(),
+        "trajectories of a value's samples, with their padding"
     );
-    // The second trajectory read as it is, each sample's lanes from its first coordinate, with
-    // room after its last sample for the lanes past its 51 coordinates (which weigh 0, so what
-    // they read, the next sample's coordinates or 0, costs nothing): no copy widened to i16.
-    let mut rows = [0i8; TRAJECTORY_SAMPLES * SAMPLE_WIDTH + LANES];
-    rows[..b.len()].copy_from_slice(b);
+    // Each sample's lanes read from its first coordinate: the lanes past its 51 coordinates (the
+    // next sample's, or the padding after the last) weigh 0, so no copy widened to i16.
     let (w, start) = (&weights.lanes, weights.start as usize);
-    let at = |j: usize| &rows[j * SAMPLE_WIDTH + start..];
+    let at = |j: usize| &b[j * SAMPLE_WIDTH + start..];
     let step = warp_step_penalty(quantum) * MEAN_COORDINATE_WEIGHT as u32;
     let (band, cut) = (trajectory_band(n), u32::MAX);
     let sum = with_window!(weights.width, L => banded_dtw(n, band, step, cut, |i, j| {
@@ -329,9 +349,11 @@ fn trajectory_distance_portable(
 ///
 /// The box as an index key stores it: `lows` and `highs` hold its rows (`SAMPLE_WIDTH`
 /// coordinates each, as many as the query's samples over `stride`), sample `j` bounded by row
-/// `j / stride`. They are read as they are, as the re-ranking DTW reads its second trajectory;
-/// widening them into copies first cost an index scan a twelfth of its time
-/// (bench/results/index_tuning.md, "Reading the boxes as stored").
+/// `j / stride`, each followed by `PADDING` bytes more (whatever they hold: the lanes they fill
+/// weigh 0). They are read where they lie, as the re-ranking DTW reads its second trajectory
+/// (a key's lows, which its highs follow, and a copy of its highs): widening them into copies
+/// first cost an index scan a twelfth of its time (bench/results/index_tuning.md, "Reading the
+/// boxes as stored"), and copying them a few percent ("What an entry costs beside its bound").
 pub fn box_distance(
     query: &[WideSample],
     lows: &[i8],
@@ -379,23 +401,19 @@ fn box_distance_portable(
         n <= TRAJECTORY_SAMPLES
             && stride >= 1
             && n.is_multiple_of(stride)
-            && lows.len() == n / stride * SAMPLE_WIDTH
-            && highs.len() == lows.len(),
-        "boxes of a value's samples"
+            && lows.len() == n / stride * SAMPLE_WIDTH + PADDING
+            && highs.len() == n / stride * SAMPLE_WIDTH + PADDING,
+        "boxes of a value's samples, with their padding"
     );
-    // Each row's lanes from its first coordinate, with room after the last row for the lanes
-    // past its 51 coordinates (which weigh 0, so what they read costs nothing).
-    let mut low = [0i8; TRAJECTORY_SAMPLES * SAMPLE_WIDTH + LANES];
-    let mut high = [0i8; TRAJECTORY_SAMPLES * SAMPLE_WIDTH + LANES];
-    low[..lows.len()].copy_from_slice(lows);
-    high[..highs.len()].copy_from_slice(highs);
+    // Each row's lanes read from its first coordinate, as the re-ranking DTW reads its second
+    // trajectory: the lanes past its 51 coordinates weigh 0.
     let (w, start) = (&weights.lanes, weights.start as usize);
     let row = |j: usize| j / stride * SAMPLE_WIDTH + start;
     let step = warp_step_penalty(quantum) * MEAN_COORDINATE_WEIGHT as u32;
     let (band, cut) = (trajectory_band(n), u32::MAX);
     let sum = with_window!(weights.width, L => banded_dtw(n, band, step, cut, |i, j| {
         let at = row(j);
-        box_cost::<L>(&query[i], &low[at..], &high[at..], w, start)
+        box_cost::<L>(&query[i], &lows[at..], &highs[at..], w, start)
     }));
     root_mean(sum, n, quantum)
 }
@@ -580,8 +598,17 @@ mod tests {
                         }
                     })
                     .collect();
+                // Each read in place with its padding after it, of any bytes (the lanes they
+                // fill weigh nothing).
+                let (mut lows_in, mut highs_in, mut inside_in) =
+                    (lows.clone(), highs.clone(), inside.clone());
+                for _ in 0..PADDING {
+                    lows_in.push(byte());
+                    highs_in.push(byte());
+                    inside_in.push(byte());
+                }
                 for w in &sets {
-                    let got = box_distance(&q, &lows, &highs, stride, QUANTUM, w);
+                    let got = box_distance(&q, &lows_in, &highs_in, stride, QUANTUM, w);
                     let want = box_reference(&query, &lows, &highs, stride, &w.weights());
                     assert!(
                         (got - want).abs() <= 1e-9 * want.max(1.0),
@@ -589,6 +616,7 @@ mod tests {
                     );
                     let t = trajectory_distance_weighted(&query, &inside, QUANTUM, w);
                     assert!(got <= t + 1e-12, "{got} above {t}");
+                    assert_eq!(trajectory_distance_padded(&q, &inside_in, QUANTUM, w), t);
                 }
             }
         }

@@ -3,13 +3,14 @@
 //! the room's notes in `mod.rs`).
 
 use super::keys::{
-    as_i8, leaf_trajectory, Header, Lanes, LeafBuffer, LeafCodes, HEADER, LEAF_BUFFER, PAIRS,
+    as_i8, leaf_trajectory_in, Header, Lanes, LeafBuffer, LeafCodes, HEADER, LEAF_BUFFER, PAIRS,
     STRIDE,
 };
 use crate::method::distance::cascade::least_penalty;
 use crate::method::distance::joint::{JointRanges, QueryJoints};
 use crate::method::distance::trajectory::{
-    box_distance, trajectory_distance_widened, widen, CoordinateWeights, WideSample,
+    box_distance, trajectory_distance_padded, trajectory_distance_widened, widen,
+    CoordinateWeights, WideSample, PADDING,
 };
 use crate::method::tree::Model;
 use crate::method::value::format::TRAJECTORY_SAMPLES;
@@ -35,6 +36,12 @@ pub struct PreparedQuery {
     /// The least bound of a leaf this query has been bounded against so far that the tree may
     /// accept (for a leaf it accepts, the bound is the pair's score).
     best_leaf: std::cell::Cell<f64>,
+    /// Where a leaf's trajectory is unpacked (or copied) and a box's highs are copied, with the
+    /// padding after them that the DTWs read in place: kept from key to key rather than cleared
+    /// for each. Every leaf writes the same lanes (`lanes`, which hold all its bound reads) and
+    /// every box the cells its bound reads, so what an earlier key left is either overwritten
+    /// first or lies in lanes that weigh nothing.
+    scratch: std::cell::RefCell<LeafBuffer>,
 }
 
 /// A coded leaf is followed down the tree only when its bound is at most this much above the
@@ -105,6 +112,7 @@ impl PreparedQuery {
             tracked,
             tree: None,
             best_leaf: std::cell::Cell::new(f64::INFINITY),
+            scratch: std::cell::RefCell::new([0; LEAF_BUFFER]),
         }
     }
 
@@ -161,7 +169,7 @@ impl PreparedQuery {
     /// below the key, in body scales: that DTW itself for a leaf key, 0 where nothing can be
     /// bounded (a damaged key, or one of another layout).
     pub fn trajectory_lower_bound(&self, key: &[u8]) -> f64 {
-        let mut buffer: LeafBuffer = [0; LEAF_BUFFER];
+        let mut buffer = self.scratch.borrow_mut();
         self.header_of(key)
             .map_or(0.0, |h| self.trajectory_bound(key, &h, &mut buffer).0)
     }
@@ -172,7 +180,7 @@ impl PreparedQuery {
     }
 
     /// `trajectory_lower_bound` of a key whose header `h` was read (`header_of`), and for a leaf
-    /// its trajectory (decoded into `buffer` if packed).
+    /// its trajectory (decoded or copied into `buffer`, whence the DTW reads it in place).
     fn trajectory_bound<'a>(
         &self,
         key: &'a [u8],
@@ -181,24 +189,32 @@ impl PreparedQuery {
     ) -> (f64, Option<&'a [i8]>) {
         let n = self.samples.len();
         if h.is_leaf() {
-            let Some(t) = leaf_trajectory(key, h, buffer, self.lanes) else {
+            let Some(cells) = leaf_trajectory_in(key, h, buffer, self.lanes) else {
                 return (0.0, None);
             };
+            let buffer: &'a LeafBuffer = buffer;
+            let t = &buffer[..cells];
             let bound = if self.tracked {
                 let row = crate::method::tracked::tracked_trajectory(t);
                 trajectory_distance_widened(&self.samples, &row, QUANTUM, &self.weights)
             } else {
-                trajectory_distance_widened(&self.samples, t, QUANTUM, &self.weights)
+                let padded = &buffer[..cells + PADDING];
+                trajectory_distance_padded(&self.samples, padded, QUANTUM, &self.weights)
             };
             return (bound, Some(t));
         }
         let body = as_i8(&key[HEADER..]);
         // Sample j reads row j / stride.
         let stride = if h.kind == PAIRS { STRIDE } else { 1 };
-        let (lows, highs) = body.split_at(n / stride * SAMPLE_WIDTH);
+        let cells = n / stride * SAMPLE_WIDTH;
+        let (lows, highs) = body.split_at(cells);
         let bound = if self.tracked {
             self.tracked_box_bound(lows, highs, stride)
         } else {
+            // The lows are read where they lie, the highs after them their padding; the highs,
+            // last in the key, are read from a copy in `buffer`, which has room after them.
+            buffer[..cells].copy_from_slice(highs);
+            let (lows, highs) = (&body[..cells + PADDING], &buffer[..cells + PADDING]);
             box_distance(&self.samples, lows, highs, stride, QUANTUM, &self.weights)
         };
         (bound, None)
@@ -225,8 +241,8 @@ impl PreparedQuery {
             (0..n).map(|j| height(at(j), head)).sum::<f64>() / n as f64
         };
         let (head_low, head_high) = (mean_head(lows), mean_head(highs));
-        let mut low = [i8::MIN; TRAJECTORY_SAMPLES * SAMPLE_WIDTH];
-        let mut high = [i8::MAX; TRAJECTORY_SAMPLES * SAMPLE_WIDTH];
+        let mut low = [i8::MIN; TRAJECTORY_SAMPLES * SAMPLE_WIDTH + PADDING];
+        let mut high = [i8::MAX; TRAJECTORY_SAMPLES * SAMPLE_WIDTH + PADDING];
         for at in (0..lows.len()).step_by(SAMPLE_WIDTH) {
             let (box_low, box_high) = (&lows[at..], &highs[at..]);
             for joint in TRACKED {
@@ -240,11 +256,11 @@ impl PreparedQuery {
                     .clamp(-127.0, 127.0) as i8;
             }
         }
-        let rows = lows.len();
+        let padded = lows.len() + PADDING;
         box_distance(
             &self.samples,
-            &low[..rows],
-            &high[..rows],
+            &low[..padded],
+            &high[..padded],
             stride,
             QUANTUM,
             &self.weights,
@@ -257,7 +273,7 @@ impl PreparedQuery {
     /// penalty the rejecting leaves give.
     pub fn score_lower_bound(&self, key: &[u8]) -> f64 {
         let header = self.header_of(key);
-        let mut buffer: LeafBuffer = [0; LEAF_BUFFER];
+        let mut buffer = self.scratch.borrow_mut();
         let (t, trajectory) = header
             .as_ref()
             .map_or((0.0, None), |h| self.trajectory_bound(key, h, &mut buffer));

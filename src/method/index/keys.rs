@@ -38,10 +38,11 @@ pub const STRIDE: usize = 2;
 pub const COARSE_SLACK: f64 = 0.25;
 /// Cells of a box's minima (or maxima) at the stored trajectory's sample count.
 const CELLS: usize = TRAJECTORY_SAMPLES * SAMPLE_WIDTH;
-/// Room for a leaf's trajectory decoded, and for the padding lanes of its last sample's row as
-/// a packed leaf is unpacked (`unpack_sixteen`).
+/// Room for a leaf's trajectory decoded and the padding after it that a DTW reading it in place
+/// needs (`PADDING`), which also holds the padding lanes of its last sample's row as a packed
+/// leaf is unpacked (`unpack_sixteen`).
 pub(super) type LeafBuffer = [i8; LEAF_BUFFER];
-pub(super) const LEAF_BUFFER: usize = CELLS + UNPACK_LANES - SAMPLE_WIDTH;
+pub(super) const LEAF_BUFFER: usize = CELLS + crate::method::distance::trajectory::PADDING;
 /// Lanes a packed leaf's row is unpacked in: the coordinates padded to whole vectors of 16, as
 /// the DTWs that read it compare them.
 const UNPACK_LANES: usize = crate::method::distance::trajectory::LANES;
@@ -150,6 +151,24 @@ impl Lanes {
         let (start, width) = crate::method::distance::trajectory::lanes_holding(&lanes);
         Lanes { start, width }
     }
+}
+
+/// How many cells of `buffer` leaf key `key`'s trajectory (header `h`) fills there: a packed
+/// leaf's decoded as `leaf_trajectory` decodes it, a leaf of the layouts before packing copied,
+/// so that the `PADDING` bytes after it let a DTW read it in place. `None` as for
+/// `leaf_trajectory`.
+pub(super) fn leaf_trajectory_in(
+    key: &[u8],
+    h: &Header,
+    buffer: &mut LeafBuffer,
+    lanes: Lanes,
+) -> Option<usize> {
+    let n = h.samples * SAMPLE_WIDTH;
+    if h.kind != PACKED_LEAF {
+        buffer[..n].copy_from_slice(as_i8(&key[HEADER..HEADER + n]));
+        return Some(n);
+    }
+    leaf_trajectory(key, h, buffer, lanes).map(<[i8]>::len)
 }
 
 /// The trajectory of leaf key `key` (header `h`, read from it by `Header::read`): its bytes as

@@ -56,6 +56,29 @@ fn walks_and_keys() -> (Vec<FeaturesView<'static>>, Vec<IndexKey>, IndexKey) {
     (values, keys, all)
 }
 
+/// The bound of box key `key` (of either layout) as `box_distance` gives it from copies of the
+/// rows the key stores, each padded by zeros.
+fn copied_box_bound(q: &FeaturesView, key: &[u8], weights: &CoordinateWeights) -> f64 {
+    use crate::method::distance::trajectory::{box_distance, widen, PADDING};
+    let body: Vec<i8> = key[8..].iter().map(|&b| b as i8).collect();
+    let stride = if body.len() == 2 * 16 * SAMPLE_WIDTH {
+        1
+    } else {
+        STRIDE
+    };
+    let (lows, highs) = body.split_at(body.len() / 2);
+    let padded = |rows: &[i8]| [rows, &[0; PADDING]].concat();
+    let query = widen(q.trajectory());
+    box_distance(
+        &query,
+        &padded(lows),
+        &padded(highs),
+        stride,
+        QUANTUM,
+        weights,
+    )
+}
+
 #[test]
 fn the_bound_never_exceeds_the_trajectory_distance_under_any_weights() {
     let (values, keys, all) = walks_and_keys();
@@ -65,8 +88,12 @@ fn the_bound_never_exceeds_the_trajectory_distance_under_any_weights() {
             for (v, k) in values.iter().zip(&keys) {
                 let t =
                     trajectory_distance_weighted(q.trajectory(), v.trajectory(), QUANTUM, &weights);
-                assert!(prepared.trajectory_lower_bound(&k.encode()) <= t + 1e-9);
-                assert!(prepared.trajectory_lower_bound(&all.encode()) <= t + 1e-9);
+                for b in [k.encode(), all.encode()] {
+                    let bound = prepared.trajectory_lower_bound(&b);
+                    assert!(bound <= t + 1e-9);
+                    // Read in place, as from a copy of the key's rows, to the last bit.
+                    assert_eq!(bound, copied_box_bound(q, &b, &weights));
+                }
                 // A leaf's bound is the distance itself, to the last bit.
                 assert_eq!(prepared.trajectory_lower_bound(&leaf_key(v)), t);
             }
@@ -449,7 +476,8 @@ fn a_packed_leaf_gives_back_its_trajectory_exactly() {
 
 /// A part query reads a packed leaf in its joints' lanes alone (and its tree's), and bounds it
 /// exactly as it would reading every lane: the leaf's trajectory distance to the bit, and the
-/// same verdict where it follows the tree, also down a joint outside the part.
+/// same verdict where it follows the tree, also down a joint outside the part; one prepared
+/// query bounding the leaves one after another, as a scan does.
 #[test]
 fn a_part_query_bounds_a_packed_leaf_as_from_every_lane() {
     use super::keys::Lanes;
