@@ -7,8 +7,9 @@
 #   e.g. bash bench/releases.sh --rounds 3 0.6.0=a8f7ff0 0.12.0=921f671 -- --rows 100000 --queries 100 --repeat 3
 #        bash bench/releases.sh --scan 0.13.0=610e913 -- --sizes 100000 --queries 100 --out index_100k_releases
 #
-# A commit of this build's own version is an arm too, where its install script is this build's
-# (a change to the library alone, before it is released): its arm is named VERSION-COMMIT.
+# A commit of this build's own version is an arm too, where its install script makes the same
+# objects as this build's (a change to the library alone, before it is released): its arm is
+# named VERSION-COMMIT.
 #
 # Each release is built from its commit (tools/package_commit.sh, cached where the upgrade test
 # caches it) and gets a database of its own, `pgm_release_<version>_<commit>`, made once: a fresh
